@@ -13,7 +13,9 @@ rule fit_global_descriptor:
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
+        model=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
+        # What the fit computed per mapping image, so that the encoding need not recompute it.
+        image_cache=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/mapping_cache.npz",
     wildcard_constraints:
         descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
     params:
@@ -35,6 +37,7 @@ rule encode_global_descriptors:
     input:
         dataset=dataset_json,
         model=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
+        image_cache=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/mapping_cache.npz",
     output:
         f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     wildcard_constraints:

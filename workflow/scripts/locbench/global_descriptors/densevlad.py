@@ -55,6 +55,10 @@ def param_spec(kind: str) -> dict:
         "max_side": (640, integer(32, 8192)),
         "vocabulary_size": (128, integer(2, 4096)),
         "max_training_descriptors": (100_000, integer(100)),
+        # The vocabulary is learned on at most this many mapping images, evenly spread over
+        # the mapping list: the dense SIFT of every image is computed again for the PCA, and
+        # 100k descriptors from 32 images describe a place as well as from all of them.
+        "max_training_images": (32, integer(1)),
         "kmeans_iterations": (25, integer(1, 1000)),
         "pca_dim": (4096, integer(1)),
         "whiten_regularization": (0.0, number(0.0)),
@@ -246,9 +250,12 @@ def fit(kind: str, params: dict, mapping_paths: list[str], seed: int, progress=N
     else:
         loaded, vocabulary = {}, None
     n = len(mapping_paths)
-    steps = n * (2 if vocabulary is None else 1) if "pca_mean" not in loaded else 0
+    training = np.unique(np.linspace(0, n - 1, min(n, p["max_training_images"])).round()
+                         .astype(int)).tolist()
+    n_train = len(training) if vocabulary is None else 0
+    steps = n_train + (n if "pca_mean" not in loaded else 0)
     if vocabulary is None:
-        per_image = max(1, -(-p["max_training_descriptors"] // n))
+        per_image = max(1, -(-p["max_training_descriptors"] // n_train))
 
         def sample(i):
             # One generator per image: the sample does not depend on the thread schedule.
@@ -259,9 +266,9 @@ def fit(kind: str, params: dict, mapping_paths: list[str], seed: int, progress=N
 
         samples = []
         with ThreadPoolExecutor(threads) as pool:
-            for i, d in enumerate(pool.map(sample, range(n))):
+            for done, d in enumerate(pool.map(sample, training), start=1):
                 samples.append(d)
-                report(progress, i + 1, steps)
+                report(progress, done, steps)
         train = np.concatenate(samples)[:p["max_training_descriptors"]]
         vocabulary = kmeans(train, p["vocabulary_size"], seed, p["kmeans_iterations"],
                             what=f"{what}: vocabulary")
@@ -273,7 +280,7 @@ def fit(kind: str, params: dict, mapping_paths: list[str], seed: int, progress=N
     if "pca_mean" in loaded:
         fitted.update({k: loaded[k] for k in ("pca_mean", "pca_components", "pca_scale")})
     else:
-        done = n if steps > n else 0
+        done = n_train
         v = raw_vlads(mapping_paths, p, vocabulary, progress, offset=done, total=steps,
                       threads=threads)
         fitted.update(fit_pca_whitening(v, p["pca_dim"], p["whiten_regularization"],
