@@ -84,7 +84,7 @@ def test_profile_is_accepted_and_reaches_the_jobs(profile, tmp_path, tiny_config
     assert re.search(r"mem_mb=16000,.*runtime=60", jobs["pose_relevance"])
     # The three Task 1 jobs are bundled into one group job.
     assert out.count("Group job small") == 1
-    assert len(re.findall(r"^\s+rule approximate_poses:", out, flags=re.M)) == 3
+    assert len(re.findall(r"^\s+rule approximate_poses_of_bound:", out, flags=re.M)) == 3
 
 
 def fake_commands(tmp_path, commands):

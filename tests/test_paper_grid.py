@@ -115,7 +115,8 @@ def test_paper_grid_dag_builds(workdir, paper):
     grid = paper["grid"]
     n_data, n_desc, n_feat = (len(grid[k]) for k in ("datasets", "descriptors", "features"))
     k = grid["k"]
-    assert counts["approximate_poses"] == n_data * n_desc * len(grid["task1_methods"]) * len(k["task1"])
+    # Task 1: one job per dataset x descriptor x k writes every method.
+    assert counts["approximate_poses"] == n_data * n_desc * len(k["task1"])
     assert counts["localize_local_sfm"] == n_data * n_desc * n_feat * len(k["task2a"])
     assert counts["localize_global_map"] == n_data * n_desc * n_feat * len(k["task2b"])
     assert counts["extract_local_features"] == n_data * n_feat

@@ -102,8 +102,9 @@ def test_adding_a_k_reruns_only_its_jobs(finished):
     jobs = planned_jobs(finished, "all", config=config)
     compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all"))
                and not rule.endswith("_table")]
-    assert compute and all(rule == "approximate_poses" and "k=2" in w for rule, w in compute)
-    assert len(compute) == 4  # dvlad ewb, dvlad csi, oracle ewb, random ewb
+    assert compute and all(rule.startswith("approximate_poses") and "k=2" in w
+                           for rule, w in compute)
+    assert len(compute) == 3  # dvlad (every method), oracle and random (EWB)
 
 
 def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):

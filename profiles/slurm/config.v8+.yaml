@@ -101,7 +101,7 @@ set-resources:
     mem_mb: "16000 * attempt"
     runtime: 120
 
-# Thousands of jobs last seconds each (Task 1: one per dataset x descriptor x method x k):
+# Thousands of jobs last seconds each (Task 1: one per dataset x descriptor x k):
 # they are bundled, up to 40 at a time, into one SLURM job each, so that the queue sees about
 # 40 times fewer of them. Within a bundle Snakemake runs at most `cores` of them side by side
 # and requests the memory of that many. Only leaves of the DAG are grouped (their outputs feed
@@ -110,6 +110,7 @@ set-resources:
 # until unrelated descriptors are encoded, and grouping a table with its inputs is a cycle.
 groups:
   approximate_poses: small
+  approximate_poses_of_bound: small
   retrieval_metrics: small
 group-components:
   small: 40

@@ -1,4 +1,7 @@
-"""Rule script: Task 1, approximate every query pose from its top-k retrieved poses."""
+"""Rule script: Task 1, approximate every query pose from its top-k retrieved poses, with each
+method the rule names (one output set per method)."""
+from types import SimpleNamespace
+
 import numpy as np
 
 from locbench import logs
@@ -17,16 +20,19 @@ db_poses = np.array([im.pose for im in dataset.mapping], dtype=np.float64)
 if "descriptors" in snakemake.input.keys():
     desc = read_global_descriptors(snakemake.input.descriptors)
     query_desc, db_desc = desc["query"][1], desc["mapping"][1]
-else:  # EWB needs no descriptor (and the oracle and random bounds have none)
+else:  # the oracle and random bounds have no vectors: EWB only
     query_desc = db_desc = None
-estimates = approximate_poses(w.method, ranking.indices, query_desc, db_desc, db_poses, k,
-                              alpha=p.alpha)
-results = []
-for qi, (query, (qvec, tvec, _weights)) in enumerate(zip(dataset.queries, estimates)):
-    used = [ranking.db_names[j] for j in ranking.indices[qi, :k]]
-    results.append(QueryPose(query.name, query.subsets, tuple(qvec), tuple(tvec),
-                             n_retrieved=len(used), retrieved=used))
-labels = {"dataset": dataset.name, "descriptor": w.descriptor, "feature": "none", "task": "task1",
-          "method": w.method, "k": k}
-write_run(snakemake.output, dataset, results, p.thresholds, labels, p.submission)
-log.info("%s k=%d: %d queries approximated", w.method, k, len(results))
+for method in p.methods:
+    estimates = approximate_poses(method, ranking.indices, query_desc, db_desc, db_poses, k,
+                                  alpha=p.alpha)
+    results = []
+    for qi, (query, (qvec, tvec, _weights)) in enumerate(zip(dataset.queries, estimates)):
+        used = [ranking.db_names[j] for j in ranking.indices[qi, :k]]
+        results.append(QueryPose(query.name, query.subsets, tuple(qvec), tuple(tvec),
+                                 n_retrieved=len(used), retrieved=used))
+    outputs = SimpleNamespace(**{part: getattr(snakemake.output, f"{method}_{part}")
+                                 for part in ("poses", "submission", "errors", "accuracy")})
+    labels = {"dataset": dataset.name, "descriptor": w.descriptor, "feature": "none",
+              "task": "task1", "method": method, "k": k}
+    write_run(outputs, dataset, results, p.thresholds, labels, p.submission)
+    log.info("%s k=%d: %d queries approximated", method, k, len(results))
