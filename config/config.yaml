@@ -40,6 +40,7 @@ features:
     kind: r2d2
     weights: ../shared/weights/r2d2_WASF_N16.pt
     max_keypoints: 1024
+    min_size: 320   # one scale: the second pyramid level cost 40% of R2D2's time
     max_size: 320
   aliked:
     kind: aliked
