@@ -68,17 +68,10 @@ def test_synthetic_oracle_localizes_day_queries(task):
     assert accuracy >= 0.9
 
 
-# Measured: alone, 27% of the handheld database images (41% on the driving street) localize a
-# day query in Task 2b within (0.25 m, 2 deg), so a random 5 holds one with probability 0.80
-# (0.93). The trajectories are fixed and n_mapping only samples them more densely, so no size
-# makes a random top 5 uninformative for Task 2b. Task 2a, which must also triangulate the 5
-# images among themselves, separates the two (3 of 10 against 10 of 10).
-RANDOM_2B_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "Task 2b: a random top 5 localizes 7 of 10 handheld day queries (oracle 10): 27% of the "
-    "database images alone localize a day query"))
-
-
-@pytest.mark.parametrize("task", ["task2a", pytest.param("task2b", marks=RANDOM_2B_XFAIL)])
+# Measured on the three closed squares (60 database images, 10 day queries): oracle Task 2a
+# 9/10, Task 2b 10/10; random Task 2a 1/10, Task 2b 5/10. (In one open square, 27% of the
+# database images alone localized a day query in Task 2b, and a random top 5 localized 7/10.)
+@pytest.mark.parametrize("task", ["task2a", "task2b"])
 def test_synthetic_random_is_far_below_the_oracle(task):
     oracle, _, n = synthetic_accuracy("oracle", task)
     random, localized, _ = synthetic_accuracy("random", task)

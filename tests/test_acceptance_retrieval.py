@@ -77,24 +77,21 @@ def test_strecha_metrics_table(strecha_run):
     assert stats["num_images_registered"] == len(ds.images)
 
 
-# Measured on these scenes (wf.SCENES): agreement handheld 0.840, driving 0.431, indoor 0.883.
-# The exact visibility counts a point as observed only within 30 m (synthetic.OBSERVATION_RANGE)
-# while SIFT at 480x360 matches and triangulates facades 35-45 m away across the square and the
-# far end of the street 100 m ahead (29% and 47% of the model's observations lie beyond 30 m):
-# with the range unlimited, no pair is covisible in the model but not in the exact visibility,
-# and the agreement rises to 0.937 (handheld) and 0.780 (driving; the rest are pairs SIFT does
-# not match, mostly at night). Indoor the range plays no part: SIFT misses 34 covisible pairs of
-# the degraded queries (blur, noise, occluders, free orientation).
-XFAIL = {
-    "handheld": "agreement 0.840: the exact visibility stops at 30 m, SIFT matches farther",
-    "driving": "agreement 0.431: the model makes day queries covisible with most of the street "
-               "(points 100 m ahead); the exact visibility stops at 30 m",
-    "indoor": "agreement 0.883: SIFT misses covisible pairs of the degraded queries",
-}
+# The generator's observation limits (synthetic.OBSERVATION_INCIDENCE and OBSERVATION_RANGE)
+# are what this test calibrated: they stand for where SIFT matches. Measured on wf.SCENES:
+# agreement 0.961 (handheld, three closed squares), 0.960 (indoor), 0.431 (driving).
+# The street falls short because SIFT matches its far end 100 m ahead from everywhere: the
+# known-pose model makes a query covisible with 31 of the 40 database images, the exact
+# visibility (30 m, 75 degrees) with 8.6. No observation range fixes that (0.59 at 60 m), and
+# haze that stops the far matches (visibility 80 m: 0.958) leaves too few matches to localize
+# (the oracle's top 5 then registers 0 of 10 day queries). The street needs bends that hide
+# its far end, as the squares' walls do.
+DRIVING_XFAIL = pytest.mark.xfail(strict=True, reason=(
+    "agreement 0.431: SIFT matches the street's far end from everywhere along it"))
 
 
-@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.xfail(strict=True, reason=r))
-                                  for k, r in XFAIL.items()])
+@pytest.mark.parametrize("kind", ["handheld", pytest.param("driving", marks=DRIVING_XFAIL),
+                                  "indoor"])
 def test_known_pose_covisibility_agrees_with_exact_visibility(kind):
     run = wf.scene_run(kind)
     exact = run.relevance("covisibility", "exact")

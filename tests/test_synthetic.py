@@ -188,7 +188,8 @@ def test_visible_points_agree_with_rendered_depth(small):
         assert checked > 100 * n_images
         assert hidden > 0, kind
         assert summary["mean_visible_points_mapping"] > 150, (kind, summary)
-        assert summary["mean_visible_points_query"] > 150, (kind, summary)
+        # Corridor queries look anywhere, often along the walls (beyond 55 degrees).
+        assert summary["mean_visible_points_query"] > 100, (kind, summary)
 
 
 def test_query_occluders_hide_points():

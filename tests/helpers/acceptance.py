@@ -455,7 +455,7 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
 # The synthetic scenes of the acceptance tests: config.yaml's kinds and seeds, at sizes a
 # two-core CI machine affords (the workflow's default is 100 + 40 images at 640x480).
 SCENES = {
-    "handheld": ("handheld", 1, 30, 20, 480, 360),
+    "handheld": ("handheld", 1, 60, 20, 480, 360),
     "driving": ("driving", 2, 40, 20, 480, 360),
     "indoor": ("indoor", 3, 30, 10, 480, 360),
 }
@@ -487,9 +487,10 @@ def true_depth(run: Run, name: str) -> np.ndarray:
 
 def visible_points_of(run: Run, max_range: float, max_incidence: float) -> dict[str, set[int]]:
     """Image name -> surface points it sees, by the generator's own visibility test with other
-    limits (the generator writes those of range 30 m and incidence 75 degrees). The people
-    drawn in front of indoor queries are not in the rendered depth, so for those queries the
-    set also holds points the people hide: a superset of what the image shows."""
+    limits (the generator writes those of synthetic.OBSERVATION_RANGE and
+    OBSERVATION_INCIDENCE). The people drawn in front of indoor queries are not in the rendered
+    depth, so for those queries the set also holds points the people hide: a superset of what
+    the image shows."""
     from locbench.synthetic import visible_points
 
     scene = scene_of(run.entry["scene"], run.entry["seed"])

@@ -2,12 +2,13 @@
 
 Three scene kinds mirror the paper's datasets:
 
-- ``handheld`` (Aachen-like): an open square (40 x 40 m) enclosed by textured facades, with a
-  few free-standing blocks; hand-held database views on two loops, queries a few metres and up
-  to ~35 degrees away from the database; query subsets ``day`` and ``night``.
-- ``driving`` (RobotCar-like): a gently curved 150 m street between facades; one forward-looking
-  database traversal; day and night query traversals within 1 m laterally and 5 degrees in
-  heading of it.
+- ``handheld`` (Aachen-like): three squares (40 x 40 m each) side by side, each enclosed by
+  textured facades that hide it from the others, with a few free-standing blocks; hand-held
+  database views on two loops per square, queries a few metres and up to ~35 degrees away from
+  the database; query subsets ``day`` and ``night``.
+- ``driving`` (RobotCar-like): a gently curved 150 m street between facades; one
+  forward-looking database traversal; day and night query traversals within 1 m laterally and
+  5 degrees in heading of it.
 - ``indoor`` (Baidu-like): a 60 m shopping corridor whose storefronts repeat a few templates;
   queries with free orientation, blur, noise, compression and people in front; subset ``all``.
 
@@ -21,10 +22,11 @@ Ground-truth visibility is exact: a fixed set of surface points (ids 0..P-1) is 
 image iff the point projects into the image, in front of the camera, on the front side of its
 surface, no surface lies between it and the camera (ray test against every rectangle), and the
 rendered depth at its pixel agrees with its depth (which also removes points hidden by query
-occluders and points on silhouette pixels). A visible point counts as observed only within
-OBSERVATION_RANGE (30 m) and OBSERVATION_INCIDENCE (75 degrees), where a local feature could be
-matched: the paper's covisibility relevance comes from an SfM model, and without such limits
-every street view would "observe" the far end of the street. The observations are written as
+occluders and points on silhouette pixels). A visible point counts as observed only where a
+local feature could be matched (the paper's covisibility relevance comes from an SfM model):
+below OBSERVATION_INCIDENCE and within OBSERVATION_RANGE of its scene kind (65 degrees in the
+squares; 75 degrees and 30 m in the street; 55 degrees and 20 m in the corridor). The
+observations are written as
 kapture ``reconstruction/`` files with keypoints type ``groundtruth``; feature_id is the index
 of the projection in the image's ``groundtruth`` keypoints file.
 
@@ -61,16 +63,23 @@ MIP_LEVELS = 5                   # levels 0..4 of the texture atlas
 ALIGN = 1 << (MIP_LEVELS - 1)    # texture sizes and offsets are multiples of this, so every
                                  # mip level of a texture is an exact 2x2 average of the last
 ATLAS_WIDTH = 8192               # cv2.remap needs source sizes below 32767
-# Surface points per scene, about 300-500 observed per image.
-N_POINTS = {"handheld": 10000, "driving": 12000, "indoor": 12000}
+# Surface points per scene: 100-800 observed per image.
+N_POINTS = {"handheld": 30000, "driving": 12000, "indoor": 12000}
 POINT_MARGIN = 0.03              # metres; points keep off rectangle edges (shared edges)
 DEPTH_TOLERANCE = 0.03           # relative depth agreement for a point to count as visible
-# A visible point counts as observed only where a local feature could be matched: within this
-# range and below this angle of incidence. (The paper's relevance comes from an SfM model, whose
-# points are where features matched; without these limits a forward-looking street camera
-# "observes" the far end of the street from everywhere and every database image is relevant.)
-OBSERVATION_RANGE = 30.0         # metres along the ray
-OBSERVATION_INCIDENCE = 75.0     # degrees between the ray and the surface normal
+# A visible point counts as observed only where a local feature could be matched (the paper's
+# relevance comes from an SfM model, whose points are where features matched), per scene kind:
+# - below an angle between the ray and the surface normal: SIFT-like descriptors stop matching
+#   across large viewpoint changes (Mikolajczyk et al., IJCV 2005). In the street, consecutive
+#   frames see the facades at the same grazing angles, and matches hold up to 75 degrees;
+# - within a range where the geometry does not bound it: the street's far end, matched from
+#   everywhere along it, would make every database image covisible; the corridor's far end is
+#   lost in the blurred, compressed queries. The handheld squares are closed (57 m at most).
+# They were calibrated against a SIFT known-pose triangulation of database and query images
+# together (tests/test_acceptance_retrieval.py): 95% or more of the (query, database) pairs of
+# the squares and the corridor are covisible in both or in neither (the street falls short).
+OBSERVATION_INCIDENCE = {"handheld": 65.0, "driving": 75.0, "indoor": 55.0}   # degrees
+OBSERVATION_RANGE = {"handheld": math.inf, "driving": 30.0, "indoor": 20.0}   # metres
 JPEG_QUALITY = 95
 
 # -- scene representation ------------------------------------------------------------------
@@ -852,12 +861,19 @@ def _night_lighting(rng, lamp_positions, intensity) -> Lighting:
 
 # -- scene builders ------------------------------------------------------------------------
 
-def _build_handheld(seed: int) -> Scene:
-    rng = np.random.default_rng([seed, 0, 0])
-    builder = _Builder(rng)
-    half = 20.0
-    rho_facade, rho_ground = 48.0, 40.0
-    corners = [(-half, half), (half, half), (half, -half), (-half, -half)]
+# The handheld scene is several closed squares side by side, like the separate places of an old
+# town: facades at least 9 m tall hide one square from the next, so that a query shares its view
+# with the database images of its own square only. (In one open square a quarter of the
+# database sees what any query sees, and a random top 5 localizes most queries.)
+HANDHELD_SQUARES = 3
+HANDHELD_HALF = 20.0             # metres, half the side of a square
+HANDHELD_PITCH = 2 * HANDHELD_HALF + 4.0   # square centres apart along x (4 m of building)
+
+
+def _handheld_square(builder, rng, cx, rho_facade, rho_ground):
+    """Facades, paving and blocks of the square centred at (cx, 0); its blocks and lamps."""
+    half = HANDHELD_HALF
+    corners = [(cx - half, half), (cx + half, half), (cx + half, -half), (cx - half, -half)]
     for k in range(4):   # clockwise: each side faces the square
         p0, p1 = np.array(corners[k]), np.array(corners[(k + 1) % 4])
         length = np.linalg.norm(p1 - p0)
@@ -869,34 +885,50 @@ def _build_handheld(seed: int) -> Scene:
             a = p0 + (p1 - p0) * s0 / length
             b = p0 + (p1 - p0) * s1 / length
             builder.add(_wall(a, b, 0.0, rng.uniform(9, 18)), rho_facade, _facade_texture)
-    builder.add(_horizontal(-half, half, -half, half, 0.0), rho_ground, _paving_texture)
+    builder.add(_horizontal(cx - half, cx + half, -half, half, 0.0), rho_ground, _paving_texture)
     blocks = []
     for size, height in (((3.0, 2.2), 2.8), ((2.0, 2.0), 4.0), ((3.5, 0.8), 1.0)):
         for _ in range(100):
-            center = rng.uniform(-4.5, 4.5, 2)
+            center = np.array([cx, 0.0]) + rng.uniform(-4.5, 4.5, 2)
             radius = 0.5 * math.hypot(*size)
             if all(np.linalg.norm(center - c) > radius + r + 1.5 for c, r in blocks):
                 break
         blocks.append((center, radius))
         for face in _box(center, size, height, rng.uniform(0, math.pi)):
             builder.add(face, rho_facade, _block_texture)
+    lamps = []
+    for k in range(8):
+        angle = 2 * math.pi * (k + rng.uniform(-0.2, 0.2)) / 8
+        r = rng.uniform(16, 18)
+        lamps.append((cx + r * math.cos(angle), r * math.sin(angle), rng.uniform(4, 5)))
+    lamps += [(c[0] + 2.0, c[1], 3.5) for c, _ in blocks[:2]]
+    return blocks, lamps
+
+
+def _build_handheld(seed: int) -> Scene:
+    rng = np.random.default_rng([seed, 0, 0])
+    builder = _Builder(rng)
+    half = HANDHELD_HALF
+    rho_facade, rho_ground = 48.0, 40.0
+    centres = [i * HANDHELD_PITCH for i in range(HANDHELD_SQUARES)]
+    blocks, lamps = [], []
+    for cx in centres:
+        square_blocks, square_lamps = _handheld_square(builder, rng, cx, rho_facade, rho_ground)
+        blocks += square_blocks
+        lamps += square_lamps
 
     def keep(p, n):
         on_ground = n[:, 2] > 0.5
-        inside = (np.abs(p[:, 0]) < half - 0.05) & (np.abs(p[:, 1]) < half - 0.05)
+        inside = np.zeros(len(p), bool)
+        for cx in centres:
+            inside |= (np.abs(p[:, 0] - cx) < half - 0.05) & (np.abs(p[:, 1]) < half - 0.05)
         free = np.ones(len(p), bool)
         for c, r in blocks:
             free &= np.linalg.norm(p[:, :2] - c, axis=1) > r + 0.1
         return ~on_ground | (inside & free)
 
-    lamps = []
-    for k in range(8):
-        angle = 2 * math.pi * (k + rng.uniform(-0.2, 0.2)) / 8
-        r = rng.uniform(16, 18)
-        lamps.append((r * math.cos(angle), r * math.sin(angle), rng.uniform(4, 5)))
-    lamps += [(c[0] + 2.0, c[1], 3.5) for c, _ in blocks[:2]]
     lighting = {"day": _day_lighting(rng), "night": _night_lighting(rng, lamps, 5.0)}
-    layout = {"half": half, "blocks": [(c.tolist(), r) for c, r in blocks]}
+    layout = {"half": half, "centres": centres, "blocks": [(c.tolist(), r) for c, r in blocks]}
     return _assemble("handheld", seed, builder, lighting, layout, rng, keep)
 
 
@@ -1341,16 +1373,17 @@ _ENCODE = {g: np.round(255.0 * (np.arange(4096) / 4095.0) ** (1.0 / g)).astype(n
 
 # -- exact visibility ----------------------------------------------------------------------
 
+
 def visible_points(scene: Scene, K, R, t, width: int, height: int, depth: np.ndarray,
-                   drawn: np.ndarray | None = None, max_range: float = OBSERVATION_RANGE,
-                   max_incidence: float = OBSERVATION_INCIDENCE):
+                   drawn: np.ndarray | None = None, max_range: float = math.inf,
+                   max_incidence: float = 90.0):
     """Ids and pixel coordinates (COLMAP convention) of the surface points a view observes.
 
     A point is observed iff it projects inside the image, in front of the camera, on the front
     side of its rectangle, within ``max_range`` metres and ``max_incidence`` degrees of
     incidence, no rectangle lies between it and the camera centre, and ``depth`` at its pixel
     agrees with its depth to DEPTH_TOLERANCE (which removes points under occluders drawn into
-    ``depth`` and points on silhouette pixels). ``max_range=inf, max_incidence=90`` gives plain
+    ``depth`` and points on silhouette pixels). The defaults (no range limit, 90 degrees) give plain
     visibility.
     """
     K, R, t = np.asarray(K, float), np.asarray(R, float), np.asarray(t, float)
@@ -1517,38 +1550,46 @@ def _split(n_query: int, subsets: list[str]) -> dict[str, int]:
 
 def _handheld_views(scene, rng, n_mapping, n_query):
     half = scene.layout["half"]
+    centres = scene.layout["centres"]
     blocks = [(np.array(c), r) for c, r in scene.layout["blocks"]]
-    views = []
-    n_outer = max(1, int(round(0.6 * n_mapping))) if n_mapping > 1 else n_mapping
-    n_inner = n_mapping - n_outer
-    phases = rng.uniform(0, 2 * np.pi, 8)
-    theta0 = rng.uniform(0, 2 * np.pi)
-    for i in range(n_outer):   # a loop looking out at the facades
-        th = theta0 + 2 * np.pi * i / n_outer
-        r = 10.5 + 2.0 * math.sin(3 * th + phases[0])
-        yaw = th + 1.1 * math.sin(2 * th + phases[1]) + 0.25 * math.sin(5 * th + phases[2])
-        pitch = math.radians(7 + 3 * math.sin(4 * th + phases[3]))
-        height = 1.6 + 0.08 * math.sin(7 * th + phases[4])
-        views.append((np.array([r * math.cos(th), r * math.sin(th), height]), yaw, pitch,
-                      math.radians(rng.normal(0, 1.0))))
-    for i in range(n_inner):   # a wider loop looking across the square
-        th = theta0 + np.pi / n_inner + 2 * np.pi * i / n_inner
-        r = 15.5 + 1.0 * math.sin(2 * th + phases[5])
-        yaw = th + np.pi + 0.9 * math.sin(2 * th + phases[6])
-        pitch = math.radians(5 + 3 * math.sin(3 * th + phases[7]))
-        views.append((np.array([r * math.cos(th), r * math.sin(th), 1.6]), yaw, pitch,
-                      math.radians(rng.normal(0, 1.0))))
+    # The database images are split evenly over the squares, each square walked on two loops.
+    per_square = [n_mapping // len(centres) + (1 if i < n_mapping % len(centres) else 0)
+                  for i in range(len(centres))]
+    views, square_of = [], []
+    for square, (cx, n_square) in enumerate(zip(centres, per_square)):
+        n_outer = max(1, int(round(0.6 * n_square))) if n_square > 1 else n_square
+        n_inner = n_square - n_outer
+        phases = rng.uniform(0, 2 * np.pi, 8)
+        theta0 = rng.uniform(0, 2 * np.pi)
+        for i in range(n_outer):   # a loop looking out at the facades
+            th = theta0 + 2 * np.pi * i / n_outer
+            r = 10.5 + 2.0 * math.sin(3 * th + phases[0])
+            yaw = th + 1.1 * math.sin(2 * th + phases[1]) + 0.25 * math.sin(5 * th + phases[2])
+            pitch = math.radians(7 + 3 * math.sin(4 * th + phases[3]))
+            height = 1.6 + 0.08 * math.sin(7 * th + phases[4])
+            views.append((np.array([cx + r * math.cos(th), r * math.sin(th), height]), yaw,
+                          pitch, math.radians(rng.normal(0, 1.0))))
+        for i in range(n_inner):   # a wider loop looking across the square
+            th = theta0 + np.pi / n_inner + 2 * np.pi * i / n_inner
+            r = 15.5 + 1.0 * math.sin(2 * th + phases[5])
+            yaw = th + np.pi + 0.9 * math.sin(2 * th + phases[6])
+            pitch = math.radians(5 + 3 * math.sin(3 * th + phases[7]))
+            views.append((np.array([cx + r * math.cos(th), r * math.sin(th), 1.6]), yaw, pitch,
+                          math.radians(rng.normal(0, 1.0))))
+        square_of += [square] * n_square
     out = [_View(f"db/{i:04d}.jpg", "mapping", None, "day", _rotation(y, p, ro), c)
            for i, (c, y, p, ro) in enumerate(views)]
     for subset, count in _split(n_query, SUBSETS["handheld"]).items():
         for i in range(count):
             for _ in range(200):   # a larger viewpoint change than between database views
-                c, yaw, pitch, _roll = views[int(rng.integers(len(views)))]
+                j = int(rng.integers(len(views)))
+                c, yaw, pitch, _roll = views[j]
+                cx = centres[square_of[j]]
                 step = rng.uniform(1.0, 4.0)
                 direction = rng.uniform(0, 2 * np.pi)
                 center = c + step * np.array([math.cos(direction), math.sin(direction), 0.0])
                 center[2] = rng.uniform(1.45, 1.75)
-                if (np.abs(center[:2]) < half - 2.5).all() and all(
+                if (np.abs(center[:2] - [cx, 0.0]) < half - 2.5).all() and all(
                         np.linalg.norm(center[:2] - bc) > br + 1.0 for bc, br in blocks):
                     break
             turn = rng.choice([-1.0, 1.0]) * math.radians(rng.uniform(8, 35))
@@ -1728,7 +1769,9 @@ def generate_scene(kind: str, out_dir, seed: int = 0, n_mapping: int = 100, n_qu
                 image, depth = _add_occluders(image, depth.copy(), K, R, image_rng,
                                               int(image_rng.integers(0, 4)))
                 image = _degrade(image, image_rng)
-            ids, uv = visible_points(scene, K, R, t, width, height, depth, trace.drawn)
+            ids, uv = visible_points(scene, K, R, t, width, height, depth, trace.drawn,
+                                     max_range=OBSERVATION_RANGE[kind],
+                                     max_incidence=OBSERVATION_INCIDENCE[kind])
             role_root = tmp / view.role
             path = role_root / "sensors" / "records_data" / view.name
             path.parent.mkdir(parents=True, exist_ok=True)
