@@ -1383,8 +1383,8 @@ def visible_points(scene: Scene, K, R, t, width: int, height: int, depth: np.nda
     side of its rectangle, within ``max_range`` metres and ``max_incidence`` degrees of
     incidence, no rectangle lies between it and the camera centre, and ``depth`` at its pixel
     agrees with its depth to DEPTH_TOLERANCE (which removes points under occluders drawn into
-    ``depth`` and points on silhouette pixels). The defaults (no range limit, 90 degrees) give plain
-    visibility.
+    ``depth`` and points on silhouette pixels). The defaults (no range limit, 90 degrees) give
+    plain visibility; generate_scene passes the scene kind's observation limits.
     """
     K, R, t = np.asarray(K, float), np.asarray(R, float), np.asarray(t, float)
     center = -R.T @ t
