@@ -79,19 +79,11 @@ def test_strecha_metrics_table(strecha_run):
 
 # The generator's observation limits (synthetic.OBSERVATION_INCIDENCE and OBSERVATION_RANGE)
 # are what this test calibrated: they stand for where SIFT matches. Measured on wf.SCENES:
-# agreement 0.961 (handheld, three closed squares), 0.960 (indoor), 0.431 (driving).
-# The street falls short because SIFT matches its far end 100 m ahead from everywhere: the
-# known-pose model makes a query covisible with 31 of the 40 database images, the exact
-# visibility (30 m, 75 degrees) with 8.6. No observation range fixes that (0.59 at 60 m), and
-# haze that stops the far matches (visibility 80 m: 0.958) leaves too few matches to localize
-# (the oracle's top 5 then registers 0 of 10 day queries). The street needs bends that hide
-# its far end, as the squares' walls do.
-DRIVING_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "agreement 0.431: SIFT matches the street's far end from everywhere along it"))
-
-
-@pytest.mark.parametrize("kind", ["handheld", pytest.param("driving", marks=DRIVING_XFAIL),
-                                  "indoor"])
+# agreement 0.961 (handheld, three closed squares), 0.958 (driving, a winding street), 0.960
+# (indoor). On a nearly straight street SIFT matched its far end 100 m ahead from everywhere:
+# the known-pose model made a query covisible with 31 of 40 database images, and no range limit
+# of the exact visibility came above 0.59.
+@pytest.mark.parametrize("kind", ["handheld", "driving", "indoor"])
 def test_known_pose_covisibility_agrees_with_exact_visibility(kind):
     run = wf.scene_run(kind)
     exact = run.relevance("covisibility", "exact")

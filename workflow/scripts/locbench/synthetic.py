@@ -6,9 +6,9 @@ Three scene kinds mirror the paper's datasets:
   textured facades that hide it from the others, with a few free-standing blocks; hand-held
   database views on two loops per square, queries a few metres and up to ~35 degrees away from
   the database; query subsets ``day`` and ``night``.
-- ``driving`` (RobotCar-like): a gently curved 150 m street between facades; one
-  forward-looking database traversal; day and night query traversals within 1 m laterally and
-  5 degrees in heading of it.
+- ``driving`` (RobotCar-like): a winding 150 m street between facades (its bends hide what
+  lies beyond them); one forward-looking database traversal; day and night query traversals
+  within 1 m laterally and 5 degrees in heading of it.
 - ``indoor`` (Baidu-like): a 60 m shopping corridor whose storefronts repeat a few templates;
   queries with free orientation, blur, noise, compression and people in front; subset ``all``.
 
@@ -25,8 +25,7 @@ rendered depth at its pixel agrees with its depth (which also removes points hid
 occluders and points on silhouette pixels). A visible point counts as observed only where a
 local feature could be matched (the paper's covisibility relevance comes from an SfM model):
 below OBSERVATION_INCIDENCE and within OBSERVATION_RANGE of its scene kind (65 degrees in the
-squares; 75 degrees and 30 m in the street; 55 degrees and 20 m in the corridor). The
-observations are written as
+squares and the street; 55 degrees and 20 m in the corridor). The observations are written as
 kapture ``reconstruction/`` files with keypoints type ``groundtruth``; feature_id is the index
 of the projection in the image's ``groundtruth`` keypoints file.
 
@@ -70,16 +69,15 @@ DEPTH_TOLERANCE = 0.03           # relative depth agreement for a point to count
 # A visible point counts as observed only where a local feature could be matched (the paper's
 # relevance comes from an SfM model, whose points are where features matched), per scene kind:
 # - below an angle between the ray and the surface normal: SIFT-like descriptors stop matching
-#   across large viewpoint changes (Mikolajczyk et al., IJCV 2005). In the street, consecutive
-#   frames see the facades at the same grazing angles, and matches hold up to 75 degrees;
-# - within a range where the geometry does not bound it: the street's far end, matched from
-#   everywhere along it, would make every database image covisible; the corridor's far end is
-#   lost in the blurred, compressed queries. The handheld squares are closed (57 m at most).
+#   across large viewpoint changes (Mikolajczyk et al., IJCV 2005);
+# - within a range where the geometry does not bound it: the corridor's far end is lost in the
+#   blurred, compressed queries. The handheld squares are closed (57 m at most) and the
+#   street's bends hide it beyond about 40 m.
 # They were calibrated against a SIFT known-pose triangulation of database and query images
-# together (tests/test_acceptance_retrieval.py): 95% or more of the (query, database) pairs of
-# the squares and the corridor are covisible in both or in neither (the street falls short).
-OBSERVATION_INCIDENCE = {"handheld": 65.0, "driving": 75.0, "indoor": 55.0}   # degrees
-OBSERVATION_RANGE = {"handheld": math.inf, "driving": 30.0, "indoor": 20.0}   # metres
+# together (tests/test_acceptance_retrieval.py): in every scene 95% or more of the (query,
+# database) pairs are covisible in both or in neither.
+OBSERVATION_INCIDENCE = {"handheld": 65.0, "driving": 65.0, "indoor": 55.0}   # degrees
+OBSERVATION_RANGE = {"handheld": math.inf, "driving": math.inf, "indoor": 20.0}   # metres
 JPEG_QUALITY = 95
 
 # -- scene representation ------------------------------------------------------------------
@@ -932,28 +930,40 @@ def _build_handheld(seed: int) -> Scene:
     return _assemble("handheld", seed, builder, lighting, layout, rng, keep)
 
 
+# The street winds: bends every 50 m whose inner facades hide the street beyond them (about
+# 40 m ahead), so that a forward camera does not see, and match, its far end from everywhere.
+STREET_PERIOD = 100.0            # metres along x per left-right bend pair
+STREET_AMPLITUDE = (15.0, 20.0)  # metres of lateral swing (drawn per seed)
+
+
 def _street_centre(amplitude, phase):
-    return lambda x: amplitude * np.sin(2 * np.pi * x / 300.0 + phase)
+    return lambda x: amplitude * np.sin(2 * np.pi * x / STREET_PERIOD + phase)
+
+
+def _street_slope(amplitude, phase, x):
+    return amplitude * 2 * np.pi / STREET_PERIOD * np.cos(2 * np.pi * x / STREET_PERIOD + phase)
 
 
 def _build_driving(seed: int) -> Scene:
     rng = np.random.default_rng([seed, 1, 0])
     builder = _Builder(rng)
     length, half_street, half_road = 150.0, 8.0, 5.0
-    amplitude, phase = rng.uniform(3, 6), rng.uniform(0, 2 * np.pi)
+    amplitude, phase = rng.uniform(*STREET_AMPLITUDE), rng.uniform(0, 2 * np.pi)
     centre = _street_centre(amplitude, phase)
     x_start, x_end = -4.0, length + 4.0
     rho_facade, rho_ground = 40.0, 30.0
 
     def side_point(x, side):   # side +1: left of the driving direction (+x), -1: right
-        slope = amplitude * 2 * np.pi / 300.0 * np.cos(2 * np.pi * x / 300.0 + phase)
+        slope = _street_slope(amplitude, phase, x)
         normal = np.array([-slope, 1.0]) / math.hypot(slope, 1.0)
         return np.array([x, centre(x)]) + side * half_street * normal
 
     for side in (1, -1):
         cuts = [x_start]
-        while cuts[-1] < x_end - 20:
-            cuts.append(cuts[-1] + rng.uniform(8, 17))
+        while cuts[-1] < x_end - 8:
+            # 4-8 m of facade along the curve: short chords stay on the bends' inner walls.
+            step = rng.uniform(4, 8) / math.hypot(1.0, _street_slope(amplitude, phase, cuts[-1]))
+            cuts.append(cuts[-1] + step)
         cuts.append(x_end)
         for s0, s1 in zip(cuts[:-1], cuts[1:]):
             a, b = side_point(s0, side), side_point(s1, side)
@@ -975,7 +985,7 @@ def _build_driving(seed: int) -> Scene:
         side = 1 if rng.random() < 0.5 else -1
         size = (rng.uniform(2.0, 4.5), rng.uniform(1.2, 1.8))
         offset = half_street - 0.3 - size[1] / 2 - rng.uniform(0, 0.8)
-        slope = amplitude * 2 * np.pi / 300.0 * np.cos(2 * np.pi * x / 300.0 + phase)
+        slope = _street_slope(amplitude, phase, x)
         normal = np.array([-slope, 1.0]) / math.hypot(slope, 1)
         c = np.array([x, centre(x)]) + side * offset * normal
         boxes.append((c, 0.5 * math.hypot(*size)))
@@ -1606,7 +1616,7 @@ def _driving_views(scene, rng, n_mapping, n_query):
     yaw_camera = math.radians(-8.0)     # looking slightly towards the right pavement
 
     def pose(x, lateral, d_yaw, pitch, height):
-        slope = L["amplitude"] * 2 * np.pi / 300.0 * math.cos(2 * np.pi * x / 300.0 + L["phase"])
+        slope = float(_street_slope(L["amplitude"], L["phase"], x))
         normal = np.array([-slope, 1.0]) / math.hypot(slope, 1.0)
         xy = np.array([x, float(centre(x))]) + lateral * normal
         roll = math.radians(rng.normal(0, 0.3))
