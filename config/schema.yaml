@@ -117,9 +117,10 @@ properties:
         scene:
           enum: [handheld, driving, indoor]
           description: >-
-            (synthetic) handheld: an Aachen-like square, day and night queries with large
-            viewpoint changes; driving: a RobotCar-like street, day and night traversals;
-            indoor: a Baidu-like corridor with repetitive storefronts and degraded queries.
+            (synthetic) handheld: three Aachen-like closed squares, day and night queries
+            with large viewpoint changes; driving: a winding RobotCar-like street, day and
+            night traversals; indoor: a Baidu-like corridor with repetitive storefronts and
+            degraded queries.
         seed:
           type: integer
           description: (synthetic) Seed of the scene; the same seed gives the same files.

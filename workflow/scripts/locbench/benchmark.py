@@ -124,7 +124,9 @@ class Plan:
 
 FULL_PLAN = Plan("full")
 QUICK_PLAN = Plan(
-    "quick", n_mapping=12, n_query=4, width=320, height=240, descriptor_fit_images=12,
+    # 24 database images: the winding street's views are then 6 m apart, close enough for
+    # the pose oracle's top k to localize (at 12 m apart nothing registers).
+    "quick", n_mapping=24, n_query=4, width=320, height=240, descriptor_fit_images=12,
     descriptor_images=(1, 2, 3),
     descriptor_overrides={
         "densevlad": {"vocabulary_size": 8, "max_training_descriptors": 2000,
@@ -137,7 +139,7 @@ QUICK_PLAN = Plan(
     feature_overrides={"r2d2": {"min_size": 128, "max_size": 160, "max_keypoints": 1000},
                        "aliked": {"max_keypoints": 1000}},
     match_pairs=(5, 10, 20), retrieval_dim=4096, retrieval_db_sizes=(250, 500, 1000),
-    retrieval_queries=20, map_sizes=(4, 8, 12), loc_ks=(2, 3, 5), loc_k_queries=2,
+    retrieval_queries=20, map_sizes=(8, 16, 24), loc_ks=(2, 3, 5), loc_k_queries=2,
     loc_queries=(1, 2, 4), loc_queries_k=3, snakemake_repeats=1, snakemake_warmup=0)
 
 
