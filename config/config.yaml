@@ -10,6 +10,7 @@ datasets:
     format: synthetic
     scene: handheld
     seed: 1
+    n_mapping: 120   # 40 per square: the pose oracle's top 5 then cover a query's view
   synthetic-driving:
     format: synthetic
     scene: driving

@@ -1,9 +1,9 @@
 """Acceptance of issue 5 (Tasks 1, 2a and 2b), as `snakemake all` runs them.
 
 Strecha with DenseVLAD and SIFT at k = 5: Task 2b localizes at least 9 of the 11 queries
-within (0.25 m, 2 deg); ``-s`` prints every task's accuracy there. A synthetic scene: the pose
-oracle's top 5 localize at least 90% of the day queries in Tasks 2a and 2b, a random top 5 far
-fewer. Every run writes exactly one row per query (query_results.write_run, read back).
+within (0.25 m, 2 deg); ``-s`` prints every task's accuracy there. The synthetic squares and
+street: the pose oracle's top 5 localize at least 90% of the day queries in Tasks 2a and 2b, a
+random top 5 far fewer. Every run writes exactly one row per query (query_results.write_run, read back).
 """
 import pytest
 
@@ -11,10 +11,10 @@ from helpers import acceptance as wf
 
 K = 5
 HIGH = (0.25, 2.0)
-# The scene of the oracle / random comparison. Indoor is no candidate: its queries look in any
-# direction, and the pose oracle (position first, 1 cm per degree) hands them nearby images
-# that look elsewhere (it localizes 1 of 10 there).
-SCENE = "handheld"
+# The scenes of the oracle / random comparison: those with day queries. (Indoor has none, and
+# its queries look in any direction, so the pose oracle, position first at 1 cm per degree,
+# hands them nearby images that look elsewhere: it localizes 1 of 10 there.)
+DAY_SCENES = ("handheld", "driving")
 
 
 @pytest.fixture(scope="module")
@@ -52,30 +52,34 @@ def test_strecha_every_task(strecha_run):
     assert task2b >= max(wf.accuracy_of(o, "all", HIGH)[1] for _, o in runs[:6])
 
 
-def synthetic_accuracy(descriptor, task):
-    run = wf.scene_run(SCENE)
+def synthetic_accuracy(scene, descriptor, task):
+    run = wf.scene_run(scene)
     outputs = run.localize(task, descriptor, K)
     wf.check_one_row_per_query(run, outputs)
     return wf.accuracy_of(outputs, "day", HIGH)
 
 
+@pytest.mark.parametrize("scene", DAY_SCENES)
 @pytest.mark.parametrize("task", ["task2a", "task2b"])
-def test_synthetic_oracle_localizes_day_queries(task):
-    accuracy, localized, n = synthetic_accuracy("oracle", task)
-    print(f"\n{wf.scene_run(SCENE).name} {task} oracle k={K}: {localized} of {n} day queries "
+def test_synthetic_oracle_localizes_day_queries(task, scene):
+    accuracy, localized, n = synthetic_accuracy(scene, "oracle", task)
+    print(f"\n{wf.scene_run(scene).name} {task} oracle k={K}: {localized} of {n} day queries "
           f"within {HIGH}")
     assert n >= 10
     assert accuracy >= 0.9
 
 
-# Measured on the three closed squares (60 database images, 10 day queries): oracle Task 2a
-# 9/10, Task 2b 10/10; random Task 2a 1/10, Task 2b 5/10. (In one open square, 27% of the
-# database images alone localized a day query in Task 2b, and a random top 5 localized 7/10.)
+# Measured (10 day queries each): the three closed squares (60 database images) oracle Task 2a
+# 9/10, Task 2b 10/10, random 1/10, 5/10; the 300 m winding street (80 database images) oracle
+# 10/10, 10/10, random 1/10, 5/10. (In one open square, 27% of the database images alone
+# localized a day query in Task 2b and a random top 5 localized 7/10; on a straight 150 m
+# street, 9/10.)
+@pytest.mark.parametrize("scene", DAY_SCENES)
 @pytest.mark.parametrize("task", ["task2a", "task2b"])
-def test_synthetic_random_is_far_below_the_oracle(task):
-    oracle, _, n = synthetic_accuracy("oracle", task)
-    random, localized, _ = synthetic_accuracy("random", task)
-    print(f"\n{wf.scene_run(SCENE).name} {task} random k={K}: {localized} of {n} day queries "
+def test_synthetic_random_is_far_below_the_oracle(task, scene):
+    oracle, _, n = synthetic_accuracy(scene, "oracle", task)
+    random, localized, _ = synthetic_accuracy(scene, "random", task)
+    print(f"\n{wf.scene_run(scene).name} {task} random k={K}: {localized} of {n} day queries "
           f"within {HIGH} (oracle {oracle:.2f})")
     assert random <= oracle - 0.5
 

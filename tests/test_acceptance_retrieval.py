@@ -79,7 +79,7 @@ def test_strecha_metrics_table(strecha_run):
 
 # The generator's observation limits (synthetic.OBSERVATION_INCIDENCE and OBSERVATION_RANGE)
 # are what this test calibrated: they stand for where SIFT matches. Measured on wf.SCENES:
-# agreement 0.961 (handheld, three closed squares), 0.958 (driving, a winding street), 0.960
+# agreement 0.961 (handheld, three closed squares), 0.988 (driving, a winding street), 0.960
 # (indoor). On a nearly straight street SIFT matched its far end 100 m ahead from everywhere:
 # the known-pose model made a query covisible with 31 of 40 database images, and no range limit
 # of the exact visibility came above 0.59.

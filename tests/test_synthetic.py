@@ -153,8 +153,8 @@ def test_reader_reads_counts_subsets_and_exact_poses(small):
             assert jpeg.tobytes() == Path(image.path).read_bytes(), (kind, image.name)
         extent = scene_extent(scene)
         assert summary["extent_m"] == pytest.approx(extent, abs=1e-3)
-        # Three squares side by side (132 m); a winding street; a 60 m corridor.
-        low, high = {"handheld": (125, 150), "driving": (150, 200), "indoor": (58, 70)}[kind]
+        # Three squares side by side (132 m); a winding 300 m street; a 60 m corridor.
+        low, high = {"handheld": (125, 150), "driving": (300, 340), "indoor": (58, 70)}[kind]
         assert low < extent < high, (kind, extent)
 
 

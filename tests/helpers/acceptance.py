@@ -456,7 +456,7 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
 # two-core CI machine affords (the workflow's default is 100 + 40 images at 640x480).
 SCENES = {
     "handheld": ("handheld", 1, 60, 20, 480, 360),
-    "driving": ("driving", 2, 40, 20, 480, 360),
+    "driving": ("driving", 2, 80, 20, 480, 360),
     "indoor": ("indoor", 3, 30, 10, 480, 360),
 }
 

@@ -6,7 +6,7 @@ Three scene kinds mirror the paper's datasets:
   textured facades that hide it from the others, with a few free-standing blocks; hand-held
   database views on two loops per square, queries a few metres and up to ~35 degrees away from
   the database; query subsets ``day`` and ``night``.
-- ``driving`` (RobotCar-like): a winding 150 m street between facades (its bends hide what
+- ``driving`` (RobotCar-like): a winding 300 m street between facades (its bends hide what
   lies beyond them); one forward-looking database traversal; day and night query traversals
   within 1 m laterally and 5 degrees in heading of it.
 - ``indoor`` (Baidu-like): a 60 m shopping corridor whose storefronts repeat a few templates;
@@ -932,6 +932,7 @@ def _build_handheld(seed: int) -> Scene:
 
 # The street winds: bends every 50 m whose inner facades hide the street beyond them (about
 # 40 m ahead), so that a forward camera does not see, and match, its far end from everywhere.
+STREET_LENGTH = 300.0            # metres along x
 STREET_PERIOD = 100.0            # metres along x per left-right bend pair
 STREET_AMPLITUDE = (15.0, 20.0)  # metres of lateral swing (drawn per seed)
 
@@ -947,7 +948,7 @@ def _street_slope(amplitude, phase, x):
 def _build_driving(seed: int) -> Scene:
     rng = np.random.default_rng([seed, 1, 0])
     builder = _Builder(rng)
-    length, half_street, half_road = 150.0, 8.0, 5.0
+    length, half_street, half_road = STREET_LENGTH, 8.0, 5.0
     amplitude, phase = rng.uniform(*STREET_AMPLITUDE), rng.uniform(0, 2 * np.pi)
     centre = _street_centre(amplitude, phase)
     x_start, x_end = -4.0, length + 4.0
@@ -977,9 +978,12 @@ def _build_driving(seed: int) -> Scene:
         builder.add(_wall(a, b, 0.0, 15.0), rho_facade, _facade_texture)
     y_lo = -amplitude - half_street - 0.5
     y_hi = amplitude + half_street + 0.5
-    ground = _horizontal(x_start, x_end, y_lo, y_hi, 0.0)
-    builder.add(ground, rho_ground, _street_ground_texture, x_start, y_hi, centre, half_road,
-                half_street)
+    # The ground in pieces of at most 100 m: one texture of the whole street would be wider
+    # than the atlas.
+    edges = np.linspace(x_start, x_end, int(math.ceil((x_end - x_start) / 100.0)) + 1)
+    for xa, xb in zip(edges[:-1], edges[1:]):
+        builder.add(_horizontal(xa, xb, y_lo, y_hi, 0.0), rho_ground, _street_ground_texture,
+                    xa, y_hi, centre, half_road, half_street)
     boxes = []
     for x in np.sort(rng.uniform(10, length - 10, 5)):   # kiosks, shelters, parked vans
         side = 1 if rng.random() < 0.5 else -1
