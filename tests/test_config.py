@@ -27,7 +27,8 @@ def test_defaults_are_filled_in():
     assert config["task2a"]["min_model_points"] == 30
     assert config["task2b"]["min_inliers"] == 30
     assert config["evaluation"]["thresholds"] == [[0.25, 2.0], [0.5, 5.0], [5.0, 10.0]]
-    assert config["datasets"]["synthetic-handheld"]["n_mapping"] == 100
+    assert config["datasets"]["synthetic-driving"]["n_mapping"] == 100   # the schema's
+    assert config["datasets"]["synthetic-handheld"]["n_mapping"] == 120  # config.yaml's own
     grid = resolve_grid(config)
     assert grid.k["task1"] == [1, 2, 3, 5, 10, 20]
 
