@@ -154,6 +154,19 @@ def canonical_pair(name0: str, name1: str) -> tuple[str, str]:
     return (name0, name1) if name0 < name1 else (name1, name0)
 
 
+def canonical_unique_pairs(pairs) -> list[tuple[str, str]]:
+    """Pairs as (name0 < name1), each once, in first-seen order; a self-pair is an error."""
+    seen: dict[tuple[str, str], None] = {}
+    for pair in pairs:
+        if len(pair) != 2:
+            raise ValueError(f"a pair must have two image names, got {pair!r}")
+        a, b = str(pair[0]), str(pair[1])
+        if a == b:
+            raise ValueError(f"pair ({a!r}, {b!r}) matches an image with itself")
+        seen.setdefault((a, b) if a < b else (b, a), None)
+    return list(seen)
+
+
 def build_pair_matches(pairs: list[tuple[str, str]], per_pair: list[np.ndarray],
                        per_pair_scores: list[np.ndarray],
                        per_pair_inlier: list[np.ndarray] | None = None) -> PairMatches:

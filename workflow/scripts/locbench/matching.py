@@ -16,7 +16,8 @@ from typing import Callable, Mapping
 import numpy as np
 import torch
 
-from .features_io import LocalFeatures, PairMatches, build_pair_matches
+from .features_io import (LocalFeatures, PairMatches, build_pair_matches,
+                          canonical_unique_pairs)
 
 DEFAULT_BATCH_SIZE = 16  # partner images stacked into one similarity product in match_pairs
 # Largest similarity block (entries) computed at once: 64M float32 = 256 MB.
@@ -211,19 +212,6 @@ def match_descriptors(d0, d1, ratio: float | None = None, mutual: bool = True,
     t0, t1 = _as_tensor(d0, "d0"), _as_tensor(d1, "d1")
     with torch.inference_mode():
         return _match_block(t0, [t1], ratio, min_similarity, _Similarity(), mutual=mutual)[0]
-
-
-def canonical_unique_pairs(pairs) -> list[tuple[str, str]]:
-    """Pairs as (name0 < name1), each once, in first-seen order; a self-pair is an error."""
-    seen: dict[tuple[str, str], None] = {}
-    for pair in pairs:
-        if len(pair) != 2:
-            raise ValueError(f"a pair must have two image names, got {pair!r}")
-        a, b = str(pair[0]), str(pair[1])
-        if a == b:
-            raise ValueError(f"pair ({a!r}, {b!r}) matches an image with itself")
-        seen.setdefault((a, b) if a < b else (b, a), None)
-    return list(seen)
 
 
 def assign_pairs(pairs: list[tuple[str, str]]) -> dict[str, list[tuple[int, str]]]:

@@ -34,6 +34,7 @@ import numpy as np
 import pycolmap
 
 from .dataset import Camera, Dataset, Image, check_camera, check_pose
+from .features_io import canonical_unique_pairs
 from .io_utils import replace_directory
 from .geometry import quaternion_to_rotation
 
@@ -312,17 +313,16 @@ def _checked_inliers(matches, name0: str, name1: str, n0: int, n1: int) -> np.nd
     return m
 
 
-def _unique_pairs(pairs, where: str) -> list[tuple[str, str]]:
-    """Pairs in canonical order (name0 < name1), first occurrence kept; a self-pair is an error."""
-    unique, seen = [], set()
-    for name0, name1 in pairs:
-        if name0 == name1:
-            raise ValueError(f"{where}: pair of image {name0!r} with itself")
-        key = (name0, name1) if name0 < name1 else (name1, name0)
-        if key not in seen:
-            seen.add(key)
-            unique.append(key)
-    return unique
+def _verified_unique_pairs(matches, pairs, where: str) -> list[tuple[str, str]]:
+    """The pairs in canonical order, each once, after checking that the matches are verified
+    (both triangulators take only pose-verified matches)."""
+    if matches.inlier is None:
+        raise ValueError(f"{where}: the matches are not verified (no 'inlier' array); verify "
+                         "them with the known poses first")
+    try:
+        return canonical_unique_pairs(pairs)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
 
 
 def triangulate_known_poses(images, cameras, features, matches, pairs, work_dir=None,
@@ -344,10 +344,7 @@ def triangulate_known_poses(images, cameras, features, matches, pairs, work_dir=
     not empty but no point survived (unless ``require_points`` is False).
     """
     opts = merged_options(options, DEFAULT_TRIANGULATION_OPTIONS, "triangulate_known_poses")
-    if matches.inlier is None:
-        raise ValueError("triangulate_known_poses: the matches are not verified (no 'inlier' "
-                         "array); verify them with the known poses first")
-    unique_pairs = _unique_pairs(pairs, "triangulate_known_poses")
+    unique_pairs = _verified_unique_pairs(matches, pairs, "triangulate_known_poses")
     if isinstance(images, Dataset):
         in_pairs = {name for pair in unique_pairs for name in pair}
         names = [im.name for im in images.images if im.name in in_pairs]
@@ -786,10 +783,7 @@ def triangulate_tracks_known_poses(images, features, matches, pairs,
     """
     opts = merged_options(options, DEFAULT_FAST_TRIANGULATION_OPTIONS,
                           "triangulate_tracks_known_poses")
-    if matches.inlier is None:
-        raise ValueError("triangulate_tracks_known_poses: the matches are not verified (no "
-                         "'inlier' array); verify them with the known poses first")
-    unique_pairs = _unique_pairs(pairs, "triangulate_tracks_known_poses")
+    unique_pairs = _verified_unique_pairs(matches, pairs, "triangulate_tracks_known_poses")
     if isinstance(images, Dataset):
         in_pairs = {name for pair in unique_pairs for name in pair}
         posed = posed_images(images, cameras, [im.name for im in images.images
