@@ -53,6 +53,11 @@ include: "workflow/rules/figures.smk"
 
 
 rule all:
+    """Every run, table and figure of the grid."""
     input:
-        ALL_TARGETS,
+        task1_targets(),
+        task2a_targets(),
+        task2b_targets(),
+        table_targets(),
+        figure_targets(),
     default_target: True

@@ -35,6 +35,9 @@ $defs:
         type: number
         exclusiveMinimum: 0
         description: See global_map.max_reprojection_error_px.
+      ignore_two_view_tracks:
+        type: boolean
+        description: See global_map.ignore_two_view_tracks.
   pose_estimation:
     type: object
     properties:
@@ -402,6 +405,14 @@ properties:
         exclusiveMinimum: 0
         default: 4.0
         description: Maximum reprojection error of an observation of a 3D point.
+      ignore_two_view_tracks:
+        type: boolean
+        default: false
+        description: >-
+          Drop 3D points seen in only two images (COLMAP's point_triangulator does by default,
+          because in incremental SfM their poses are uncertain). With known poses and
+          pose-verified matches a two-view point is as trustworthy as any, and a local model of
+          k = 2 images would otherwise be empty by construction.
 
   task1:
     description: Task 1 (pose approximation from the top-k poses).

@@ -3,11 +3,13 @@ match, a query that fails every way, all written as one row per query with its r
 import cv2
 import numpy as np
 
+from helpers import defaults
 from helpers import strecha_sfm as data
 from locbench.features_io import LocalFeatureReader, LocalFeatures, write_local_features
 from locbench.local_features import extract_features
-from locbench.localize import FEW_CORRESPONDENCES, localize_with_global_map
+from locbench.pose_estimation import FEW_CORRESPONDENCES, localize_with_global_map
 from locbench.matching import match_descriptors, match_pairs
+from locbench.options import SubmissionNaming
 from locbench.query_results import QueryPose, read_query_poses, write_run
 
 
@@ -35,7 +37,8 @@ def test_image_without_keypoints_goes_through_extraction_matching_and_localizati
                                       data.nearest_mapping_images(root, query.name, 3),
                                       data.global_index(root), feats,
                                       lambda f0, f1: match_descriptors(f0.descriptors,
-                                                                       f1.descriptors, 0.9)[0])
+                                                                       f1.descriptors, 0.9)[0],
+                                      defaults.pose_estimation())
     assert result.status == "failed" and result.reason == FEW_CORRESPONDENCES
 
 
@@ -55,7 +58,7 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
             results.append(QueryPose(q.name, q.subsets, tuple(q.qvec), tuple(q.tvec)))
     labels = {"dataset": "strecha", "descriptor": "d", "feature": "f", "task": "task2b",
               "method": "global-sfm", "k": 5}
-    write_run(Outputs, strecha, results, [[0.25, 2.0]], labels, {})
+    write_run(Outputs, strecha, results, [[0.25, 2.0]], labels, SubmissionNaming("", False, None))
     rows = read_query_poses(Outputs.poses)
     assert [r.name for r in rows] == [q.name for q in strecha.queries]
     assert [r.reason for r in rows if not r.localized] == ["too few inliers"] * 5

@@ -5,16 +5,19 @@ import time
 import numpy as np
 import pytest
 
+from helpers import defaults
 from helpers import strecha_sfm as data
 from locbench.dataset import Camera
 from locbench.features_io import LocalFeatures, build_pair_matches
 from locbench.geometry import (camera_center, look_at, quaternion_to_rotation, rotation_error_deg,
                                rotation_to_quaternion)
-from locbench.localize import LOCAL_MODEL_TRIANGULATION_OPTIONS, localize_with_local_model
-from locbench.sfm import (MapIndex, PosedImage, model_statistics, posed_images, pycolmap_camera,
-                          triangulate_known_poses, triangulate_tracks_known_poses)
+from locbench.pose_estimation import localize_with_local_model
+from locbench.sfm import (LOCAL_MODEL_SETTINGS, MapIndex, PosedImage, model_statistics,
+                          posed_images, pycolmap_camera, triangulate_known_poses,
+                          triangulate_tracks_known_poses)
 
 PINHOLE = Camera("PINHOLE", 640, 480, (500.0, 505.0, 320.5, 240.5))
+FILTERS = defaults.triangulation  # the default filters, with changes
 RADIAL = Camera("SIMPLE_RADIAL", 640, 480, (500.0, 320.5, 240.5, -0.06))
 
 
@@ -63,7 +66,7 @@ def _check_exact(index, images, points, point_of, atol):
 @pytest.mark.parametrize("camera", [PINHOLE, RADIAL], ids=["pinhole", "simple_radial"])
 def test_exact_points_and_outliers_rejected(camera):
     images, features, matches, pairs, points, point_of = synthetic_scene(camera)
-    index = triangulate_tracks_known_poses(images, features, matches, pairs)
+    index = triangulate_tracks_known_poses(images, features, matches, pairs, FILTERS())
     assert isinstance(index, MapIndex)
     _check_exact(index, images, points, point_of, 1e-6)
     # 200 wrong matches joined most true tracks; splitting them recovers (nearly) every point.
@@ -75,7 +78,7 @@ def test_exact_points_and_outliers_rejected(camera):
 
 def test_without_outliers_every_point_is_recovered():
     images, features, matches, pairs, points, point_of = synthetic_scene(n_outliers=0, seed=3)
-    index = triangulate_tracks_known_poses(images, features, matches, pairs)
+    index = triangulate_tracks_known_poses(images, features, matches, pairs, FILTERS())
     assert index.num_points == len(points)
     _check_exact(index, images, points, point_of, 1e-6)
 
@@ -85,7 +88,7 @@ def test_noise_and_filters():
     rng = np.random.default_rng(5)
     noisy = {name: LocalFeatures(f.keypoints + rng.normal(scale=0.5, size=f.keypoints.shape),
                                  f.descriptors, f.scores) for name, f in features.items()}
-    index = triangulate_tracks_known_poses(images, noisy, matches, pairs)
+    index = triangulate_tracks_known_poses(images, noisy, matches, pairs, FILTERS())
     assert index.num_points >= 0.97 * len(points)
     row = index.point_of_keypoint["im0"]
     seen = np.flatnonzero(row >= 0)
@@ -93,21 +96,23 @@ def test_noise_and_filters():
     assert np.median(error) < 0.05  # 0.5 px at 500 px focal, 8-14 m, 1 m baselines
     # A strict reprojection threshold drops observations (and points) that a loose one keeps.
     strict = triangulate_tracks_known_poses(images, noisy, matches, pairs,
-                                            {"max_reproj_error_px": 0.3})
+                                            FILTERS(max_reprojection_error_px=0.3))
     assert strict.num_points < index.num_points
     # Two-view tracks only (two images): kept by default, dropped with ignore_two_view_tracks.
     two = [p for p in pairs if p == ("im0", "im1")]
-    assert triangulate_tracks_known_poses(images[:2], features, matches, two).num_points > 250
     assert triangulate_tracks_known_poses(images[:2], features, matches, two,
-                                          {"ignore_two_view_tracks": True}).num_points == 0
+                                          FILTERS()).num_points > 250
+    assert triangulate_tracks_known_poses(images[:2], features, matches, two,
+                                          FILTERS(ignore_two_view_tracks=True)).num_points == 0
 
 
 def test_triangulation_angle_filter():
     # 1 cm baselines at 8-14 m: rays within ~0.3 degrees, below the 1.5 degree default.
     images, features, matches, pairs, *_ = synthetic_scene(n_outliers=0, baseline=0.01)
-    assert triangulate_tracks_known_poses(images, features, matches, pairs).num_points == 0
+    assert triangulate_tracks_known_poses(images, features, matches, pairs,
+                                          FILTERS()).num_points == 0
     loose = triangulate_tracks_known_poses(images, features, matches, pairs,
-                                           {"min_tri_angle_deg": 0.01})
+                                           FILTERS(min_triangulation_angle_deg=0.01))
     assert loose.num_points > 250
 
 
@@ -116,19 +121,17 @@ def test_input_errors():
     unverified = build_pair_matches(pairs, [matches.get(*p) for p in pairs],
                                     [np.ones(20) for _ in pairs])
     with pytest.raises(ValueError, match="not verified"):
-        triangulate_tracks_known_poses(images, features, unverified, pairs)
-    with pytest.raises(ValueError, match="unknown option"):
-        triangulate_tracks_known_poses(images, features, matches, pairs, {"min_angle": 2})
+        triangulate_tracks_known_poses(images, features, unverified, pairs, FILTERS())
     with pytest.raises(ValueError, match="not among the images"):
-        triangulate_tracks_known_poses(images[:2], features, matches, pairs)
+        triangulate_tracks_known_poses(images[:2], features, matches, pairs, FILTERS())
     short = dict(features, im1=LocalFeatures(features["im1"].keypoints[:5],
                                              features["im1"].descriptors[:5],
                                              features["im1"].scores[:5]))
     with pytest.raises(ValueError, match="do not belong together"):
-        triangulate_tracks_known_poses(images, short, matches, pairs)
+        triangulate_tracks_known_poses(images, short, matches, pairs, FILTERS())
     empty = build_pair_matches(pairs, [np.zeros((0, 2), int) for _ in pairs],
                                [np.zeros(0) for _ in pairs], [np.zeros(0, bool) for _ in pairs])
-    index = triangulate_tracks_known_poses(images, features, empty, pairs)
+    index = triangulate_tracks_known_poses(images, features, empty, pairs, FILTERS())
     assert index.num_points == 0 and len(index.observed_points("im0")) == 0
 
 
@@ -155,9 +158,9 @@ def test_local_model_matches_colmap_on_strecha(strecha_root):
         names = data.nearest_mapping_images(root, query.name, 5)
         pairs = [(a, b) if a < b else (b, a) for i, a in enumerate(names) for b in names[i + 1:]]
         posed = posed_images(ds, None, names)
-        fast = triangulate_tracks_known_poses(posed, feats, db, pairs)
-        colmap = triangulate_known_poses(posed, None, feats, db, pairs,
-                                         options=LOCAL_MODEL_TRIANGULATION_OPTIONS)
+        fast = triangulate_tracks_known_poses(posed, feats, db, pairs, FILTERS())
+        colmap = triangulate_known_poses(posed, None, feats, db, pairs, FILTERS(),
+                                         settings=LOCAL_MODEL_SETTINGS)
         stats = model_statistics(colmap)
         errors = _reprojection_errors(fast, posed, feats)
         print(f"\n{query.name}: fast {fast.num_points} points, median error "
@@ -189,7 +192,9 @@ def test_task2a_fast_localizes_strecha_as_colmap_does(strecha_root):
         start = time.perf_counter()
         results = [localize_with_local_model(q.name, feats[q.name], ds.camera_of(q), top[q.name],
                                              feats, ds, db, query_matches,
-                                             options={"triangulator": triangulator})
+                                             defaults.pose_estimation("task2a"),
+                                             defaults.local_model(triangulator=triangulator),
+                                             FILTERS())
                    for q in ds.queries]
         seconds[triangulator] = (time.perf_counter() - start) / len(results)
         ok[triangulator] = sum(_within(ds, r) for r in results)
@@ -201,4 +206,5 @@ def test_task2a_fast_localizes_strecha_as_colmap_does(strecha_root):
     with pytest.raises(ValueError, match="unknown triangulator"):
         localize_with_local_model(ds.queries[0].name, feats[ds.queries[0].name],
                                   ds.camera_of(ds.queries[0]), top[ds.queries[0].name], feats,
-                                  ds, db, query_matches, options={"triangulator": "ceres"})
+                                  ds, db, query_matches, defaults.pose_estimation("task2a"),
+                                  defaults.local_model(triangulator="ceres"), FILTERS())

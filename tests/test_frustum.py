@@ -8,6 +8,8 @@ from locbench.frustum import (chebyshev_radii, frustum_corners, frustum_halfspac
                               frustum_overlap_radius, select_pairs_by_frustum)
 from locbench.geometry import look_at
 
+FAR = 50.0  # metres: the paper's far plane
+
 W, H = 800, 600
 K = np.array([[500.0, 0, W / 2], [0, 500.0, H / 2], [0, 0, 1]])
 
@@ -64,10 +66,10 @@ def test_radius_matches_a_sampled_lower_bound():
     search gets close to it: the LP solves the right problem."""
     rng = np.random.default_rng(1)
     cam0, cam1 = yawed(0.0), yawed(25.0, center=(2.0, -4.0, 0.5))
-    A = np.vstack([frustum_halfspaces(*cam0)[0], frustum_halfspaces(*cam1)[0]])
-    b = np.concatenate([frustum_halfspaces(*cam0)[1], frustum_halfspaces(*cam1)[1]])
+    (A0, b0), (A1, b1) = frustum_halfspaces(*cam0, far=FAR), frustum_halfspaces(*cam1, far=FAR)
+    A, b = np.vstack([A0, A1]), np.concatenate([b0, b1])
     depth = lambda X: np.min((b - X @ A.T) / np.linalg.norm(A, axis=1), axis=1)
-    r = frustum_overlap_radius(*cam0, *cam1)
+    r = frustum_overlap_radius(*cam0, *cam1, far=FAR)
     X = rng.uniform([0, -30, -30], [50, 30, 30], (200000, 3))
     best = X[np.argmax(depth(X))]
     for scale in (3.0, 1.0, 0.3, 0.1):  # local refinement of the best sample
@@ -78,15 +80,19 @@ def test_radius_matches_a_sampled_lower_bound():
 
 
 def test_frusta_looking_away_do_not_overlap():
-    assert frustum_overlap_radius(*yawed(0.0), *yawed(180.0, center=(-1.0, 0.0, 0.0))) == 0.0
-    assert frustum_overlap_radius(*yawed(0.0), *yawed(180.0)) == 0.0  # back to back, same centre
+    behind = yawed(180.0, center=(-1.0, 0.0, 0.0))
+    assert frustum_overlap_radius(*yawed(0.0), *behind, far=FAR) == 0.0
+    # Back to back, same centre.
+    assert frustum_overlap_radius(*yawed(0.0), *yawed(180.0), far=FAR) == 0.0
     # Parallel, but 200 m apart sideways: beyond the far plane's reach.
-    assert frustum_overlap_radius(*yawed(0.0), *yawed(0.0, center=(0.0, 200.0, 0.0))) == 0.0
+    aside = yawed(0.0, center=(0.0, 200.0, 0.0))
+    assert frustum_overlap_radius(*yawed(0.0), *aside, far=FAR) == 0.0
 
 
 def test_radius_decreases_monotonically_as_a_camera_turns_away():
     angles = np.arange(0, 181, 5)
-    radii = np.array([frustum_overlap_radius(*yawed(0.0), *yawed(a, center=(0.0, 1.0, 0.0)))
+    radii = np.array([frustum_overlap_radius(*yawed(0.0), *yawed(a, center=(0.0, 1.0, 0.0)),
+                                             far=FAR)
                       for a in angles])
     assert radii[0] > 10
     assert np.all(np.diff(radii) <= 1e-9), radii
@@ -102,10 +108,10 @@ def test_batched_radii_equal_one_by_one():
     for _ in range(40):
         cam0 = yawed(rng.uniform(0, 360), center=rng.uniform(-30, 30, 3) * [1, 1, 0.1])
         cam1 = yawed(rng.uniform(0, 360), center=rng.uniform(-30, 30, 3) * [1, 1, 0.1])
-        A0, b0 = frustum_halfspaces(*cam0)
-        A1, b1 = frustum_halfspaces(*cam1)
+        A0, b0 = frustum_halfspaces(*cam0, far=FAR)
+        A1, b1 = frustum_halfspaces(*cam1, far=FAR)
         blocks.append((np.vstack([A0, A1]), np.concatenate([b0, b1])))
-        singles.append(frustum_overlap_radius(*cam0, *cam1))
+        singles.append(frustum_overlap_radius(*cam0, *cam1, far=FAR))
     batched = chebyshev_radii(blocks)
     assert (batched == 0).sum() > 5 and (batched > 0).sum() > 5  # both kinds are exercised
     np.testing.assert_allclose(batched, singles, atol=1e-7)
@@ -122,10 +128,10 @@ def _scene(n, seed=0, spread=300.0):
 
 def test_select_pairs_equals_brute_force():
     images = _scene(40, spread=120.0)
-    selected = select_pairs_by_frustum(images)
+    selected = select_pairs_by_frustum(images, far=FAR)
     brute = []
     for (n0, *c0), (n1, *c1) in itertools.combinations(images, 2):
-        r = frustum_overlap_radius(*c0, *c1)
+        r = frustum_overlap_radius(*c0, *c1, far=FAR)
         if r > 0:
             brute.append((min(n0, n1), max(n0, n1), r))
     brute.sort()
@@ -133,15 +139,15 @@ def test_select_pairs_equals_brute_force():
     assert [p[:2] for p in selected] == [p[:2] for p in brute]
     np.testing.assert_allclose([p[2] for p in selected], [p[2] for p in brute], atol=1e-7)
     assert all(a < b for a, b, _ in selected)
-    assert selected == select_pairs_by_frustum(images)  # deterministic
-    reordered = select_pairs_by_frustum(list(reversed(images)))
+    assert selected == select_pairs_by_frustum(images, far=FAR)  # deterministic
+    reordered = select_pairs_by_frustum(list(reversed(images)), far=FAR)
     assert [p[:2] for p in reordered] == [p[:2] for p in selected]
     np.testing.assert_allclose([p[2] for p in reordered], [p[2] for p in selected], atol=1e-9)
 
-    kept = select_pairs_by_frustum(images, min_radius=10.0)
+    kept = select_pairs_by_frustum(images, min_radius=10.0, far=FAR)
     assert kept == [p for p in selected if p[2] >= 10.0]
 
-    top = select_pairs_by_frustum(images, top_n_per_image=3)
+    top = select_pairs_by_frustum(images, top_n_per_image=3, far=FAR)
     for name, *_ in images:
         mine = sorted((p for p in selected if name in p[:2]), key=lambda p: -p[2])[:3]
         assert all(p in top for p in mine)
@@ -152,7 +158,7 @@ def test_select_pairs_scales_to_thousands():
     import time
     images = _scene(2000, seed=3, spread=1500.0)
     start = time.perf_counter()
-    pairs = select_pairs_by_frustum(images, min_radius=10.0)
+    pairs = select_pairs_by_frustum(images, min_radius=10.0, far=FAR)
     elapsed = time.perf_counter() - start
     print(f"select_pairs_by_frustum: 2000 images -> {len(pairs)} pairs >= 10 m in {elapsed:.2f} s")
     assert len(pairs) > 500
@@ -163,7 +169,7 @@ def test_strecha_pairs_stay_within_scenes(strecha):
     images = [(im.name, strecha.camera_of(im).calibration_matrix(), im.rotation, im.tvec,
                (strecha.camera_of(im).width, strecha.camera_of(im).height))
               for im in strecha.mapping]
-    pairs = select_pairs_by_frustum(images)
+    pairs = select_pairs_by_frustum(images, far=FAR)
     scene = lambda name: name.split("/")[0]
     assert all(scene(a) == scene(b) for a, b, _ in pairs)  # scenes are 1000 m apart
     sizes = {}
@@ -176,10 +182,11 @@ def test_strecha_pairs_stay_within_scenes(strecha):
 def test_bad_input_is_reported():
     cam = yawed(0.0)
     with pytest.raises(ValueError, match="not unique"):
-        select_pairs_by_frustum([("a", *cam), ("a", *cam)])
+        select_pairs_by_frustum([("a", *cam), ("a", *cam)], far=FAR)
     with pytest.raises(ValueError, match="image 'b'.*rotation"):
-        select_pairs_by_frustum([("a", *cam), ("b", K, 2 * np.eye(3), np.zeros(3), (W, H))])
+        select_pairs_by_frustum([("a", *cam), ("b", K, 2 * np.eye(3), np.zeros(3), (W, H))],
+                                far=FAR)
     with pytest.raises(ValueError, match="near < far"):
         frustum_halfspaces(*cam, near=10.0, far=5.0)
     with pytest.raises(ValueError, match="top_n_per_image"):
-        select_pairs_by_frustum([("a", *cam)], top_n_per_image=0)
+        select_pairs_by_frustum([("a", *cam)], top_n_per_image=0, far=FAR)

@@ -269,12 +269,14 @@ def test_verify_with_poses_on_synthetic_matches():
     assert mask[truth].mean() > 0.99
     # A wrong match may fall near its epipolar line by chance, rarely.
     assert mask[~truth].mean() < 0.15
-    assert verify_with_poses(kp0, kp1, np.zeros((0, 2), int), K0, R0, t0, K1, R1, t1).shape == (0,)
+    assert verify_with_poses(kp0, kp1, np.zeros((0, 2), int), K0, R0, t0, K1, R1, t1,
+                             max_error_px=2.0).shape == (0,)
     with pytest.raises(ValueError, match="out of range"):
-        verify_with_poses(kp0, kp1, [[0, 500]], K0, R0, t0, K1, R1, t1)
+        verify_with_poses(kp0, kp1, [[0, 500]], K0, R0, t0, K1, R1, t1, max_error_px=2.0)
     # The same centre (pure rotation): no epipolar geometry, nothing verified.
     same_centre_t1 = -R1 @ (-R0.T @ t0)
-    assert not verify_with_poses(kp0, kp1, matches, K0, R0, t0, K1, R1, same_centre_t1).any()
+    assert not verify_with_poses(kp0, kp1, matches, K0, R0, t0, K1, R1, same_centre_t1,
+                                 max_error_px=2.0).any()
 
 
 def test_verify_ransac_is_deterministic_and_finds_the_inliers():

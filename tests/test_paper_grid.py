@@ -1,10 +1,9 @@
 """The paper's grid (config/paper.yaml) builds its whole DAG on placeholder datasets of the real
-sizes (locbench.placeholder: kapture text files, no images)."""
+sizes (tests/helpers/placeholder.py: kapture text files, no images)."""
 import re
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,8 @@ import yaml
 from conftest import REPO
 from locbench.dataset import DatasetError
 from locbench.kapture import read_kapture_dataset
-from locbench.placeholder import (PAPER_DATASETS, PlaceholderError, PlaceholderSpec,
-                                  write_paper_placeholders, write_placeholder)
+from helpers.placeholder import (PAPER_DATASETS, PlaceholderError, PlaceholderSpec,
+                                write_paper_placeholders, write_placeholder)
 
 PAPER = REPO / "config" / "paper.yaml"
 

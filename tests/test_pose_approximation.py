@@ -42,15 +42,14 @@ def test_csi_by_hand():
     db = np.array([[1.0, 0.0], [0.5, np.sqrt(0.75)]])  # similarities 1 and 0.5
     assert csi_weights(q, db, alpha=1) == pytest.approx([2 / 3, 1 / 3])
     assert csi_weights(q, db, alpha=8) == pytest.approx([256 / 257, 1 / 257])
-    assert csi_weights(q, db) == pytest.approx([256 / 257, 1 / 257])  # alpha = 8 by default
     # alpha = 0 is EWB, whatever the similarities (also negative ones).
     db3 = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
     assert csi_weights(q, db3, alpha=0).tolist() == ewb_weights(3).tolist()
     # Negative similarity clipped at 0: the anti-parallel image gets no weight (a raw even power
     # would give it as much weight as the identical one).
-    assert csi_weights(q, np.array([[1.0, 0.0], [-1.0, 0.0]])) == pytest.approx([1.0, 0.0])
+    assert csi_weights(q, np.array([[1.0, 0.0], [-1.0, 0.0]]), 8) == pytest.approx([1.0, 0.0])
     # No positive similarity at all: EWB fallback.
-    assert csi_weights(q, np.array([[0.0, 1.0], [-1.0, 0.0]])) == pytest.approx([0.5, 0.5])
+    assert csi_weights(q, np.array([[0.0, 1.0], [-1.0, 0.0]]), 8) == pytest.approx([0.5, 0.5])
     # Large alpha: the top-similarity image, no underflow to 0/0.
     w = csi_weights(q, np.array([[0.01, 1.0], [0.001, 1.0]]), alpha=1000)
     assert np.all(np.isfinite(w)) and w == pytest.approx([1.0, 0.0])
@@ -119,7 +118,8 @@ def test_k1_returns_top1_pose_exactly():
     db_poses = np.array([[*q, *(-quaternion_to_rotation(q) @ c)], [1, 0, 0, 0, 5, 5, 5]])
     for method in ("ewb", "bdi", "csi"):
         (qv, tv, w), = approximate_poses(method, np.array([[0, 1]]), np.ones((1, 2)),
-                                         np.array([[1.0, 0.0], [0.0, 1.0]]), db_poses, k=1)
+                                         np.array([[1.0, 0.0], [0.0, 1.0]]), db_poses, k=1,
+                                         alpha=8.0)
         assert np.array_equal(qv, db_poses[0, :4]) and np.array_equal(tv, db_poses[0, 4:])
         assert w.tolist() == [1.0]
 
@@ -162,16 +162,18 @@ def test_bdi_pose_from_affine_descriptors_is_exact():
     db_poses = np.array([[*q, *(-quaternion_to_rotation(q) @ c)] for q, c in zip(quats, centers)])
     db_desc = centers @ A.T + b
     q_desc = (A @ q_center + b)[None]
-    (qvec, tvec, w), = approximate_poses("bdi", np.array([[2, 0, 3, 1]]), q_desc, db_desc, db_poses, 4)
+    (qvec, tvec, w), = approximate_poses("bdi", np.array([[2, 0, 3, 1]]), q_desc, db_desc,
+                                         db_poses, 4, alpha=8.0)
     assert np.allclose(camera_center(qvec, tvec), q_center, atol=1e-9)
     assert w == pytest.approx([0.1, 0.3, 0.4, 0.2], abs=1e-9)  # in retrieval order 2, 0, 3, 1
-    (_, _, w_ewb), = approximate_poses("ewb", np.array([[2, 0, 3, 1]]), q_desc, db_desc, db_poses, 4)
+    (_, _, w_ewb), = approximate_poses("ewb", np.array([[2, 0, 3, 1]]), q_desc, db_desc,
+                                       db_poses, 4, alpha=8.0)
     assert w_ewb.tolist() == [0.25] * 4
     with pytest.raises(ValueError, match="top_k >= k"):
         approximate_poses("ewb", np.array([[2, 0]]), q_desc, np.vstack([db_desc] * 2),
-                          np.vstack([db_poses] * 2), 3)
+                          np.vstack([db_poses] * 2), 3, alpha=8.0)
     with pytest.raises(ValueError, match="method"):
-        approximate_poses("mean", np.array([[2, 0]]), q_desc, db_desc, db_poses, 2)
+        approximate_poses("mean", np.array([[2, 0]]), q_desc, db_desc, db_poses, 2, alpha=8.0)
 
 
 def test_csi_alpha0_equals_ewb_poses():
@@ -183,7 +185,7 @@ def test_csi_alpha0_equals_ewb_poses():
     db_desc /= np.linalg.norm(db_desc, axis=1, keepdims=True)
     q_desc = db_desc[:2].mean(axis=0, keepdims=True)
     idx = np.array([[0, 1, 2, 3, 4]])
-    ewb = approximate_poses("ewb", idx, q_desc, db_desc, db_poses, 5)[0]
+    ewb = approximate_poses("ewb", idx, q_desc, db_desc, db_poses, 5, alpha=8.0)[0]
     csi = approximate_poses("csi", idx, q_desc, db_desc, db_poses, 5, alpha=0.0)[0]
     assert np.allclose(ewb[0], csi[0]) and np.allclose(ewb[1], csi[1])
 
@@ -222,8 +224,9 @@ def test_strecha_ewb_between_sequence_neighbours():
 
 def test_ewb_needs_no_descriptors():
     poses = np.array([[1.0, 0, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, -2.0, 0, 0]])
-    (qvec, tvec, w), = approximate_poses("ewb", np.array([[0, 1]]), None, None, poses, 2)
+    (qvec, tvec, w), = approximate_poses("ewb", np.array([[0, 1]]), None, None, poses, 2,
+                                         alpha=8.0)
     np.testing.assert_allclose(w, [0.5, 0.5])
     np.testing.assert_allclose(tvec, [-1.0, 0, 0])
     with pytest.raises(ValueError, match="bdi needs the query and database descriptors"):
-        approximate_poses("bdi", np.array([[0, 1]]), None, None, poses, 2)
+        approximate_poses("bdi", np.array([[0, 1]]), None, None, poses, 2, alpha=8.0)

@@ -10,7 +10,7 @@ from locbench.relevance import (covisibility_relevance, dataset_pose_relevance, 
 from locbench.retrieval import (RetrievalError, oracle_scores, random_scores, rank_database,
                                 rank_scores, read_retrieval, top_k_rows, write_pairs_txt,
                                 write_retrieval)
-from locbench.retrieval_metrics import per_query_retrieval, precision_recall_at_k
+from locbench.precision_recall import per_query_retrieval, precision_recall_at_k
 
 STRECHA = Path("/work/shared/data/strecha")
 
@@ -124,19 +124,19 @@ def test_pose_relevance_edges():
                      [1, 0, 0], [1, 0, 0]])
     db_d = np.stack([_dir(0), _dir(0), _dir(0), _dir(0), _dir(44), _dir(46), _dir(44.999),
                      _dir(180)])
-    rel = pose_relevance(q_c, q_d, db_c, db_d)
+    rel = pose_relevance(q_c, q_d, db_c, db_d, 25.0, 45.0)  # the paper's thresholds
     # 24.9 m in, 25.1 m out, 5 m in, exactly 25 m in ("within"); 44 deg in, 46 out,
     # 44.999 in ("less than 45"), opposite direction out.
     assert rel[0].tolist() == [True, False, True, True, True, False, True, False]
     # Angle between optical axes, not full rotation: 44 deg above the horizontal counts the same.
     up = np.array([[np.cos(np.radians(44)), 0.0, np.sin(np.radians(44))]])
-    assert pose_relevance(q_c, q_d, np.zeros((1, 3)), up)[0, 0]
+    assert pose_relevance(q_c, q_d, np.zeros((1, 3)), up, 25.0, 45.0)[0, 0]
     assert pose_relevance(q_c, q_d, db_c, db_d, max_distance_m=1.0, max_angle_deg=50)[0].tolist() == \
         [False, False, False, False, True, True, True, False]
 
 
 def test_strecha_pose_relevance_stays_in_scene(strecha):
-    relevant, extra = dataset_pose_relevance(strecha)
+    relevant, extra = dataset_pose_relevance(strecha, 25.0, 45.0)
     scene = lambda name: name.split("/")[0]  # noqa: E731
     for q, query in enumerate(strecha.queries):
         names = [strecha.mapping[i].name for i in np.nonzero(relevant[q])[0]]
@@ -188,7 +188,7 @@ def test_strecha_pose_oracle_ranks_nearest_first(strecha):
     nearest = np.linalg.norm(centers_q[:, None] - centers_d[None], axis=2).argmin(axis=1)
     # Strecha cameras are metres apart and look alike, so the cm-per-degree term does not reorder.
     assert np.array_equal(idx[:, 0], nearest)
-    relevant, _ = dataset_pose_relevance(strecha)
+    relevant, _ = dataset_pose_relevance(strecha, 25.0, 45.0)
     rows = precision_recall_at_k(idx, relevant, [1, 3])
     assert rows[0]["R@k"] == 1.0 and rows[0]["P@k"] == 1.0
     # With the relevance given, every relevant image ranks first: P@k is its upper bound.

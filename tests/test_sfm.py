@@ -6,14 +6,18 @@ import numpy as np
 import pycolmap
 import pytest
 
+from helpers import defaults
 from helpers import strecha_sfm as data
 from locbench.dataset import Camera
 from locbench.features_io import (LocalFeatureReader, LocalFeatures, build_pair_matches,
                                   write_local_features)
 from locbench.geometry import look_at, rotation_to_quaternion
-from locbench.sfm import (MapIndex, PosedImage, TriangulationError, model_statistics,
-                          point_observations, pose_from_rigid, read_model, refine_points,
-                          reprojection_errors, triangulate_known_poses, write_model)
+from locbench.sfm import (ColmapSettings, MapIndex, PosedImage, TriangulationError,
+                          model_statistics, point_observations, pose_from_rigid, read_model,
+                          refine_points, reprojection_errors, triangulate_known_poses,
+                          write_model)
+
+FILTERS = defaults.triangulation  # the default filters, with changes
 
 
 # -- synthetic scenes: exact projections of known points -----------------------------------------
@@ -54,7 +58,7 @@ def identity_matches(names, n_points, inlier=True):
 def test_synthetic_points_are_recovered_exactly():
     points, images, features = synthetic_scene()
     pairs, matches = identity_matches([im.name for im in images], len(points))
-    reconstruction = triangulate_known_poses(images, None, features, matches, pairs)
+    reconstruction = triangulate_known_poses(images, None, features, matches, pairs, FILTERS())
     stats = model_statistics(reconstruction)
     assert stats["num_points"] == len(points)
     assert stats["median_track_length"] == len(images)
@@ -79,20 +83,21 @@ def test_features_from_an_hdf5_file(tmp_path):
     write_local_features(tmp_path / "sift.h5", features)
     pairs, matches = identity_matches([im.name for im in images], len(points))
     with LocalFeatureReader(tmp_path / "sift.h5") as reader:
-        reconstruction = triangulate_known_poses(images, None, reader, matches, pairs)
+        reconstruction = triangulate_known_poses(images, None, reader, matches, pairs,
+                                                 FILTERS())
     assert reconstruction.num_points3D() == len(points)
 
 
 def test_two_image_model_keeps_two_view_tracks():
     points, images, features = synthetic_scene(n_cameras=2)
     pairs, matches = identity_matches([im.name for im in images], len(points))
-    reconstruction = triangulate_known_poses(images, None, features, matches, pairs)
+    reconstruction = triangulate_known_poses(images, None, features, matches, pairs, FILTERS())
     assert reconstruction.num_points3D() == len(points)
     # COLMAP's incremental default drops every two-view track: with two images that is all of
     # them, which the point-count check reports instead of returning an empty model.
     with pytest.raises(TriangulationError, match="gave no 3D point"):
         triangulate_known_poses(images, None, features, matches, pairs,
-                                options={"ignore_two_view_tracks": True})
+                                FILTERS(ignore_two_view_tracks=True))
 
 
 def test_empty_model_from_good_matches_is_an_error():
@@ -103,9 +108,9 @@ def test_empty_model_from_good_matches_is_an_error():
     features = {im.name: features[images[0].name] for im in same}
     pairs, matches = identity_matches([im.name for im in same], len(points))
     with pytest.raises(TriangulationError, match="900 verified matches over 3 pairs"):
-        triangulate_known_poses(same, None, features, matches, pairs)
-    empty = triangulate_known_poses(same, None, features, matches, pairs,
-                                    options={"require_points": False})
+        triangulate_known_poses(same, None, features, matches, pairs, FILTERS())
+    empty = triangulate_known_poses(same, None, features, matches, pairs, FILTERS(),
+                                    settings=ColmapSettings(require_points=False))
     assert empty.num_points3D() == 0 and empty.num_reg_images() == 3
 
 
@@ -114,17 +119,18 @@ def test_bad_input_is_reported():
     pairs, matches = identity_matches([im.name for im in images], len(points))
     unverified = build_pair_matches(pairs, [matches.get(*pairs[0])], [matches.scores])
     with pytest.raises(ValueError, match="not verified"):
-        triangulate_known_poses(images, None, features, unverified, pairs)
+        triangulate_known_poses(images, None, features, unverified, pairs, FILTERS())
     with pytest.raises(ValueError, match="not among the images"):
-        triangulate_known_poses(images, None, features, matches, [("cam0.jpg", "other.jpg")])
+        triangulate_known_poses(images, None, features, matches, [("cam0.jpg", "other.jpg")],
+                                FILTERS())
     short = dict(features)
     short["cam1.jpg"] = LocalFeatures(features["cam1.jpg"].keypoints[:10],
                                       features["cam1.jpg"].descriptors[:10],
                                       features["cam1.jpg"].scores[:10])
     with pytest.raises(ValueError, match="has 10 keypoints"):
-        triangulate_known_poses(images, None, short, matches, pairs)
-    with pytest.raises(ValueError, match="unknown option"):
-        triangulate_known_poses(images, None, features, matches, pairs, options={"min_ang": 2})
+        triangulate_known_poses(images, None, short, matches, pairs, FILTERS())
+    with pytest.raises(ValueError, match="unknown ba_loss"):
+        ColmapSettings(ba_loss="l2")
 
 
 # -- Strecha: the global map of Task 2b -----------------------------------------------------------
@@ -166,7 +172,8 @@ def test_bundle_adjustment_moves_points_only(strecha_root):
     root = data.root_of(strecha_root)
     reconstruction = triangulate_known_poses(data.dataset(root), None, data.features(root),
                                              data.global_matches(root), data.global_pairs(root),
-                                             options={"bundle_adjustment": False})
+                                             FILTERS(),
+                                             settings=ColmapSettings(bundle_adjustment=False))
     before = pycolmap.Reconstruction(reconstruction)
     summary = refine_points(reconstruction)
     assert summary["usable"] and summary["final_cost"] <= summary["initial_cost"]
@@ -230,7 +237,8 @@ def test_local_model_cost(strecha_root):
         start = time.perf_counter()
         for _ in range(3):
             reconstruction = triangulate_known_poses(ds.mapping, ds.cameras, data.features(root),
-                                                     data.global_matches(root), pairs)
+                                                     data.global_matches(root), pairs,
+                                                     FILTERS())
         timings[k] = (time.perf_counter() - start) / 3
         assert model_statistics(reconstruction)["num_images_with_points"] == k
     print(f"\nlocal model (triangulation + BA): k=5 {timings[5]:.3f} s, k=10 {timings[10]:.3f} s")

@@ -1,6 +1,5 @@
 """Synthetic scenes: determinism, kapture round trip, exact depth and visibility, night, SIFT."""
 import functools
-import os
 import time
 from pathlib import Path
 
@@ -9,6 +8,7 @@ import numpy as np
 import pytest
 
 from locbench import synthetic
+from locbench.synthetic import generate, renderer, views
 from locbench.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import (SCENE_KINDS, SUBSETS, build_scene, generate_scene, intrinsics,
                                 render, scene_extent, view_rng, visible_points)
@@ -116,7 +116,7 @@ def test_failed_run_leaves_no_complete_looking_folder(tmp_path, monkeypatch):
             raise RuntimeError("killed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(synthetic, "visible_points", fail_third)
+    monkeypatch.setattr(generate, "visible_points", fail_third)
     with pytest.raises(RuntimeError, match="killed"):
         generate_scene("indoor", tmp_path / "scene", n_mapping=4, n_query=2, width=64, height=48)
     assert not (tmp_path / "scene").exists()
@@ -197,12 +197,12 @@ def test_visible_points_agree_with_rendered_depth(small):
 def test_query_occluders_hide_points():
     scene = scene_of("indoor")
     K = intrinsics(320, 240)
-    R = synthetic._rotation(np.pi / 2, 0.0)
+    R = views._rotation(np.pi / 2, 0.0)
     t = -R @ np.array([20.0, 0.0, 1.6])
-    image, trace = synthetic._render(scene, K, R, t, 320, 240, "day", None)
+    image, trace = renderer._render(scene, K, R, t, 320, 240, "day", None)
     clear, _ = visible_points(scene, K, R, t, 320, 240, trace.depth, trace.drawn)
     occluded_depth = trace.depth.copy()
-    synthetic._add_occluders(image.copy(), occluded_depth, K, R, np.random.default_rng(1), 4)
+    renderer._add_occluders(image.copy(), occluded_depth, K, R, np.random.default_rng(1), 4)
     covered = occluded_depth < trace.depth
     assert 0.02 < covered.mean() < 0.9
     kept, uv = visible_points(scene, K, R, t, 320, 240, occluded_depth, trace.drawn)
@@ -217,7 +217,7 @@ def test_query_occluders_hide_points():
 def test_night_is_a_different_illumination_not_a_darker_copy():
     scene = scene_of("handheld")
     K = intrinsics(320, 240)
-    R = synthetic._rotation(0.3, np.radians(8))
+    R = views._rotation(0.3, np.radians(8))
     t = -R @ np.array([8.0, 3.0, 1.6])
     day, depth_day = render(scene, K, R, t, 320, 240, "day", np.random.default_rng(0))
     night, depth_night = render(scene, K, R, t, 320, 240, "night", np.random.default_rng(0))
@@ -269,7 +269,7 @@ def test_depth_is_exact_on_the_ground_and_infinite_in_the_sky():
     K = intrinsics(200, 150)
     center = np.array([-6.0, 4.0, 1.7])
     for pitch in (-35.0, 35.0):
-        R = synthetic._rotation(2.0, np.radians(pitch), np.radians(5.0))
+        R = views._rotation(2.0, np.radians(pitch), np.radians(5.0))
         t = -R @ center
         _, depth = render(scene, K, R, t, 200, 150)
         x, y = np.meshgrid((np.arange(200) + 0.5 - K[0, 2]) / K[0, 0],

@@ -18,6 +18,8 @@ from locbench.frustum import select_pairs_by_frustum
 from locbench.kapture import read_kapture_dataset
 from locbench.sfm import MapIndex, triangulate_known_poses
 
+from . import defaults
+
 NUM_KEYPOINTS = 2000
 SAMPSON_MAX_PX = 2.0  # the README measures 0.12-0.28 px median epipolar error on these poses
 
@@ -106,7 +108,8 @@ def frustum_input(ds, images):
 @functools.lru_cache(maxsize=None)
 def global_pairs(root: str):
     ds = dataset(root)
-    return [(a, b) for a, b, _ in select_pairs_by_frustum(frustum_input(ds, ds.mapping))]
+    return [(a, b) for a, b, _ in select_pairs_by_frustum(frustum_input(ds, ds.mapping),
+                                                           far=50.0)]
 
 
 @functools.lru_cache(maxsize=None)
@@ -119,7 +122,7 @@ def global_map(root: str):
     """The Task 2b map: triangulated with the true poses, points bundle-adjusted."""
     ds = dataset(root)
     return triangulate_known_poses(ds, None, features(root), global_matches(root),
-                                   global_pairs(root))
+                                   global_pairs(root), defaults.triangulation())
 
 
 @functools.lru_cache(maxsize=None)

@@ -3,6 +3,7 @@
 
 
 def import_inputs(wildcards):
+    """The files a dataset entry names (so that editing one reruns the import)."""
     entry = DATASETS[wildcards.dataset]
     if entry["format"] == "synthetic":
         return {"kapture": f"{RESULTS}/{wildcards.dataset}/kapture"}
@@ -19,15 +20,15 @@ def import_inputs(wildcards):
 rule generate_synthetic_scene:
     """Render a synthetic scene with exact visibility and write it as kapture."""
     output:
-        directory(f"{RESULTS}/{{dataset}}/kapture"),
+        kapture=directory(f"{RESULTS}/{{dataset}}/kapture"),
     wildcard_constraints:
         dataset=wildcard_pattern(SYNTHETIC),
     params:
-        scene=lambda w: {k: v for k, v in DATASETS[w.dataset].items() if k not in ("format",)},
+        scene=lambda w: {k: v for k, v in DATASETS[w.dataset].items() if k != "format"},
     log:
         f"{LOGS}/{{dataset}}/generate_synthetic_scene.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/generate_synthetic_scene.tsv"
+        f"{COSTS}/{{dataset}}/generate_synthetic_scene.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -41,11 +42,9 @@ rule import_dataset:
     input:
         unpack(import_inputs),
     output:
-        f"{RESULTS}/{{dataset}}/dataset.json",
+        dataset=f"{RESULTS}/{{dataset}}/dataset.json",
     params:
         entry=lambda w: DATASETS[w.dataset],
-        synthetic_subsets=lambda w: (None if DATASETS[w.dataset]["format"] != "synthetic"
-                                     else DATASETS[w.dataset]["scene"]),
     log:
         f"{LOGS}/{{dataset}}/import_dataset.log",
     threads: 1

@@ -1,14 +1,45 @@
-# Evaluation tables. Each localization job evaluates its own poses (errors.csv, accuracy.csv):
+# The run's tables. Each localization job evaluates its own poses (errors.csv, accuracy.csv):
 # a job of its own per pose file would cost a process start for milliseconds of work.
+
+LOCALIZATION_TABLE = f"{RESULTS}/tables/localization.csv"
+CORRELATION_TABLE = f"{RESULTS}/tables/correlation.csv"
+COST_TABLE = f"{RESULTS}/tables/cost.csv"
+
+
+def evaluated_runs():
+    return localization_runs(evaluated_datasets())
+
+
+def correlation_runs():
+    """What the correlation stage needs of each evaluated run: its labels and errors file."""
+    return [{"dataset": dataset, "task": task, "descriptor": descriptor, "k": k,
+             "method": variant if task == "task1" else TASK2_METHODS[task],
+             "feature": "none" if task == "task1" else variant,
+             "errors": f"{run_dir(dataset, task, descriptor, variant, k)}/errors.csv"}
+            for dataset, task, descriptor, variant, k in evaluated_runs()]
+
+
+def ranking_files():
+    return {dataset: {d: f"{RESULTS}/{dataset}/retrieval/{d}.h5"
+                      for d in grid_descriptors(dataset)} for dataset in evaluated_datasets()}
+
+
+def relevance_files():
+    return {dataset: {kind: f"{RESULTS}/{dataset}/ground_truth/{kind}.h5"
+                      for kind in ("covisibility", "pose")} for dataset in evaluated_datasets()}
+
+
+def table_targets():
+    return [LOCALIZATION_TABLE, RETRIEVAL_METRICS_TABLE, CORRELATION_TABLE, MAPS_TABLE,
+            COST_TABLE]
 
 
 rule localization_table:
     """Gather every run's accuracy into one table."""
     input:
-        [f"{run_dir(*run)}/accuracy.csv" for run in evaluated_runs()],
+        parts=[f"{run_dir(*run)}/accuracy.csv" for run in evaluated_runs()],
     output:
-        report(f"{RESULTS}/tables/localization.csv", category="Tables",
-               caption="../report/localization.rst"),
+        table=report(LOCALIZATION_TABLE, category="Tables", caption="../report/localization.rst"),
     log:
         f"{LOGS}/tables/localization.log",
     threads: 1
@@ -16,17 +47,48 @@ rule localization_table:
         mem_mb=1000,
         runtime=5,
     script:
-        "../scripts/concat_tables.py"
+        "../scripts/localization_table.py"
+
+
+rule correlation_table:
+    """Correlate each retrieval metric with each task's accuracy over descriptors x k."""
+    input:
+        errors=[run["errors"] for run in correlation_runs()],
+        datasets=[f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
+        rankings=[path for files in ranking_files().values() for path in files.values()],
+        relevance=[path for files in relevance_files().values() for path in files.values()],
+    output:
+        correlation=report(CORRELATION_TABLE, category="Tables",
+                           caption="../report/correlation.rst"),
+    params:
+        runs=correlation_runs(),
+        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        rankings=ranking_files(),
+        relevance=relevance_files(),
+        evaluation=config["evaluation"],
+        correlation=config["correlation"],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/tables/correlation.log",
+    benchmark:
+        f"{COSTS}/tables/correlation.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/correlation_table.py"
 
 
 rule cost_table:
     """Gather the run time and memory of every heavy job into a per-stage cost table."""
     input:
-        benchmark_files(),
+        measurements=[record["file"] for record in cost_measurements()],
     output:
-        report(f"{RESULTS}/tables/cost.csv", category="Tables", caption="../report/cost.rst"),
+        table=report(COST_TABLE, category="Tables", caption="../report/cost.rst"),
     params:
-        bench_root=BENCH,
+        jobs=[{key: record[key] for key in ("dataset", "stage", "job")}
+              for record in cost_measurements()],
     log:
         f"{LOGS}/tables/cost.log",
     threads: 1

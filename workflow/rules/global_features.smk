@@ -2,10 +2,8 @@
 # job of its own, then one encoding job per dataset x descriptor.
 
 
-def descriptor_params(wildcards):
-    entry = with_dataset_paths(DESCRIPTORS[wildcards.descriptor], wildcards.dataset)
-    entry.setdefault("seed", config["seed"])
-    return entry
+def descriptor_entry(wildcards):
+    return with_dataset_paths(DESCRIPTORS[wildcards.descriptor], wildcards.dataset)
 
 
 rule fit_global_descriptor:
@@ -19,11 +17,12 @@ rule fit_global_descriptor:
     wildcard_constraints:
         descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
     params:
-        entry=descriptor_params,
+        entry=descriptor_entry,
+        seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/fit_global_descriptor_{{descriptor}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/fit_global_descriptor_{{descriptor}}.tsv"
+        f"{COSTS}/{{dataset}}/fit_global_descriptor_{{descriptor}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,
@@ -39,15 +38,16 @@ rule encode_global_descriptors:
         model=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
         image_cache=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/mapping_cache.npz",
     output:
-        f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     wildcard_constraints:
         descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
     params:
-        entry=descriptor_params,
+        entry=descriptor_entry,
+        seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/encode_global_descriptors_{{descriptor}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/encode_global_descriptors_{{descriptor}}.tsv"
+        f"{COSTS}/{{dataset}}/encode_global_descriptors_{{descriptor}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,
@@ -61,11 +61,13 @@ rule import_precomputed_descriptors:
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     wildcard_constraints:
-        descriptor=wildcard_pattern([n for n, d in DESCRIPTORS.items() if d["kind"] == "precomputed"]),
+        descriptor=wildcard_pattern([n for n, d in DESCRIPTORS.items()
+                                     if d["kind"] == "precomputed"]),
     params:
-        entry=descriptor_params,
+        entry=descriptor_entry,
+        seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/import_precomputed_descriptors_{{descriptor}}.log",
     threads: 1

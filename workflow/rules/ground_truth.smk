@@ -15,10 +15,9 @@ rule pose_relevance:
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
+        relevance=f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
     params:
-        max_distance_m=config["relevance"]["max_distance_m"],
-        max_angle_deg=config["relevance"]["max_angle_deg"],
+        relevance=config["relevance"],
     log:
         f"{LOGS}/{{dataset}}/pose_relevance.log",
     threads: 1
@@ -35,7 +34,7 @@ rule covisibility_relevance:
         unpack(observations_input),
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
+        relevance=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
     log:
         f"{LOGS}/{{dataset}}/covisibility_relevance.log",
     threads: 1
@@ -51,10 +50,9 @@ rule ground_truth_pairs:
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
+        pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
     params:
-        frustum=lambda w: global_map_options(w.dataset),
-        include_queries=True,
+        global_map=lambda w: global_map_section(w.dataset),
     log:
         f"{LOGS}/{{dataset}}/ground_truth_pairs.log",
     threads: 1
@@ -62,7 +60,7 @@ rule ground_truth_pairs:
         mem_mb=4000,
         runtime=30,
     script:
-        "../scripts/frustum_pairs.py"
+        "../scripts/ground_truth_pairs.py"
 
 
 rule ground_truth_model:
@@ -76,14 +74,15 @@ rule ground_truth_model:
         model=directory(f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}"),
         stats=f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}_stats.json",
     params:
-        options=lambda w: global_map_options(w.dataset),
+        global_map=lambda w: global_map_section(w.dataset),
+        seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/ground_truth_model_{{feature}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/ground_truth_model_{{feature}}.tsv"
+        f"{COSTS}/{{dataset}}/ground_truth_model_{{feature}}.tsv"
     threads: 2
     resources:
         mem_mb=8000,
         runtime=120,
     script:
-        "../scripts/build_map.py"
+        "../scripts/ground_truth_model.py"

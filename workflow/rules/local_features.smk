@@ -1,22 +1,18 @@
 # Local features: one extraction job per dataset x feature over all images.
 
 
-def feature_params(wildcards):
-    return with_dataset_paths(FEATURES[wildcards.feature], wildcards.dataset)
-
-
 rule extract_local_features:
     """Detect and describe local features in every mapping and query image."""
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
     params:
-        entry=feature_params,
+        entry=lambda w: with_dataset_paths(FEATURES[w.feature], w.dataset),
     log:
         f"{LOGS}/{{dataset}}/extract_local_features_{{feature}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/extract_local_features_{{feature}}.tsv"
+        f"{COSTS}/{{dataset}}/extract_local_features_{{feature}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,

@@ -1,5 +1,7 @@
 # Task 2b's global map: database images triangulated with their known poses, poses fixed in BA.
 
+MAPS_TABLE = f"{RESULTS}/tables/maps.csv"
+
 
 rule build_global_map:
     """Triangulate the database images' matches with known poses and bundle-adjust the points."""
@@ -12,27 +14,27 @@ rule build_global_map:
         model=directory(f"{RESULTS}/{{dataset}}/maps/{{feature}}/model"),
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",
     params:
-        options=lambda w: global_map_options(w.dataset),
+        global_map=lambda w: global_map_section(w.dataset),
+        seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/build_global_map_{{feature}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/build_global_map_{{feature}}.tsv"
+        f"{COSTS}/{{dataset}}/build_global_map_{{feature}}.tsv"
     threads: 2
     resources:
         mem_mb=8000,
         runtime=120,
     script:
-        "../scripts/build_map.py"
+        "../scripts/build_global_map.py"
 
 
 rule maps_table:
     """Gather the statistics of every global map into one table."""
     input:
-        [f"{RESULTS}/{dataset}/maps/{feature}/stats.json"
-         for dataset in GRID.datasets for feature in GRID.features
-         if "task2b" in GRID.tasks],
+        parts=[f"{RESULTS}/{dataset}/maps/{feature}/stats.json"
+               for dataset in GRID.datasets for feature in GRID.features if "task2b" in TASK2],
     output:
-        report(f"{RESULTS}/tables/maps.csv", category="Tables", caption="../report/maps.rst"),
+        table=report(MAPS_TABLE, category="Tables", caption="../report/maps.rst"),
     log:
         f"{LOGS}/tables/maps.log",
     threads: 1
@@ -40,4 +42,4 @@ rule maps_table:
         mem_mb=1000,
         runtime=5,
     script:
-        "../scripts/concat_tables.py"
+        "../scripts/maps_table.py"

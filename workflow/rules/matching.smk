@@ -4,12 +4,11 @@
 
 
 def query_k():
-    ks = [max(GRID.k[t]) for t in ("task2a", "task2b") if t in GRID.tasks]
-    return max(ks) if ks else 0
+    return max([max(GRID.k[t]) for t in TASK2], default=0)
 
 
 def local_sfm_k():
-    return max(GRID.k["task2a"]) if "task2a" in GRID.tasks else 0
+    return max(GRID.k["task2a"]) if "task2a" in TASK2 else 0
 
 
 def descriptor_chain(descriptor):
@@ -31,10 +30,9 @@ rule map_pairs:
     input:
         dataset=dataset_json,
     output:
-        f"{RESULTS}/{{dataset}}/pairs/map.txt",
+        pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
     params:
-        frustum=lambda w: global_map_options(w.dataset),
-        include_queries=False,
+        global_map=lambda w: global_map_section(w.dataset),
     log:
         f"{LOGS}/{{dataset}}/map_pairs.log",
     threads: 1
@@ -42,7 +40,7 @@ rule map_pairs:
         mem_mb=4000,
         runtime=30,
     script:
-        "../scripts/frustum_pairs.py"
+        "../scripts/map_pairs.py"
 
 
 rule retrieval_pairs:
@@ -52,7 +50,7 @@ rule retrieval_pairs:
         rankings=lambda w: [f"{RESULTS}/{w.dataset}/retrieval/{d}.h5"
                             for d in descriptor_chain(w.descriptor)],
     output:
-        f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}.txt",
+        pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}.txt",
     params:
         query_k=query_k(),
         local_sfm_k=local_sfm_k(),
@@ -73,19 +71,17 @@ rule match_features:
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/pairs/{{shard}}.txt",
     output:
-        f"{RESULTS}/{{dataset}}/matches/{{feature}}/{{shard}}.h5",
+        matches=f"{RESULTS}/{{dataset}}/matches/{{feature}}/{{shard}}.h5",
     wildcard_constraints:
         shard="map|groundtruth|retrieval-(" + wildcard_pattern(DESCRIPTORS) + ")",
     params:
-        ratio=config["matching"]["ratio"],
-        max_sampson_error_px=config["matching"]["max_sampson_error_px"],
-        batch_size=config["matching"]["batch_size"],
+        matching=config["matching"],
         # The GT model may use query poses; localization shards must never see them.
         verify_queries_with_poses=lambda w: w.shard == "groundtruth",
     log:
         f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{shard}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/match_features_{{feature}}_{{shard}}.tsv"
+        f"{COSTS}/{{dataset}}/match_features_{{feature}}_{{shard}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,

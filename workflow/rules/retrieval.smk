@@ -1,5 +1,7 @@
 # Retrieval: every query's ranked top-K database images, and P@k / R@k on the same queries.
 
+RETRIEVAL_METRICS_TABLE = f"{RESULTS}/tables/retrieval_metrics.csv"
+
 
 def retrieval_inputs(wildcards):
     kind = descriptor_kind(wildcards.descriptor)
@@ -21,14 +23,13 @@ rule retrieve:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_pairs.txt",
     params:
-        kind=lambda w: descriptor_kind(w.descriptor),
-        seed=lambda w: DESCRIPTORS[w.descriptor].get("seed", config["seed"]),
-        top_k=config["retrieval"]["top_k"],
-        chunk_size=config["retrieval"]["chunk_size"],
+        entry=lambda w: DESCRIPTORS[w.descriptor],
+        seed=config["seed"],
+        retrieval=config["retrieval"],
     log:
         f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/retrieve_{{descriptor}}.tsv"
+        f"{COSTS}/{{dataset}}/retrieve_{{descriptor}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
@@ -45,7 +46,7 @@ rule retrieval_metrics:
         covisibility=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
         pose=f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
     output:
-        f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_metrics.csv",
+        metrics=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_metrics.csv",
     params:
         ks=GRID.k["retrieval"],
     log:
@@ -61,12 +62,11 @@ rule retrieval_metrics:
 rule retrieval_metrics_table:
     """Gather every dataset's and descriptor's P@k and R@k into one table."""
     input:
-        [f"{RESULTS}/{dataset}/retrieval/{descriptor}_metrics.csv"
-         for dataset in GRID.datasets if has_query_ground_truth(dataset)
-         for descriptor in grid_descriptors(dataset)],
+        parts=[f"{RESULTS}/{dataset}/retrieval/{descriptor}_metrics.csv"
+               for dataset in evaluated_datasets() for descriptor in grid_descriptors(dataset)],
     output:
-        report(f"{RESULTS}/tables/retrieval_metrics.csv", category="Tables",
-               caption="../report/retrieval_metrics.rst"),
+        table=report(RETRIEVAL_METRICS_TABLE, category="Tables",
+                     caption="../report/retrieval_metrics.rst"),
     log:
         f"{LOGS}/tables/retrieval_metrics.log",
     threads: 1
@@ -74,4 +74,4 @@ rule retrieval_metrics_table:
         mem_mb=1000,
         runtime=5,
     script:
-        "../scripts/concat_tables.py"
+        "../scripts/retrieval_metrics_table.py"

@@ -2,16 +2,18 @@
 # One job per dataset x descriptor x k writes every method: the methods cost milliseconds,
 # a job costs a process start (about a core-second), and adding a k still adds jobs only.
 
-TASK1_METHODS = ("ewb", "bdi", "csi")
-BOUND_DESCRIPTORS = [n for n, d in DESCRIPTORS.items() if d["kind"] in ("oracle", "random")]
+TASK1_RUN_FILES = (("poses", "poses.csv"), ("submission", "submission.txt"),
+                   ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))
 
 
 def task1_outputs(methods):
     base = f"{RESULTS}/{{dataset}}/task1/{{descriptor}}"
     return {f"{method}_{part}": f"{base}/{method}/k{{k}}/{name}"
-            for method in methods
-            for part, name in (("poses", "poses.csv"), ("submission", "submission.txt"),
-                               ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))}
+            for method in methods for part, name in TASK1_RUN_FILES}
+
+
+def task1_targets():
+    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task1"]
 
 
 rule approximate_poses:
@@ -21,14 +23,14 @@ rule approximate_poses:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     output:
-        **task1_outputs(TASK1_METHODS),
+        **task1_outputs(GRID.task1_methods),
     wildcard_constraints:
-        descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUND_DESCRIPTORS]),
+        descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
     params:
-        methods=TASK1_METHODS,
-        thresholds=config["evaluation"]["thresholds"],
-        alpha=config["task1"]["alpha"],
-        submission=lambda w: DATASETS[w.dataset],
+        methods=GRID.task1_methods,
+        task1=config["task1"],
+        evaluation=config["evaluation"],
+        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}_k{{k}}.log",
     threads: 1
@@ -47,12 +49,12 @@ rule approximate_poses_of_bound:
     output:
         **task1_outputs(["ewb"]),
     wildcard_constraints:
-        descriptor=wildcard_pattern(BOUND_DESCRIPTORS),
+        descriptor=wildcard_pattern(BOUNDS),
     params:
         methods=["ewb"],
-        thresholds=config["evaluation"]["thresholds"],
-        alpha=config["task1"]["alpha"],
-        submission=lambda w: DATASETS[w.dataset],
+        task1=config["task1"],
+        evaluation=config["evaluation"],
+        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}_k{{k}}.log",
     threads: 1

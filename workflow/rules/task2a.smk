@@ -2,6 +2,10 @@
 # database images with their poses fixed, the query registered in it by PnP.
 
 
+def task2a_targets():
+    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task2a"]
+
+
 rule localize_local_sfm:
     """Localize every query against a local model of its top-k retrieved images."""
     input:
@@ -15,18 +19,18 @@ rule localize_local_sfm:
         errors=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/errors.csv",
         accuracy=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/accuracy.csv",
     params:
-        thresholds=config["evaluation"]["thresholds"],
-        options=config["task2a"],
-        triangulation=lambda w: global_map_options(w.dataset),
+        task2a=config["task2a"],
+        global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
-        submission=lambda w: DATASETS[w.dataset],
+        evaluation=config["evaluation"],
+        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_k{{k}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_k{{k}}.tsv"
+        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_k{{k}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=60,
     script:
-        "../scripts/localize.py"
+        "../scripts/localize_local_sfm.py"

@@ -2,6 +2,10 @@
 # map's tracks, PnP.
 
 
+def task2b_targets():
+    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task2b"]
+
+
 rule localize_global_map:
     """Localize every query against the global map through its top-k retrieved images."""
     input:
@@ -16,17 +20,17 @@ rule localize_global_map:
         errors=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/errors.csv",
         accuracy=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/accuracy.csv",
     params:
-        thresholds=config["evaluation"]["thresholds"],
-        options=config["task2b"],
+        task2b=config["task2b"],
         seed=config["seed"],
-        submission=lambda w: DATASETS[w.dataset],
+        evaluation=config["evaluation"],
+        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_k{{k}}.log",
     benchmark:
-        f"{BENCH}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_k{{k}}.tsv"
+        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_k{{k}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=60,
     script:
-        "../scripts/localize.py"
+        "../scripts/localize_global_map.py"

@@ -1,10 +1,6 @@
-"""Rule script: P@k and R@k under both relevance definitions (visual overlap and pose)."""
+"""Rule figure_relevance: locbench.stages.figure_relevance."""
 from locbench import logs
+from locbench.stages import figure_relevance
 
-log = logs.setup(snakemake.log[0], snakemake.threads)
-
-from locbench.figures import plot_relevance  # noqa: E402
-
-fig = plot_relevance(snakemake.input.retrieval, snakemake.output.pdf, snakemake.output.png,
-                     descriptors=getattr(snakemake.params, "descriptors", None))
-log.info("%s: %d panels", snakemake.output.pdf, len(fig.axes))
+logs.setup(snakemake.log[0], snakemake.threads)
+figure_relevance(**snakemake.input, **snakemake.output, **snakemake.params)

@@ -1,13 +1,6 @@
-"""Rule script: Task 1 (pose approximation) figure, rows EWB / BDI / CSI."""
+"""Rule figure_task1: locbench.stages.figure_task1."""
 from locbench import logs
+from locbench.stages import figure_task1
 
-log = logs.setup(snakemake.log[0], snakemake.threads)
-
-from locbench.figures import TASK1_METHODS, plot_task1  # noqa: E402
-
-p = snakemake.params
-fig = plot_task1(snakemake.input.localization, snakemake.output.pdf, snakemake.output.png,
-                 threshold=getattr(p, "threshold", "5m,10deg"),
-                 methods=tuple(getattr(p, "methods", TASK1_METHODS)),
-                 descriptors=getattr(p, "descriptors", None))
-log.info("%s: %d panels", snakemake.output.pdf, len(fig.axes))
+logs.setup(snakemake.log[0], snakemake.threads)
+figure_task1(**snakemake.input, **snakemake.output, **snakemake.params)

@@ -1,14 +1,6 @@
-"""Rule script: Task 2a / 2b figure for one local feature, rows high / low accuracy threshold."""
+"""Rules figure_task2a_<feature> and figure_task2b_<feature>: locbench.stages.figure_task2."""
 from locbench import logs
+from locbench.stages import figure_task2
 
-log = logs.setup(snakemake.log[0], snakemake.threads)
-
-from locbench.figures import plot_task2  # noqa: E402
-
-p = snakemake.params
-fig = plot_task2(snakemake.input.localization, p.task, getattr(p, "feature", None),
-                 snakemake.output.pdf, snakemake.output.png,
-                 thresholds=tuple(getattr(p, "thresholds", ("0.25m,2deg", "5m,10deg"))),
-                 method=getattr(p, "method", None),
-                 descriptors=getattr(p, "descriptors", None))
-log.info("%s: %d panels", snakemake.output.pdf, len(fig.axes))
+logs.setup(snakemake.log[0], snakemake.threads)
+figure_task2(**snakemake.input, **snakemake.output, **snakemake.params)

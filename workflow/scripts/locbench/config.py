@@ -18,8 +18,6 @@ LEARNED_DESCRIPTOR_SOURCES = {
     "apgem": "naver/deep-image-retrieval (Resnet101-AP-GeM.pt)",
     "netvlad-vgg16": "Relja/netvlad, a PyTorch port of the VGG-16 NetVLAD Pitts30k model",
 }
-# Descriptors that rank by ground truth or by chance; they have no image descriptor to fit.
-BOUND_DESCRIPTORS = ("oracle", "random")
 
 
 class ConfigError(ValueError):

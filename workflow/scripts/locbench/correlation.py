@@ -33,6 +33,8 @@ import warnings
 import numpy as np
 from scipy import stats
 
+from .aggregate import row_sums
+
 RESERVED = ("descriptor", "k", "retrieval", "localized", "queries")
 COEFFICIENTS = ("pearson", "spearman", "kendall")
 MIN_POINTS = 3
@@ -74,7 +76,7 @@ def _groups(records) -> dict[tuple, list[dict]]:
 def _nanmean_rows(values: np.ndarray) -> np.ndarray:
     finite = np.isfinite(values)
     count = finite.sum(axis=-1)
-    total = np.where(finite, values, 0.0).sum(axis=-1)
+    total = row_sums(np.where(finite, values, 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 

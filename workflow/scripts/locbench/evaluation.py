@@ -21,6 +21,9 @@ import numpy as np
 from .geometry import camera_center, quaternion_to_rotation, rotation_error_deg
 
 ALL_SUBSET = "all"
+# The method name that the rows of each Task 2 carry in the tables (Task 1's are its weightings,
+# pose_approximation.METHODS).
+TASK2_METHODS = {"task2a": "local-sfm", "task2b": "global-sfm"}
 _THRESHOLD = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*m\s*,\s*"
                         r"([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*deg\s*$")
 

@@ -167,6 +167,13 @@ def canonical_unique_pairs(pairs) -> list[tuple[str, str]]:
     return list(seen)
 
 
+def pairs_among(names) -> list[tuple[str, str]]:
+    """Every pair of distinct names, canonical (name0 < name1), in the order of the names: the
+    k(k-1)/2 pairs among a query's top k that Task 2a's local model needs."""
+    names = list(dict.fromkeys(names))
+    return [canonical_pair(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
+
+
 def build_pair_matches(pairs: list[tuple[str, str]], per_pair: list[np.ndarray],
                        per_pair_scores: list[np.ndarray],
                        per_pair_inlier: list[np.ndarray] | None = None) -> PairMatches:

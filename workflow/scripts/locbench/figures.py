@@ -44,8 +44,9 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .evaluation import ALL_SUBSET, format_threshold, parse_threshold
+from .evaluation import ALL_SUBSET, TASK2_METHODS, format_threshold, parse_threshold
 from .io_utils import atomic_path
+from .pose_approximation import METHODS as TASK1_METHODS
 
 # Fixed styles for the paper's and the workflow's usual descriptors; bounds in black / grey.
 _KNOWN = {
@@ -68,8 +69,6 @@ _FALLBACK_STYLES = ("-", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (8, 2)))
 TASK_LABELS = {"task1": "Task 1", "task2a": "Task 2a", "task2b": "Task 2b"}
 METHOD_LABELS = {"ewb": "EWB", "bdi": "BDI", "csi": "CSI", "local-sfm": "local SfM",
                  "global-sfm": "global SfM"}
-TASK2_METHOD = {"task2a": "local-sfm", "task2b": "global-sfm"}
-TASK1_METHODS = ("ewb", "bdi", "csi")
 DEFAULT_CORRELATION_TASKS = (("task1", "csi"), ("task2a", "local-sfm"), ("task2b", "global-sfm"))
 COEFFICIENT_LABELS = (("pearson", "Pearson r"), ("spearman", "Spearman \u03c1"),
                       ("kendall", "Kendall \u03c4"))
@@ -146,7 +145,7 @@ def task_label(task: str, method: str | None = None, feature: str | None = None)
     label = TASK_LABELS.get(task, task)
     if task == "task1" and method:
         return f"{label} {METHOD_LABELS.get(method, method)}"
-    extra = [x for x in (None if method == TASK2_METHOD.get(task) else method,
+    extra = [x for x in (None if method == TASK2_METHODS.get(task) else method,
                          None if feature in (None, "none") else feature) if x]
     return f"{label} ({', '.join(extra)})" if extra else label
 
@@ -478,12 +477,12 @@ def plot_task2(localization_table, task: str, feature: str | None, out_pdf, out_
     Rows: one per threshold (high, then low accuracy); columns: dataset / subset; accuracy (%)
     vs k, one line per descriptor. ``method`` defaults to local-sfm / global-sfm.
     """
-    if task not in TASK2_METHOD:
-        raise ValueError(f"task must be one of {sorted(TASK2_METHOD)}, got {task!r}")
+    if task not in TASK2_METHODS:
+        raise ValueError(f"task must be one of {sorted(TASK2_METHODS)}, got {task!r}")
     loc = _restrict(read_table(localization_table, "localization", LOCALIZATION_COLUMNS),
                     descriptors)
     universe = _universe(loc, descriptors=descriptors)
-    method = method or TASK2_METHOD[task]
+    method = method or TASK2_METHODS[task]
     sel = loc[(loc["task"] == task) & (loc["method"] == method)]
     feature = _resolve_feature(sel, task, feature)
     sel = sel[sel["feature"] == feature]

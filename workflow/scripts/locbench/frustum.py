@@ -23,7 +23,6 @@ from scipy.sparse import coo_matrix
 from scipy.spatial import cKDTree
 
 DEFAULT_NEAR = 0.1
-DEFAULT_FAR = 50.0
 RADIUS_TOLERANCE = 1e-6  # world units; smaller radii count as no overlap
 
 
@@ -47,7 +46,7 @@ def _check_camera(K, R, t, size, which: str):
     return K, R, t, w, h
 
 
-def frustum_halfspaces(K, R, t, size, near: float = DEFAULT_NEAR, far: float = DEFAULT_FAR):
+def frustum_halfspaces(K, R, t, size, near: float = DEFAULT_NEAR, *, far: float):
     """(A, b) with the frustum = {X : A X <= b} in world coordinates; A is 6x3.
 
     The image covers [0, w] x [0, h] in COLMAP pixel coordinates.
@@ -72,7 +71,7 @@ def frustum_halfspaces(K, R, t, size, near: float = DEFAULT_NEAR, far: float = D
     return A, b
 
 
-def frustum_corners(K, R, t, size, near: float = DEFAULT_NEAR, far: float = DEFAULT_FAR):
+def frustum_corners(K, R, t, size, near: float = DEFAULT_NEAR, *, far: float):
     """The 8 corners (near then far) of the frustum in world coordinates, (8, 3)."""
     K, R, t, w, h = _check_camera(K, R, t, size, "camera")
     pixels = np.array([[0, 0, 1], [w, 0, 1], [w, h, 1], [0, h, 1]], dtype=np.float64)
@@ -123,11 +122,11 @@ def chebyshev_radii(blocks: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
 
 
 def frustum_overlap_radius(K0, R0, t0, size0, K1, R1, t1, size1, near: float = DEFAULT_NEAR,
-                           far: float = DEFAULT_FAR) -> float:
+                           *, far: float) -> float:
     """Radius (world units) of the largest sphere inside the intersection of two frusta; 0 if
     they do not intersect. Poses are world-to-camera (x_cam = R x + t); sizes are (w, h)."""
-    A0, b0 = frustum_halfspaces(K0, R0, t0, size0, near, far)
-    A1, b1 = frustum_halfspaces(K1, R1, t1, size1, near, far)
+    A0, b0 = frustum_halfspaces(K0, R0, t0, size0, near, far=far)
+    A1, b1 = frustum_halfspaces(K1, R1, t1, size1, near, far=far)
     return float(chebyshev_radii([(np.vstack([A0, A1]), np.concatenate([b0, b1]))])[0])
 
 
@@ -136,7 +135,7 @@ def _separated_by_a_face(A, b, corners, tolerance=1e-9) -> bool:
     return bool(np.any(np.all(corners @ A.T - b > tolerance, axis=0)))
 
 
-def select_pairs_by_frustum(images, far: float = DEFAULT_FAR, min_radius: float | None = None,
+def select_pairs_by_frustum(images, far: float, min_radius: float | None = None,
                             top_n_per_image: int | None = None, near: float = DEFAULT_NEAR,
                             batch_size: int = 256) -> list[tuple[str, str, float]]:
     """Image pairs whose frusta overlap, as (name0, name1, radius) with name0 < name1, sorted.
@@ -165,8 +164,8 @@ def select_pairs_by_frustum(images, far: float = DEFAULT_FAR, min_radius: float 
     halfspaces, corners = [], []
     for name, K, R, t, size in images:
         try:
-            halfspaces.append(frustum_halfspaces(K, R, t, size, near, far))
-            corners.append(frustum_corners(K, R, t, size, near, far))
+            halfspaces.append(frustum_halfspaces(K, R, t, size, near, far=far))
+            corners.append(frustum_corners(K, R, t, size, near, far=far))
         except ValueError as error:
             raise ValueError(f"select_pairs_by_frustum: image {name!r}: {error}") from error
     corners = np.stack(corners)

@@ -19,7 +19,6 @@ import torch
 from .features_io import (LocalFeatures, PairMatches, build_pair_matches,
                           canonical_unique_pairs)
 
-DEFAULT_BATCH_SIZE = 16  # partner images stacked into one similarity product in match_pairs
 # Largest similarity block (entries) computed at once: 64M float32 = 256 MB.
 MAX_BLOCK_ENTRIES = 1 << 26
 NEG_INF = float("-inf")
@@ -266,7 +265,7 @@ class _DescriptorCache:
 
 
 def match_pairs(features: Mapping[str, LocalFeatures], pairs, ratio: float | None = None,
-                batch_size: int = DEFAULT_BATCH_SIZE, threads: int = 1,
+                batch_size: int = 1, threads: int = 1,
                 progress: Callable[[int, int], None] | None = None,
                 min_similarity: float | None = None) -> PairMatches:
     """Mutual-NN matches of every pair, as PairMatches (matches in (name0, name1) order).

@@ -80,7 +80,7 @@ def bdi_weights(query_desc, db_descs) -> np.ndarray:
     return w0 + N @ z
 
 
-def csi_weights(query_desc, db_descs, alpha: float = 8.0) -> np.ndarray:
+def csi_weights(query_desc, db_descs, alpha: float) -> np.ndarray:
     q, D = _descriptors(query_desc, db_descs)
     if not np.isfinite(alpha) or alpha < 0:
         raise ValueError(f"CSI alpha must be a finite number >= 0, got {alpha}")
@@ -126,7 +126,7 @@ def approximate_pose(weights, db_qvecs, db_centers) -> tuple[np.ndarray, np.ndar
 
 
 def approximate_poses(method: str, indices, query_desc, db_desc, db_poses, k: int,
-                      alpha: float = 8.0) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+                      alpha: float) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(qvec, tvec, weights) per query from its top-k retrieved database images.
 
     ``indices`` (Q, K) from the retrieval, ``db_poses`` (N, 7) world-to-camera. k > K is an error

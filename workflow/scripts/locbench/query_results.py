@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
 from .io_utils import atomic_path
+from .options import SubmissionNaming
 
 COLUMNS = ["name", "subsets", "status", "reason", "qw", "qx", "qy", "qz", "tx", "ty", "tz",
            "n_retrieved", "n_matches", "n_correspondences", "n_inliers", "n_model_points",
@@ -101,7 +102,7 @@ def write_submission(path: str | os.PathLike, results: list[QueryPose], prefix: 
 
 
 def write_run(outputs, dataset, results: list[QueryPose], thresholds, labels: dict,
-              submission: dict) -> None:
+              naming: SubmissionNaming) -> None:
     """Write every output of one localization run: poses, submission, errors and accuracy.
 
     The evaluation is part of the localization job (not a job of its own) because it costs
@@ -115,9 +116,8 @@ def write_run(outputs, dataset, results: list[QueryPose], thresholds, labels: di
 
     queries = dataset.queries
     write_query_poses(outputs.poses, results, [q.name for q in queries])
-    write_submission(outputs.submission, results, submission.get("submission_prefix", ""),
-                     submission.get("submission_basename", False),
-                     submission.get("submission_components"))
+    write_submission(outputs.submission, results, naming.submission_prefix,
+                     naming.submission_basename, naming.submission_components)
     estimated = {r.name: (r.qvec, r.tvec) if r.localized else None for r in results}
     ground_truth = {q.name: (q.qvec, q.tvec) for q in queries if q.pose is not None}
     per_query, summary = evaluate_queries([q.name for q in queries],

@@ -29,8 +29,6 @@ from .geometry import viewing_direction
 from .io_utils import atomic_path
 
 STRING = h5py.string_dtype("utf-8")
-DEFAULT_MAX_DISTANCE_M = 25.0
-DEFAULT_MAX_ANGLE_DEG = 45.0
 
 
 class RelevanceError(ValueError):
@@ -80,8 +78,7 @@ def pose_distances(query_centers, query_dirs, db_centers, db_dirs
 
 
 def pose_relevance(query_centers, query_dirs, db_centers, db_dirs,
-                   max_distance_m: float = DEFAULT_MAX_DISTANCE_M,
-                   max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG) -> np.ndarray:
+                   max_distance_m: float, max_angle_deg: float) -> np.ndarray:
     """Relevant (Q, N) iff centre distance <= max_distance_m and axis angle < max_angle_deg."""
     if not (max_distance_m >= 0 and 0 <= max_angle_deg <= 180):
         raise RelevanceError(f"pose relevance thresholds must be max_distance_m >= 0 and "
@@ -90,8 +87,7 @@ def pose_relevance(query_centers, query_dirs, db_centers, db_dirs,
     return (distance <= max_distance_m) & (angle < max_angle_deg)
 
 
-def dataset_pose_relevance(dataset, max_distance_m: float = DEFAULT_MAX_DISTANCE_M,
-                           max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG
+def dataset_pose_relevance(dataset, max_distance_m: float, max_angle_deg: float
                            ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Pose relevance of a Dataset's queries (needs their poses); returns (relevant, extra)."""
     missing = [q.name for q in dataset.queries if q.pose is None]

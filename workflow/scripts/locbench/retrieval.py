@@ -276,6 +276,20 @@ def read_retrieval(path: str | os.PathLike) -> Retrieval:
     return retrieval
 
 
+def retrieval_pairs_needed(ranking: Retrieval, query_k: int, local_sfm_k: int
+                           ) -> set[tuple[str, str]]:
+    """The canonical pairs localization needs from a ranking: each query with its top
+    ``query_k`` (Tasks 2a and 2b), and every pair among its top ``local_sfm_k`` (the local
+    models of Task 2a)."""
+    from .features_io import canonical_pair, pairs_among
+
+    pairs = set()
+    for qi, query in enumerate(ranking.query_names):
+        pairs.update(canonical_pair(query, d) for d in ranking.retrieved_names(qi, query_k))
+        pairs.update(pairs_among(ranking.retrieved_names(qi, local_sfm_k)))
+    return pairs
+
+
 def write_pairs_txt(path: str | os.PathLike, retrieval: Retrieval, k: int) -> None:
     """kapture-localization pairs file: ``query_image, map_image, score``, top-k per query."""
     if k < 1:

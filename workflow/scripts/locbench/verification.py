@@ -8,7 +8,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-DEFAULT_MAX_ERROR_PX = 4.0
 DEFAULT_RANSAC_THRESHOLD_PX = 4.0
 DEFAULT_MIN_INLIERS = 15
 
@@ -65,7 +64,7 @@ def _matched_points(kp0, kp1, matches):
 
 
 def verify_with_poses(kp0, kp1, matches, K0, R0, t0, K1, R1, t1,
-                      max_error_px: float = DEFAULT_MAX_ERROR_PX) -> np.ndarray:
+                      max_error_px: float) -> np.ndarray:
     """Inlier mask (M,) of matches whose Sampson error under the known relative pose is
     < max_error_px. All false when the two centres coincide (the epipolar constraint is void)."""
     if not max_error_px > 0:

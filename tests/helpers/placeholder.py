@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import Camera
-from .geometry import look_at, pose_from_center, rotation_to_quaternion
-from .io_utils import atomic_write_text
-from .kapture import write_kapture
+from locbench.dataset import Camera
+from locbench.geometry import look_at, pose_from_center, rotation_to_quaternion
+from locbench.io_utils import atomic_write_text
+from locbench.kapture import write_kapture
 
 
 @dataclass(frozen=True)

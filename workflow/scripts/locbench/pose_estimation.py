@@ -15,11 +15,9 @@ different images that belong to different 3D points. Every distinct (query keypo
 pair is kept as a candidate and RANSAC chooses; the same pair reached through two images is
 counted once (as in COLMAP's image registration; hloc also keeps every candidate).
 
-Defaults follow COLMAP's image registration, which the paper used for both tasks: 12 px
-RANSAC threshold (``abs_pose_max_error``, meant for images of about 1 Mpx and more), at least
-30 inliers (``abs_pose_min_num_inliers``), intrinsics fixed (the query's calibration is known).
-The minimum matters: on Strecha (768x512), ~2500 shuffled 2D-3D candidates reach 18-34 chance
-inliers at 12 px; a smaller threshold suits small images.
+The thresholds (RANSAC error, minimum inliers) are options (options.PoseEstimationOptions);
+config/schema.yaml gives their defaults and why. Intrinsics stay fixed: the query's
+calibration is known.
 
 Every query gets a QueryResult; a failure has ``status == "failed"`` and one reason from
 FAILURE_REASONS (see there); a localized query has reason "".
@@ -33,10 +31,10 @@ import numpy as np
 import pycolmap
 
 from .dataset import Camera, check_camera
-from .features_io import LocalFeatures, PairMatches
-from .sfm import (DEFAULT_FAST_TRIANGULATION_OPTIONS, DEFAULT_TRIANGULATION_OPTIONS, MapIndex,
-                  merged_options, pose_from_rigid, posed_images, pycolmap_camera,
-                  triangulate_known_poses, triangulate_tracks_known_poses)
+from .features_io import LocalFeatures, PairMatches, pairs_among
+from .options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
+from .sfm import (LOCAL_MODEL_SETTINGS, MapIndex, pose_from_rigid, posed_images,
+                  pycolmap_camera, triangulate_known_poses, triangulate_tracks_known_poses)
 
 # The fixed vocabulary of failure reasons (written in the per-query results).
 NOT_IN_MODEL = "no retrieved image in the model"  # 2b: no retrieved image is in the global map
@@ -49,39 +47,13 @@ FAILURE_REASONS = (NOT_IN_MODEL, MODEL_TOO_SMALL, FEW_CORRESPONDENCES, PNP_FAILE
 # P3P has up to four solutions: a fourth correspondence is the least that can tell them apart.
 MIN_CORRESPONDENCES = 4
 
-DEFAULT_LOCALIZATION_OPTIONS = {
-    "ransac_threshold_px": 12.0,
-    "min_inliers": 30,
-    "ransac_confidence": 0.99999,
-    "ransac_max_num_trials": 10000,
-    "refine": True,
-    "seed": 0,
-    # Task 2a only:
-    "min_images_in_model": 2,
-    "min_model_points": 30,
-    "triangulation": {},  # over LOCAL_MODEL_TRIANGULATION_OPTIONS
-    # How the local model is triangulated. "fast": sfm.triangulate_tracks_known_poses, in
-    # memory (tracks by connected components, linear points + Gauss-Newton, COLMAP's filters);
-    # "colmap": sfm.triangulate_known_poses (a COLMAP database, point_triangulator, BA), the
-    # global map's path. With poses known both solve the same problem; the COLMAP path's
-    # database round trip and incremental triangulator made Task 2a 5-15x slower per query than
-    # Task 2b (0.09 / 0.26 / 0.81 s at k = 5 / 10 / 20 against 0.018 / 0.033 / 0.053 s), most of
-    # it outside the registration. The fast path keeps within +-30% of COLMAP's point count at
-    # sub-pixel reprojection error and the same Strecha localization (tests/
-    # test_fast_triangulation.py). Only min_tri_angle_deg, max_reproj_error_px and
-    # ignore_two_view_tracks of "triangulation" apply to it.
-    "triangulator": "fast",
-    "work_dir": None,  # where the local models' temporary databases go ("colmap" only)
-}
+# How a local model is triangulated. "fast": sfm.triangulate_tracks_known_poses, in memory
+# (tracks by connected components, linear points + Gauss-Newton, COLMAP's filters); "colmap":
+# sfm.triangulate_known_poses (a COLMAP database, point_triangulator, BA), the global map's
+# path. With poses known both solve the same problem; the COLMAP path's database round trip
+# and incremental triangulator make Task 2a several times slower per query than Task 2b,
+# most of it outside the registration (tests/test_fast_triangulation.py compares the two).
 TRIANGULATORS = ("fast", "colmap")
-
-# The local models of Task 2a use the global map's machinery with two differences: an empty
-# model is a failure of the query, not an error; and no second points-only bundle adjustment,
-# because triangulate_points already ends with COLMAP's global BA (frames fixed). On Strecha the
-# second pass changed the global map's median reprojection error by 0.003 px but costs ~50%
-# of a local model's time.
-LOCAL_MODEL_TRIANGULATION_OPTIONS = {**DEFAULT_TRIANGULATION_OPTIONS,
-                                     "bundle_adjustment": False, "require_points": False}
 
 
 @dataclass
@@ -102,15 +74,16 @@ class QueryResult:
     def localized(self) -> bool:
         return self.status == "localized"
 
-    def to_query_pose(self, subsets=()):
-        """The row type of ``query_results.write_query_poses``."""
+    def to_query_pose(self, subsets=(), retrieved=None):
+        """The row of ``query_results.write_query_poses``; ``retrieved``: the images the run
+        gave this query (default: the ones it used)."""
         from .query_results import QueryPose
         return QueryPose(self.name, tuple(subsets),
                          None if self.qvec is None else tuple(float(v) for v in self.qvec),
                          None if self.tvec is None else tuple(float(v) for v in self.tvec),
                          self.reason, self.n_retrieved_used, self.n_matches,
                          self.n_correspondences, self.n_inliers, self.n_model_points,
-                         list(self.used_db_names))
+                         list(self.used_db_names if retrieved is None else retrieved))
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -129,27 +102,26 @@ def _check_points(points2D, points3D):
     return points2D, points3D
 
 
-def _estimate_pose(points2D, points3D, camera: Camera, ransac_threshold_px: float,
-                   min_inliers: int, seed: int, confidence: float, max_num_trials: int,
-                   refine: bool):
+def _estimate_pose(points2D, points3D, camera: Camera, options: PoseEstimationOptions):
     """((qvec, tvec, inliers) | None, reason)."""
     points2D, points3D = _check_points(points2D, points3D)
     check_camera(camera, "estimate_pose: query camera")
-    if ransac_threshold_px <= 0:
+    if options.ransac_threshold_px <= 0:
         raise ValueError(f"estimate_pose: ransac_threshold_px must be > 0, got "
-                         f"{ransac_threshold_px}")
-    if len(points2D) < max(int(min_inliers), MIN_CORRESPONDENCES):
+                         f"{options.ransac_threshold_px}")
+    min_inliers = int(options.min_inliers)
+    if len(points2D) < max(min_inliers, MIN_CORRESPONDENCES):
         return None, FEW_CORRESPONDENCES
     estimation = pycolmap.AbsolutePoseEstimationOptions()
     estimation.estimate_focal_length = False
-    estimation.ransac.max_error = float(ransac_threshold_px)
-    estimation.ransac.random_seed = int(seed)
-    estimation.ransac.confidence = float(confidence)
-    estimation.ransac.max_num_trials = int(max_num_trials)
+    estimation.ransac.max_error = float(options.ransac_threshold_px)
+    estimation.ransac.random_seed = int(options.seed)
+    estimation.ransac.confidence = float(options.ransac_confidence)
+    estimation.ransac.max_num_trials = int(options.ransac_max_num_trials)
     estimation.ransac.num_threads = 1  # a fixed seed is only reproducible single-threaded
     # A fresh pycolmap camera per call: nothing the estimator does can reach the caller's.
     colmap_camera = pycolmap_camera(camera)
-    if refine:
+    if options.refine:
         refinement = pycolmap.AbsolutePoseRefinementOptions()
         refinement.refine_focal_length = False
         refinement.refine_extra_params = False
@@ -160,7 +132,7 @@ def _estimate_pose(points2D, points3D, camera: Camera, ransac_threshold_px: floa
     if result is None:
         return None, PNP_FAILED
     inliers = np.asarray(result["inlier_mask"], dtype=bool).reshape(-1)
-    if int(inliers.sum()) < int(min_inliers):
+    if int(inliers.sum()) < min_inliers:
         return None, FEW_INLIERS
     qvec, tvec = pose_from_rigid(result["cam_from_world"])
     if not (np.all(np.isfinite(qvec)) and np.all(np.isfinite(tvec))):
@@ -168,9 +140,7 @@ def _estimate_pose(points2D, points3D, camera: Camera, ransac_threshold_px: floa
     return (qvec, tvec, inliers), ""
 
 
-def estimate_pose(points2D, points3D, camera: Camera, ransac_threshold_px: float = 12.0,
-                  min_inliers: int = 30, seed: int = 0, confidence: float = 0.99999,
-                  max_num_trials: int = 10000, refine: bool = True):
+def estimate_pose(points2D, points3D, camera: Camera, options: PoseEstimationOptions):
     """Absolute pose from 2D-3D correspondences: (qvec (w,x,y,z), tvec, inlier mask) or None.
 
     points2D (N, 2) in COLMAP pixel convention, points3D (N, 3) world. LO-RANSAC (P3P) with a
@@ -179,8 +149,7 @@ def estimate_pose(points2D, points3D, camera: Camera, ransac_threshold_px: float
     correspondences, when RANSAC finds nothing, or when the pose has fewer than min_inliers
     inliers (pycolmap returns a pose even from 3 points or pure outliers).
     """
-    result, _ = _estimate_pose(points2D, points3D, camera, ransac_threshold_px, min_inliers,
-                               seed, confidence, max_num_trials, refine)
+    result, _ = _estimate_pose(points2D, points3D, camera, options)
     return result
 
 
@@ -213,7 +182,7 @@ def _query_matches(source: MatchSource, query_name: str, query_features: LocalFe
 
 def _register(result: QueryResult, used: list[str], index: MapIndex, query_name: str,
               query_features: LocalFeatures, query_camera: Camera, db_features,
-              query_matches: MatchSource, opts: dict) -> QueryResult:
+              query_matches: MatchSource, options: PoseEstimationOptions) -> QueryResult:
     """2D-3D correspondences through ``index`` from the used images, then PnP."""
     pairs = []
     for db_name in used:
@@ -225,10 +194,8 @@ def _register(result: QueryResult, used: list[str], index: MapIndex, query_name:
     pairs = np.unique(np.concatenate(pairs), axis=0) if pairs else np.zeros((0, 2), np.int64)
     result.n_correspondences = len(pairs)
     keypoints = np.asarray(query_features.keypoints, dtype=np.float64).reshape(-1, 2)
-    estimate, reason = _estimate_pose(
-        keypoints[pairs[:, 0]], index.coordinates(pairs[:, 1]), query_camera,
-        opts["ransac_threshold_px"], opts["min_inliers"], opts["seed"],
-        opts["ransac_confidence"], opts["ransac_max_num_trials"], opts["refine"])
+    estimate, reason = _estimate_pose(keypoints[pairs[:, 0]], index.coordinates(pairs[:, 1]),
+                                      query_camera, options)
     if estimate is None:
         result.reason = reason
         return result
@@ -245,7 +212,8 @@ def _unique(names: Sequence[str]) -> list[str]:
 
 def localize_with_global_map(query_name: str, query_features: LocalFeatures, query_camera: Camera,
                              retrieved_db_names: Sequence[str], model, db_features,
-                             match_fn: MatchSource, options: Mapping | None = None) -> QueryResult:
+                             match_fn: MatchSource, options: PoseEstimationOptions
+                             ) -> QueryResult:
     """Task 2b: register a query in the global map through its retrieved database images.
 
     model: a sfm.MapIndex (build it once per map with MapIndex.from_reconstruction) or a
@@ -253,7 +221,6 @@ def localize_with_global_map(query_name: str, query_features: LocalFeatures, que
     are not in the map are skipped; n_retrieved_used counts the others. db_features is needed
     only when match_fn is a callable.
     """
-    opts = merged_options(options, DEFAULT_LOCALIZATION_OPTIONS, "localize_with_global_map")
     index = model if isinstance(model, MapIndex) else MapIndex.from_reconstruction(model)
     result = QueryResult(query_name)
     used = [name for name in _unique(retrieved_db_names) if name in index]
@@ -264,14 +231,16 @@ def localize_with_global_map(query_name: str, query_features: LocalFeatures, que
     result.n_model_points = int(len(np.unique(np.concatenate(
         [index.observed_points(name) for name in used]))))
     return _register(result, used, index, query_name, query_features, query_camera, db_features,
-                     query_matches=match_fn, opts=opts)
+                     query_matches=match_fn, options=options)
 
 
 def localize_with_local_model(query_name: str, query_features: LocalFeatures,
                               query_camera: Camera, retrieved_db_names: Sequence[str],
                               db_features, db_images, db_matches: PairMatches,
-                              query_matches: MatchSource, options: Mapping | None = None,
-                              db_cameras: Mapping[str, Camera] | None = None) -> QueryResult:
+                              query_matches: MatchSource, pose: PoseEstimationOptions,
+                              model: LocalModelOptions, triangulation: TriangulationOptions,
+                              db_cameras: Mapping[str, Camera] | None = None,
+                              work_dir=None) -> QueryResult:
     """Task 2a: triangulate a local model from the retrieved images (poses fixed) and register
     the query in it.
 
@@ -279,22 +248,19 @@ def localize_with_local_model(query_name: str, query_features: LocalFeatures,
     Dataset, dataset.Image list with ``db_cameras``, or name -> (Camera, pose)).
     db_matches: verified matches (PairMatches with ``inlier``) covering all k(k-1)/2 pairs of
     the retrieved images; query_matches: PairMatches of the query pairs or a match callable.
-    The local model must have points seen by at least ``min_images_in_model`` images and at
-    least ``min_model_points`` points, else the reason is "model too small".
+    The local model must have points seen by at least ``model.min_images_in_model`` images
+    and at least ``model.min_model_points`` points, else the reason is "model too small".
+    work_dir: where the "colmap" triangulator's temporary databases go.
     """
-    opts = merged_options(options, DEFAULT_LOCALIZATION_OPTIONS, "localize_with_local_model")
-    triangulation = merged_options(opts["triangulation"], LOCAL_MODEL_TRIANGULATION_OPTIONS,
-                                   "localize_with_local_model: triangulation")
-    triangulation["require_points"] = False  # an empty local model is a failure, not an error
-    if opts["triangulator"] not in TRIANGULATORS:
+    if model.triangulator not in TRIANGULATORS:
         raise ValueError(f"localize_with_local_model: unknown triangulator "
-                         f"{opts['triangulator']!r}; known: {list(TRIANGULATORS)}")
+                         f"{model.triangulator!r}; known: {list(TRIANGULATORS)}")
     result = QueryResult(query_name)
     names = _unique(retrieved_db_names)
-    if len(names) < max(int(opts["min_images_in_model"]), 2):
+    if len(names) < max(int(model.min_images_in_model), 2):
         result.reason = MODEL_TOO_SMALL
         return result
-    pairs = [(a, b) if a < b else (b, a) for i, a in enumerate(names) for b in names[i + 1:]]
+    pairs = pairs_among(names)
     missing = [pair for pair in pairs if pair not in db_matches]
     if missing:
         raise KeyError(f"localize_with_local_model: query {query_name!r}: the database matches "
@@ -304,21 +270,20 @@ def localize_with_local_model(query_name: str, query_features: LocalFeatures,
         result.reason = MODEL_TOO_SMALL
         return result
     posed = posed_images(db_images, db_cameras, names)
-    if opts["triangulator"] == "fast":
-        fast = {key: triangulation[key] for key in DEFAULT_FAST_TRIANGULATION_OPTIONS
-                if key in triangulation}
-        index = triangulate_tracks_known_poses(posed, db_features, db_matches, pairs, fast)
+    if model.triangulator == "fast":
+        index = triangulate_tracks_known_poses(posed, db_features, db_matches, pairs,
+                                               triangulation)
     else:
         reconstruction = triangulate_known_poses(posed, None, db_features, db_matches, pairs,
-                                                 work_dir=opts["work_dir"],
-                                                 options=triangulation)
+                                                 triangulation, work_dir=work_dir,
+                                                 settings=LOCAL_MODEL_SETTINGS, seed=pose.seed)
         index = MapIndex.from_reconstruction(reconstruction)
     used = [name for name in names if len(index.observed_points(name)) > 0]
     result.n_retrieved_used, result.used_db_names = len(used), used
     result.n_model_points = index.num_points
-    if len(used) < int(opts["min_images_in_model"]) or index.num_points < int(
-            opts["min_model_points"]):
+    if len(used) < int(model.min_images_in_model) or index.num_points < int(
+            model.min_model_points):
         result.reason = MODEL_TOO_SMALL
         return result
     return _register(result, used, index, query_name, query_features, query_camera, db_features,
-                     query_matches=query_matches, opts=opts)
+                     query_matches=query_matches, options=pose)

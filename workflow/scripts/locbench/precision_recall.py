@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .aggregate import exact_mean
+
 
 def _check(indices, relevant) -> tuple[np.ndarray, np.ndarray]:
     indices = np.asarray(indices)
@@ -81,7 +83,7 @@ def precision_recall_at_k(indices, relevant, ks, query_mask=None) -> list[dict]:
         hits = relevant_in_top_k(indices[evaluated], relevant[evaluated], int(k))
         rows.append({
             "k": int(k),
-            "P@k": float(np.mean(hits / int(k))) if n_eval else float("nan"),
+            "P@k": exact_mean(hits / int(k)) if n_eval else float("nan"),
             "R@k": float(np.mean(hits > 0)) if n_eval else float("nan"),
             "n_queries": n_eval,
             "n_without_relevant": int((mask & ~has_relevant).sum()),

@@ -1,4 +1,5 @@
-"""The benchmark command in --quick mode: its CSV, summary and figure (no timing assertions)."""
+"""The performance harness (python -m tools.perf) in --quick mode: its CSV, summary and figure
+(no timing assertions)."""
 import csv
 import math
 import struct
@@ -9,22 +10,24 @@ from pathlib import Path
 
 import pytest
 
-from locbench.benchmark import (CSV_COLUMNS, DESCRIPTOR_KINDS, PANELS, QUICK_PLAN, Plan,
-                                BenchmarkError, fill_schema_defaults, load_default_config,
-                                measure, panel_titles, plot_benchmark)
-
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from tools.perf.measure import measure  # noqa: E402
+from tools.perf.plan import (CSV_COLUMNS, DESCRIPTOR_KINDS, PANELS, QUICK_PLAN, PerfError,  # noqa: E402
+                             Plan)
+from tools.perf.report import panel_titles, plot_performance  # noqa: E402
+from tools.perf.timings import load_config  # noqa: E402
 TIMED_STAGES = ("descriptors", "local_features", "matching", "retrieval", "map_building",
                 "task2a", "task2b")
 
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("benchmark")
-    done = subprocess.run([sys.executable, "workflow/scripts/run_benchmark.py", "--out", str(out),
-                           "--quick"], cwd=REPO, capture_output=True, text=True, timeout=240)
+    out = tmp_path_factory.mktemp("performance")
+    done = subprocess.run([sys.executable, "-m", "tools.perf", "--out", str(out), "--quick"],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
-    with open(out / "benchmark.csv", newline="") as f:
+    with open(out / "performance.csv", newline="") as f:
         reader = csv.DictReader(f)
         columns, rows = reader.fieldnames, list(reader)
     return out, done.stdout, columns, rows
@@ -78,7 +81,7 @@ def test_csv_has_the_columns_and_a_row_for_every_stage_and_size(quick_run):
     assert [int(r["size"]) for r in retrieval] == list(plan.retrieval_db_sizes)
     maps = _rows(rows, "map_building", "s_per_100_images", "total")
     assert [int(r["size"]) for r in maps] == list(plan.map_sizes)
-    for part in ("pairs", "matching", "verification", "triangulation"):
+    for part in ("pairs", "matching and verification", "triangulation"):
         assert len(_rows(rows, "map_building", "seconds", part)) == len(plan.map_sizes)
     for task in ("task2a", "task2b"):
         per_query = [r for r in _rows(rows, task, "s_per_query") if r["variant"] != "with matching"]
@@ -135,21 +138,21 @@ def test_summary_and_machine_record(quick_run):
     import json
     machine = json.loads((out / "machine.json").read_text())
     assert machine["cpu_model"] and machine["numpy"] and machine["torch"]
-    assert machine["benchmark_threads"] == 1 and machine["torch_threads"] == 1
+    assert machine["harness_threads"] == 1 and machine["torch_threads"] == 1
     assert len(machine["load_average"]) == 3
 
 
 def test_plot_files_are_real_and_hold_the_expected_panels(quick_run, tmp_path):
     out, _, _, _ = quick_run
-    (width, height), text = _png_text(out / "benchmark.png")
+    (width, height), text = _png_text(out / "performance.png")
     assert width > 800 and height > 400
     for title in panel_titles():
         assert title in text["Description"]
-    pdf = (out / "benchmark.pdf").read_bytes()
+    pdf = (out / "performance.pdf").read_bytes()
     assert pdf.startswith(b"%PDF-") and pdf.rstrip().endswith(b"%%EOF")
     assert b"Task 2a / 2b vs k" in pdf  # the panel list in the document's Subject
     # The figure itself: one log-log panel per entry of PANELS, each with its curves.
-    fig = plot_benchmark(out / "benchmark.csv", tmp_path / "b.png", tmp_path / "b.pdf")
+    fig = plot_performance(out / "performance.csv", tmp_path / "b.png", tmp_path / "b.pdf")
     panels = [ax for ax in fig.axes if ax.get_title()]
     assert [ax.get_title() for ax in panels] == [p[3] for p in PANELS]
     for ax in panels:
@@ -162,17 +165,8 @@ def test_plot_files_are_real_and_hold_the_expected_panels(quick_run, tmp_path):
     assert len(matching.get_lines()[0].get_xdata()) == len(QUICK_PLAN.match_pairs)
 
 
-def test_schema_defaults_fill_nested_and_referenced_keys():
-    schema = {"$defs": {"pose": {"type": "object", "properties": {
-        "min_inliers": {"type": "integer", "default": 30}}}},
-        "properties": {"seed": {"default": 0},
-                       "task2a": {"$ref": "#/$defs/pose", "default": {},
-                                  "properties": {"min_model_points": {"default": 30}}},
-                       "matching": {"default": {}, "properties": {"ratio": {"default": 0.9}}}}}
-    filled = fill_schema_defaults({"matching": {"ratio": None}}, schema)
-    assert filled == {"seed": 0, "matching": {"ratio": None},
-                      "task2a": {"min_inliers": 30, "min_model_points": 30}}
-    config = load_default_config(REPO)
+def test_the_harness_reads_the_validated_default_config():
+    config = load_config(REPO)
     assert config["matching"]["batch_size"] == 32 and config["task2a"]["min_inliers"] == 30
     assert config["global_map"]["top_n_per_image"] == 20
 
@@ -181,7 +175,7 @@ def test_measure_and_plan_errors():
     calls = []
     m = measure(lambda: calls.append(1) or len(calls), repeats=3, warmup=2)
     assert len(calls) == 5 and m.repeats == 3 and m.result == 5
-    with pytest.raises(BenchmarkError, match="largest map size"):
+    with pytest.raises(PerfError, match="largest map size"):
         Plan("bad", n_mapping=10, map_sizes=(4, 8)).check()
-    with pytest.raises(BenchmarkError, match="n_query"):
+    with pytest.raises(PerfError, match="n_query"):
         Plan("bad", n_query=4).check()

@@ -1,0 +1,15 @@
+"""Rule localize_local_sfm: locbench.stages.localize_local_sfm."""
+from locbench import logs
+from locbench.options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
+                              TriangulationOptions, thresholds_from_config)
+from locbench.stages import localize_local_sfm
+
+p, w = snakemake.params, snakemake.wildcards
+logs.setup(snakemake.log[0], snakemake.threads)
+localize_local_sfm(**snakemake.input, **snakemake.output, k=int(w.k),
+                   pose=PoseEstimationOptions.from_config(p.task2a, seed=p.seed),
+                   model=LocalModelOptions.from_config(p.task2a),
+                   triangulation=TriangulationOptions.from_config(p.global_map),
+                   thresholds=thresholds_from_config(p.evaluation),
+                   naming=SubmissionNaming.from_config(p.naming), descriptor=w.descriptor,
+                   feature=w.feature)

@@ -1,0 +1,54 @@
+"""Stages of workflow/rules/figures.smk: the paper's figures from the run's tables."""
+from __future__ import annotations
+
+import logging
+
+log = logging.getLogger("locbench")
+
+
+def _done(pdf: str, figure) -> None:
+    log.info("%s: %d panels", pdf, len(figure.axes))
+
+
+def figure_retrieval(*, retrieval: str, pdf: str, png: str, descriptors: list[str],
+                     relevance: str) -> None:
+    """P@k and R@k per dataset and subset, one line per descriptor."""
+    from ..figures import plot_retrieval
+
+    _done(pdf, plot_retrieval(retrieval, pdf, png, relevance=relevance, descriptors=descriptors))
+
+
+def figure_relevance(*, retrieval: str, pdf: str, png: str, descriptors: list[str]) -> None:
+    """P@k and R@k under both relevance definitions."""
+    from ..figures import plot_relevance
+
+    _done(pdf, plot_relevance(retrieval, pdf, png, descriptors=descriptors))
+
+
+def figure_task1(*, localization: str, pdf: str, png: str, descriptors: list[str],
+                 methods: list[str], threshold: str) -> None:
+    """Task 1 accuracy at one threshold against k, one row per method."""
+    from ..figures import plot_task1
+
+    _done(pdf, plot_task1(localization, pdf, png, threshold=threshold, methods=tuple(methods),
+                          descriptors=descriptors))
+
+
+def figure_task2(*, localization: str, pdf: str, png: str, descriptors: list[str], task: str,
+                 feature: str, thresholds: list[str]) -> None:
+    """Task 2a or 2b accuracy against k for one local feature, one row per threshold."""
+    from ..figures import plot_task2
+
+    _done(pdf, plot_task2(localization, task, feature, pdf, png, thresholds=tuple(thresholds),
+                          descriptors=descriptors))
+
+
+def figure_correlation(*, localization: str, retrieval: str, correlation: str, pdf: str,
+                       png: str, descriptors: list[str], relevance: str, threshold: str,
+                       feature: str | None) -> None:
+    """Each task's accuracy against P@k and R@k, with the correlation coefficients."""
+    from ..figures import plot_correlation
+
+    _done(pdf, plot_correlation(localization, retrieval, correlation, pdf, png,
+                                relevance=relevance, threshold=threshold, feature=feature,
+                                descriptors=descriptors))

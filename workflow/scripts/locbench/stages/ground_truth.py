@@ -1,0 +1,56 @@
+"""Stages of workflow/rules/ground_truth.smk: relevance of database images to each query."""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ..dataset import Dataset
+from ..geometry import viewing_direction
+from ..options import PoseRelevanceOptions
+from ..relevance import covisibility_relevance as relevance_by_covisibility
+from ..relevance import pose_relevance as relevance_by_pose
+from ..relevance import write_relevance
+
+log = logging.getLogger("locbench")
+
+
+def pose_relevance(*, dataset: str, relevance: str, options: PoseRelevanceOptions) -> None:
+    """Mark database images within the distance and angle of each query as relevant."""
+    data = Dataset.read(dataset)
+    db, queries = data.mapping, data.queries
+    relevant = relevance_by_pose(
+        data.centers(queries), np.array([viewing_direction(q.qvec) for q in queries]),
+        data.centers(db), np.array([viewing_direction(d.qvec) for d in db]),
+        options.max_distance_m, options.max_angle_deg)
+    write_relevance(relevance, [q.name for q in queries], [d.name for d in db], relevant,
+                    {"kind": "pose", "max_distance_m": options.max_distance_m,
+                     "max_angle_deg": options.max_angle_deg})
+    log.info("pose relevance: %.2f relevant database images per query", relevant.sum(1).mean())
+
+
+def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None = None,
+                           model: str | None = None) -> None:
+    """Mark database images that observe a 3D point in common with each query as relevant:
+    by the exact visibility of a synthetic scene (``kapture``), or by a known-pose
+    triangulation of database and query images (``model``)."""
+    data = Dataset.read(dataset)
+    if kapture is not None:
+        from ..kapture import read_observed_points
+
+        observed = read_observed_points(f"{kapture}/mapping")
+        observed.update(read_observed_points(f"{kapture}/query"))
+        source = "exact visibility"
+    else:
+        from ..sfm import point_observations, read_model
+
+        observed = point_observations(read_model(model))
+        source = "known-pose triangulation"
+    db, queries = data.mapping, data.queries
+    relevant, iou = relevance_by_covisibility([observed.get(q.name, set()) for q in queries],
+                                              [observed.get(d.name, set()) for d in db])
+    write_relevance(relevance, [q.name for q in queries], [d.name for d in db], relevant,
+                    {"kind": "covisibility", "source": source, "iou": iou})
+    log.info("covisibility (%s): %.2f relevant database images per query; %d queries observe "
+             "no point", source, relevant.sum(1).mean(),
+             sum(not observed.get(q.name) for q in queries))

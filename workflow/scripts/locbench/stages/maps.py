@@ -1,0 +1,49 @@
+"""Stages of workflow/rules/maps.smk and ground_truth.smk: models triangulated with known poses."""
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+
+from ..dataset import Dataset
+from ..features_io import LocalFeatureReader, read_matches, read_pairs
+from ..io_utils import atomic_write_text
+from ..options import TriangulationOptions
+
+log = logging.getLogger("locbench")
+
+
+def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: str, stats: str,
+                 feature: str, options: TriangulationOptions, seed: int, threads: int) -> None:
+    from ..sfm import model_statistics, triangulate_known_poses, write_model
+
+    data = Dataset.read(dataset)
+    pair_list = read_pairs(pairs)
+    verified = read_matches(matches)
+    with LocalFeatureReader(features) as reader, tempfile.TemporaryDirectory() as work_dir:
+        reconstruction = triangulate_known_poses(data, None, reader, verified, pair_list,
+                                                 options, work_dir, seed=seed,
+                                                 num_threads=threads)
+    write_model(reconstruction, model)
+    summary = {"dataset": data.name, "feature": feature, "pairs": len(pair_list),
+               **model_statistics(reconstruction)}
+    atomic_write_text(stats, json.dumps(summary, indent=1))
+    log.info("model: %s", summary)
+
+
+def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, model: str,
+                     stats: str, feature: str, options: TriangulationOptions, seed: int,
+                     threads: int = 1) -> None:
+    """Triangulate the database images' matches with known poses and bundle-adjust the points
+    (Task 2b's map)."""
+    _triangulate(dataset, features, pairs, matches, model, stats, feature, options, seed,
+                 threads)
+
+
+def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: str, model: str,
+                       stats: str, feature: str, options: TriangulationOptions, seed: int,
+                       threads: int = 1) -> None:
+    """Triangulate database and query images with their known poses (the covisibility ground
+    truth of real datasets)."""
+    _triangulate(dataset, features, pairs, matches, model, stats, feature, options, seed,
+                 threads)

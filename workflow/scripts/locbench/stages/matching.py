@@ -1,0 +1,79 @@
+"""Stages of workflow/rules/matching.smk: image pairs, and their verified matches."""
+from __future__ import annotations
+
+import logging
+
+from ..dataset import Dataset
+from ..features_io import (LocalFeatureReader, canonical_pair, read_pairs, write_matches,
+                           write_pairs)
+from ..logs import Progress
+from ..options import FrustumOptions, MatchingOptions
+from ..retrieval import read_retrieval, retrieval_pairs_needed
+
+log = logging.getLogger("locbench")
+
+
+def frustum_pairs(dataset: Dataset, options: FrustumOptions, include_queries: bool
+                  ) -> list[tuple[str, str]]:
+    """Pairs of the mapping images (and the queries too) whose viewing frusta overlap."""
+    from ..frustum import select_pairs_by_frustum
+
+    images = dataset.mapping + (dataset.queries if include_queries else [])
+    cameras = [(im.name, dataset.camera_of(im).calibration_matrix(), im.rotation, im.tvec,
+                (dataset.camera_of(im).width, dataset.camera_of(im).height)) for im in images]
+    selected = select_pairs_by_frustum(cameras, far=options.far_m,
+                                       min_radius=options.min_radius_m,
+                                       top_n_per_image=options.top_n_per_image)
+    log.info("%d pairs among %d images (%.1f per image)", len(selected), len(images),
+             2 * len(selected) / max(1, len(images)))
+    return [(a, b) for a, b, _ in selected]
+
+
+def map_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
+    """Select database pairs whose viewing frusta overlap (the global map's pairs)."""
+    write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=False))
+
+
+def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
+    """Pairs of all images, database and queries, whose frusta overlap (for the GT model)."""
+    write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
+
+
+def retrieval_pairs(*, map_pairs: str, rankings: list[str], pairs: str, query_k: int,
+                    local_sfm_k: int) -> None:
+    """List the pairs the last ranking's localization needs that no earlier shard holds (the
+    map's pairs, then those of the earlier rankings)."""
+    held = {canonical_pair(a, b) for a, b in read_pairs(map_pairs)}
+    *earlier, own = rankings
+    for path in earlier:
+        held |= retrieval_pairs_needed(read_retrieval(path), query_k, local_sfm_k)
+    mine = retrieval_pairs_needed(read_retrieval(own), query_k, local_sfm_k)
+    new = sorted(mine - held)
+    write_pairs(pairs, new)
+    log.info("%s: needs %d pairs, %d not matched by an earlier shard", own, len(mine), len(new))
+
+
+def match_features(*, dataset: str, features: str, pairs: str, matches: str, feature: str,
+                   options: MatchingOptions, verify_queries_with_poses: bool,
+                   threads: int = 1) -> None:
+    """Match the local features of one shard of pairs; verify the pairs of posed images with
+    their known relative poses (pairs with a query only when ``verify_queries_with_poses``:
+    the ground-truth model may use query poses, localization never)."""
+    from ..matching import match_pairs
+    from ..verification import verify_pairs_with_known_poses
+
+    data = Dataset.read(dataset)
+    pair_list = read_pairs(pairs)
+    with LocalFeatureReader(features) as reader:
+        progress = Progress(log, len(pair_list), "pairs matched")
+        matched = match_pairs(reader, pair_list, ratio=options.ratio,
+                              batch_size=options.batch_size, threads=threads, progress=progress)
+        inlier, n_verified = verify_pairs_with_known_poses(
+            data, reader, matched, options.max_sampson_error_px,
+            include_queries=verify_queries_with_poses)
+    matched.inlier = inlier
+    write_matches(matches, matched, {"feature": feature,
+                                     "ratio": -1.0 if options.ratio is None else options.ratio})
+    log.info("%d pairs, %d matches, %d pairs verified with known poses (%.1f%% inliers)",
+             len(pair_list), len(inlier), n_verified,
+             100.0 * inlier.mean() if len(inlier) else 0.0)

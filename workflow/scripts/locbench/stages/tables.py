@@ -1,0 +1,111 @@
+"""Stages of workflow/rules/evaluation.smk, retrieval.smk, maps.smk and figures.smk that gather
+per-job files into the run's tables."""
+from __future__ import annotations
+
+import json
+import logging
+
+import numpy as np
+import pandas as pd
+
+from ..io_utils import atomic_path
+from ..options import BootstrapOptions
+
+log = logging.getLogger("locbench")
+
+
+def concat_tables(*, parts: list[str], table: str) -> None:
+    """Concatenate per-job CSV tables (or JSON statistics, one row each) into one CSV."""
+    frames = []
+    for path in parts:
+        if str(path).endswith(".json"):
+            with open(path) as f:
+                frames.append(pd.DataFrame([json.load(f)]))
+        else:
+            frames.append(pd.read_csv(path))
+    result = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+    with atomic_path(table) as tmp:
+        result.to_csv(tmp, index=False, float_format="%.6g")
+    log.info("%d rows from %d files", len(result), len(frames))
+
+
+# The rules localization_table, retrieval_metrics_table and maps_table concatenate.
+localization_table = retrieval_metrics_table = maps_table = concat_tables
+
+
+def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None:
+    """One row per measured job (its stage, seconds, CPU seconds, peak memory), then the totals
+    per dataset and stage. ``jobs[i]`` ({dataset, stage, job}) labels ``measurements[i]``, a
+    file of Snakemake's ``benchmark:`` directive."""
+    if len(jobs) != len(measurements):
+        raise ValueError(f"cost_table: {len(measurements)} measurement files but {len(jobs)} "
+                         "job labels")
+    rows = []
+    for path, job in zip(measurements, jobs):
+        measured = pd.read_csv(path, sep="\t")
+        rows.append({"dataset": job["dataset"], "stage": job["stage"], "job": job["job"],
+                     "seconds": float(measured["s"].iloc[-1]),
+                     "cpu_seconds": float(measured["cpu_time"].iloc[-1]),
+                     "max_rss_mb": float(measured["max_rss"].iloc[-1])})
+    per_job = pd.DataFrame(rows)
+    totals = (per_job.groupby(["dataset", "stage"], as_index=False)
+              .agg(seconds=("seconds", "sum"), cpu_seconds=("cpu_seconds", "sum"),
+                   max_rss_mb=("max_rss_mb", "max"), jobs=("job", "count")))
+    totals["job"] = "(total)"
+    with atomic_path(table) as tmp:
+        pd.concat([per_job.assign(jobs=1), totals], ignore_index=True).to_csv(
+            tmp, index=False, float_format="%.4g")
+    log.info("\n%s", totals.to_string(index=False))
+
+
+def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str, str],
+                      rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
+                      thresholds, options: BootstrapOptions) -> None:
+    """Correlate each retrieval metric with each task's accuracy over descriptors x k, with
+    bootstrap confidence intervals over queries.
+
+    ``runs``: one {dataset, task, method, feature, descriptor, k, errors} per localization run
+    (``errors`` its errors.csv); ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
+    the retrieval files; ``relevance[name][kind]`` the ground-truth relevance files.
+    """
+    from ..correlation import correlation_table as coefficients
+    from ..dataset import Dataset
+    from ..evaluation import format_threshold
+    from ..precision_recall import per_query_retrieval
+    from ..relevance import read_relevance
+    from ..retrieval import read_retrieval
+
+    labels = [format_threshold(m, d) for m, d in thresholds]
+    records = []
+    loaded: dict = {}
+    for run in runs:
+        name = run["dataset"]
+        if name not in loaded:
+            data = Dataset.read(datasets[name])
+            truth = {kind: read_relevance(path).relevant
+                     for kind, path in relevance[name].items()}
+            loaded = {name: (data, truth, {})}
+        data, truth, ranked = loaded[name]
+        if run["descriptor"] not in ranked:
+            ranked[run["descriptor"]] = read_retrieval(rankings[name][run["descriptor"]])
+        ranking = ranked[run["descriptor"]]
+        errors = pd.read_csv(run["errors"]).set_index("query").loc[[q.name for q in data.queries]]
+        for subset in data.subsets:
+            mask = np.array([subset in q.subsets for q in data.queries])
+            for kind, relevant in truth.items():
+                contributions = per_query_retrieval(ranking.indices[mask], relevant[mask],
+                                                    run["k"])
+                for metric, values in contributions.items():
+                    for threshold in labels:
+                        localized = errors[f"within_{threshold}"].to_numpy(dtype=float)[mask]
+                        records.append({"dataset": name, "subset": subset, "task": run["task"],
+                                        "method": run["method"], "feature": run["feature"],
+                                        "threshold": threshold, "relevance": kind,
+                                        "metric": metric, "descriptor": run["descriptor"],
+                                        "k": run["k"], "retrieval": values,
+                                        "localized": localized})
+    rows = coefficients(records, n_boot=options.bootstrap, seed=options.seed,
+                        confidence=options.confidence)
+    with atomic_path(correlation) as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False, float_format="%.6g")
+    log.info("%d correlation rows from %d points", len(rows), len(records))
