@@ -94,3 +94,32 @@ def test_workflow_rejects_bad_configfile(tmp_path):
     run = snakemake_dry_run("--configfile", str(undefined))
     assert run.returncode != 0
     assert "grid.datasets names 'nowhere'" in run.stderr + run.stdout
+
+
+def test_a_dataset_path_that_does_not_exist_names_the_entry_and_the_path(tmp_path):
+    config = default_config()
+    config["datasets"]["mine"] = {"format": "kapture", "path": str(tmp_path / "nowhere")}
+    validate(config, SCHEMA)
+    config["grid"]["datasets"] = ["mine"]
+    with pytest.raises(ConfigError, match=r"datasets\.mine\.path: .*nowhere does not exist"):
+        resolve_grid(config)
+    (tmp_path / "nowhere" / "mapping").mkdir(parents=True)
+    with pytest.raises(ConfigError, match=r"mapping/sensors/records_camera.txt is missing"):
+        resolve_grid(config)
+    # A dataset that is defined but not in the grid is never looked at.
+    config["grid"]["datasets"] = ["synthetic-indoor"]
+    resolve_grid(config)
+
+
+def test_a_missing_dataset_path_stops_snakemake_with_that_message(tmp_path):
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump({
+        "datasets": {"mine": {"format": "kapture", "path": "no/such/folder"}},
+        "grid": {"datasets": ["mine"]}}))
+    run = subprocess.run([sys.executable, "-m", "snakemake", "-n", "all", "--snakefile",
+                          str(REPO / "Snakefile"), "--directory", str(tmp_path),
+                          "--configfile", str(tmp_path / "bad.yaml")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode != 0
+    out = run.stdout + run.stderr
+    assert "datasets.mine.path: no/such/folder does not exist" in out
+    assert "records_camera.txt" not in out.replace("sensors/records_camera.txt is missing", "")

@@ -57,6 +57,8 @@ def check_config(config: dict) -> None:
         for key in required:
             if key not in entry:
                 raise ConfigError(f"datasets.{name}: format {fmt} needs the key {key!r}")
+    for name in grid["datasets"]:
+        check_dataset_paths(name, config["datasets"][name])
     for name, entry in config["descriptors"].items():
         if entry["kind"] in LEARNED_DESCRIPTOR_SOURCES and "weights" not in entry:
             raise ConfigError(f"descriptors.{name}: kind {entry['kind']} needs 'weights' (path of "
@@ -67,6 +69,27 @@ def check_config(config: dict) -> None:
         if entry["kind"] in LEARNED_FEATURE_SOURCES and "weights" not in entry:
             raise ConfigError(f"features.{name}: kind {entry['kind']} needs 'weights' (path of the "
                               f"checkpoint; from {LEARNED_FEATURE_SOURCES[entry['kind']]})")
+
+
+def check_dataset_paths(name: str, entry: dict) -> None:
+    """The files a dataset of the grid is read from exist (relative paths: from the folder the
+    workflow runs in); else a ConfigError naming the entry, the key and the path, before
+    Snakemake would list the files it cannot find."""
+    keys = {"kapture": ("path",), "colmap": ("model", "images", "queries")}.get(entry["format"],
+                                                                              ())
+    for key in keys:
+        path = entry[key]
+        if not os.path.exists(path):
+            raise ConfigError(f"datasets.{name}.{key}: {path} does not exist (relative to "
+                              f"{os.getcwd()}); fix the path or leave {name!r} out of "
+                              "grid.datasets")
+    if entry["format"] == "kapture":
+        for role in ("mapping", "query"):
+            records = os.path.join(entry["path"], role, "sensors", "records_camera.txt")
+            if not os.path.isfile(records):
+                raise ConfigError(f"datasets.{name}.path: {entry['path']} is not a benchmark "
+                                  f"dataset in kapture format: {records} is missing (it needs "
+                                  "mapping/ and query/ kaptures)")
 
 
 def missing_weights(config: dict, feature: str) -> str | None:
