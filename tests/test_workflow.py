@@ -26,12 +26,12 @@ TINY = {
 }
 
 
-def snakemake(workdir, *args, config=None, timeout=900):
+def snakemake(workdir, *args, config=None, timeout=900, cores=2):
     configfile = workdir / "tiny.yaml"
     configfile.write_text(yaml.safe_dump(config or TINY))
     run = subprocess.run([sys.executable, "-m", "snakemake", *args, "--snakefile",
                           str(REPO / "Snakefile"), "--directory", str(workdir),
-                          "--cores", "2", "--configfile", str(configfile)],
+                          "--cores", str(cores), "--configfile", str(configfile)],
                          capture_output=True, text=True, timeout=timeout)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
     return run.stdout + run.stderr
@@ -149,17 +149,30 @@ def test_killed_run_resumes_to_identical_results(finished, tmp_path):
     assert (tmp_path / ".snakemake" / "locks").is_dir()
     snakemake(tmp_path, "all")
     assert planned_jobs(tmp_path, "all") == []
-    reference = finished / "results"
-    resumed = tmp_path / "results"
+    assert_same_results(finished / "results", tmp_path / "results")
+    assert not list((tmp_path / "results").rglob("*.part")), "a temporary file was left behind"
+
+
+def assert_same_results(reference: Path, other: Path) -> None:
+    """Every table, per-query pose file, submission and per-run evaluation of two runs are the
+    same bytes (cost.csv holds run times: a measurement, different by nature)."""
     compared = 0
     for path in sorted(reference.rglob("*")):
         if path.suffix not in (".csv", ".txt") or path.name == "cost.csv":
-            continue  # cost.csv holds run times: a measurement, different by nature
-        other = resumed / path.relative_to(reference)
-        assert other.read_bytes() == path.read_bytes(), path.relative_to(reference)
+            continue
+        twin = other / path.relative_to(reference)
+        assert twin.read_bytes() == path.read_bytes(), path.relative_to(reference)
         compared += 1
     assert compared > 40
-    assert not list(resumed.rglob("*.part")), "a temporary file was left behind"
+    assert {p.relative_to(other) for p in other.rglob("poses.csv")} == \
+        {p.relative_to(reference) for p in reference.rglob("poses.csv")}
+
+
+def test_results_do_not_depend_on_the_number_of_cores(finished, tmp_path):
+    """One core runs the jobs one after the other, two cores in another order and side by
+    side: the results are the same bytes."""
+    snakemake(tmp_path, "all", cores=1)
+    assert_same_results(finished / "results", tmp_path / "results")
 
 
 def test_bad_dataset_stops_with_the_file_named_and_no_output(tmp_path, strecha_root):
