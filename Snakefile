@@ -18,14 +18,12 @@ validate(config, os.path.join(workflow.basedir, "config", "schema.yaml"))
 
 sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
 from locbench.config import ConfigError, resolve_grid, wildcard_pattern  # noqa: E402
-from locbench.locks import remove_partial_files, remove_stale_locks  # noqa: E402
+from locbench.locks import guard_runs  # noqa: E402
 
-# Only the main process decides: a job running on a cluster node cannot see the head node's run.
-if workflow.is_main_process and remove_stale_locks():
-    # A killed run (SIGKILL, power loss) left its lock: resume instead of asking for --unlock.
-    removed = remove_partial_files("results")
-    print(f"Removed the stale lock of a run that was killed (and {removed} temporary files it "
-          "left); resuming.", file=sys.stderr)
+# One real run at a time per working folder: a second one is refused, naming the live run; a
+# killed run's lock and temporary files are removed by the next run, which resumes. Acts when a
+# run starts (not here: dry runs, --unlock, --rulegraph, --report and cluster jobs are exempt).
+guard_runs(workflow, results="results")
 
 try:
     GRID = resolve_grid(config)
