@@ -449,7 +449,7 @@ def _subfolders(folder: Path) -> list[str]:
 
 
 def _candidates(root: Path, kind: str, type_name: str, method: str | None):
-    """(folder, legacy tar, method) where ``kind`` features of ``type_name`` may be under ``root``."""
+    """(folder, legacy tar, method): where ``kind`` features of ``type_name`` may be in ``root``."""
     recon = root / "reconstruction" / kind
     yield recon / type_name, recon / f"{type_name}.tar", None
     if kind == "matches":
