@@ -374,3 +374,19 @@ def test_feature_folder_errors(tmp_path):
     (tmp_path / "local_features/a/descriptors/descriptors.tar").write_bytes(b"not a tar")
     with pytest.raises(FeatureFileError, match=r"descriptors.tar: not a readable tar archive"):
         find_feature_folder(tmp_path, "descriptors", "a")
+
+
+def test_several_query_kaptures_become_subsets(strecha_root, tmp_path):
+    """Aachen Day-Night v1.1 as kapture's downloader installs it: query_day/ and query_night/."""
+    from helpers.kapture_layouts import link_kapture_sensors
+
+    link_kapture_sensors(strecha_root / "mapping", tmp_path / "mapping", MAPPING)
+    link_kapture_sensors(strecha_root / "query", tmp_path / "query_day", QUERY[:1])
+    link_kapture_sensors(strecha_root / "query", tmp_path / "query_night", QUERY[1:])
+    dataset = read_kapture_dataset("aachen-like", tmp_path,
+                                   query_dirs=["query_day", "query_night"])
+    assert dataset.subsets == ["query_day", "query_night"]
+    assert [im.name for im in dataset.queries_in("query_night")] == QUERY[1:]
+    with pytest.raises(DatasetError, match=r"query_all: missing; a dataset needs its query "
+                       r"kapture \(query_all/\)"):
+        read_kapture_dataset("aachen-like", tmp_path, query_dirs=["query_all"])

@@ -212,32 +212,45 @@ def read_image_list(path: Path) -> list[tuple[str, int]]:
 
 
 def read_kapture_dataset(name: str, root: str | os.PathLike, subsets: dict[str, str] | None = None,
-                         check_files: bool = True) -> Dataset:
+                         check_files: bool = True, mapping_dir: str = "mapping",
+                         query_dirs: list[str] | None = None) -> Dataset:
     """A benchmark dataset from ``root/mapping`` and ``root/query``.
 
     ``subsets`` maps a subset name to a text file (relative to ``root``) listing query image
     names, one per line; without it every query is in the subset ``all``.
+
+    ``mapping_dir`` and ``query_dirs`` name other kapture folders under ``root``: kapture's
+    downloader ships Aachen Day-Night v1.1 with ``query_day/`` and ``query_night/`` (and
+    kapture-localization's tutorial merges them into ``query_all/``). With several query
+    kaptures and no ``subsets``, each query kapture is a subset named after its folder.
     """
     root = Path(root)
     if not root.is_dir():
         raise DatasetError(f"{root}: dataset folder not found")
+    query_dirs = list(query_dirs) if query_dirs else ["query"]
+    if len(set(query_dirs)) != len(query_dirs) or mapping_dir in query_dirs:
+        raise DatasetError(f"{root}: kapture folders {[mapping_dir, *query_dirs]} must differ")
     cameras: dict[str, Camera] = {}
     images: list[Image] = []
-    for role in ("mapping", "query"):
-        role_root = root / role
+    folder_of: dict[str, str] = {}
+    for role, folder in [("mapping", mapping_dir)] + [("query", q) for q in query_dirs]:
+        role_root = root / folder
         if not role_root.is_dir():
-            raise DatasetError(f"{role_root}: missing; a dataset needs mapping/ and query/ kaptures")
+            raise DatasetError(f"{role_root}: missing; a dataset needs its {role} kapture "
+                               f"({folder}/)")
         role_cameras, role_images = read_kapture_images(role_root, role)
         for cam_id, cam in role_cameras.items():
             if cam_id in cameras and cameras[cam_id] != cam:
                 # Same sensor id with other intrinsics in the other kapture: keep both, apart.
-                cam_id_role = f"{role}:{cam_id}"
+                cam_id_role = f"{role if len(query_dirs) == 1 else folder}:{cam_id}"
                 cameras[cam_id_role] = cam
                 for im in role_images:
                     if im.camera == cam_id:
                         im.camera = cam_id_role
             else:
                 cameras[cam_id] = cam
+        for im in role_images:
+            folder_of[im.name] = folder
         images.extend(role_images)
     if check_files:
         for im in images:
@@ -256,9 +269,14 @@ def read_kapture_dataset(name: str, root: str | os.PathLike, subsets: dict[str, 
                     raise DatasetError(f"{list_path}, line {number}: query subset {subset!r} names "
                                        f"{image_name!r}, which is not a query image of {root}")
                 membership[image_name].append(subset)
+    if not subsets and len(query_dirs) > 1:
+        subset_names = list(query_dirs)
     for im in images:
         if im.role == "query":
-            im.subsets = tuple(membership[im.name]) if subsets else ("all",)
+            if subsets:
+                im.subsets = tuple(membership[im.name])
+            else:
+                im.subsets = (folder_of[im.name],) if len(query_dirs) > 1 else ("all",)
     return Dataset(name, cameras, images, subset_names, str(root.resolve()))
 
 
