@@ -367,9 +367,12 @@ def match_pairs_lightglue(features: Mapping[str, LocalFeatures], pairs,
     ``features``: a LocalFeatureReader or a mapping name -> LocalFeatures (keypoints in the
     COLMAP convention of the original image); ``image_sizes``: name -> (width, height) of the
     original image; ``weights``: 'aliked', 'disk' (the wheel's) or a checkpoint path (``net``:
-    an already loaded one instead). Each pair runs on its own: on a CPU the per-pair matrices
-    already fill the cores, and padding pairs to a common length would only add work.
-    Deterministic for a given thread count. ``progress(done, total)`` after each pair.
+    an already loaded one instead). Each pair runs on its own, unpadded (stacking pairs would
+    need padding to a common length and masks: more attention work for no larger products,
+    ~1000 x 256 operands already fill the cores); each image's projected
+    descriptors and encoding are computed once for all its pairs (``cache_images`` at a
+    time). Deterministic (on Strecha bitwise equal with 1 and 2 threads).
+    ``progress(done, total)`` after each pair.
     """
     _check_options(depth_confidence, width_confidence, filter_threshold)
     pairs = canonical_unique_pairs(pairs)
