@@ -303,7 +303,7 @@ def test_bad_parameters_name_the_parameter(kind, params, name):
 
 
 def test_defaults_and_kinds():
-    assert KINDS == ("sift", "r2d2", "aliked", "precomputed")
+    assert KINDS == ("sift", "r2d2", "aliked", "disk", "precomputed")
     assert check_params("sift", {}) == {"max_keypoints": 2048, "root": True, "max_side": 0}
     r2d2 = check_params("r2d2", {"kind": "r2d2"})
     assert (r2d2["min_size"], r2d2["max_size"], r2d2["max_keypoints"]) == (256, 1024, 5000)
