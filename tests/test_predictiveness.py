@@ -1,0 +1,314 @@
+"""Per-query predictiveness: ROC AUC of a query's retrieval outcome for its localization.
+
+The scene (tests/helpers/analysis.py): database cameras every 10 m on a line, query i 1 m
+beside database image i; covisibility relevance {i, i + 1}, pose relevance within 12 m
+({i - 1, i, i + 1}). Rankings and outcomes are chosen so that every AUC is checkable by hand.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
+from scipy import stats
+
+from locbench.predictiveness import (BEST_COLUMNS, TABLE_COLUMNS, PredictivenessError, auc,
+                                     best_measures, predictiveness_table, query_auc,
+                                     retrieval_measures, weighted_auc, write_table)
+
+# Top 3 of every query. At k = 2, "a" retrieves a covisible image for q0, q2, q4 (q4: two),
+# "b" for q1, q3, q5 (two each); "b" also retrieves db1 for q2, pose-relevant but not covisible.
+RANKINGS = {
+    "a": [[0, 5, 6], [7, 6, 5], [2, 7, 6], [7, 0, 6], [4, 5, 0], [0, 1, 2]],
+    "b": [[6, 7, 0], [1, 2, 3], [0, 1, 2], [3, 4, 5], [7, 6, 0], [5, 6, 7]],
+    "oracle": [[0, 1, 2], [1, 2, 0], [2, 3, 1], [3, 4, 2], [4, 5, 3], [5, 6, 4]],
+    "random": [[3, 1, 7], [5, 0, 2], [6, 4, 1], [2, 7, 0], [1, 3, 6], [4, 2, 5]],
+}
+GOOD = (0.1, 0.5, "")  # within both thresholds
+FAILED = (None, None, "too few inliers")
+
+
+def outcomes_for(localized):
+    return [GOOD if ok else FAILED for ok in localized]
+
+
+def scene_runs(scene, localized: dict, task="task2b", variant="sift", k=2, root=None):
+    return [run_of("line", task, d, variant, k,
+                   errors_frame(scene["query_names"], scene["query_centers"],
+                                outcomes_for(localized[d]), scene["query_subsets"]), root)
+            for d in localized]
+
+
+A_LOC = [True, False, True, False, True, False]
+B_LOC = [False, True, False, True, False, True]
+
+
+def base_runs(scene, oracle=(True,) * 6, random=(False, True) * 3, root=None):
+    return scene_runs(scene, {"a": A_LOC, "b": B_LOC, "oracle": list(oracle),
+                              "random": list(random)}, root=root)
+
+
+def rows_by(rows, **match):
+    out = [r for r in rows if all(r[key] == value for key, value in match.items())]
+    return out
+
+
+def one(rows, **match):
+    found = rows_by(rows, **match)
+    assert len(found) == 1, (match, len(found))
+    return found[0]
+
+
+# ----------------------------------------------------------------------------- the statistic
+
+def test_auc_hand_cases():
+    assert auc([1, 2, 3, 4], [0, 0, 1, 1]) == 1.0  # perfect predictor
+    assert auc([4, 3, 2, 1], [0, 0, 1, 1]) == 0.0  # inverted
+    assert auc([7, 7, 7, 7], [0, 1, 0, 1]) == 0.5  # all tied
+    # pos {2, 3} vs neg {1, 2}: 2>1, 2=2 (1/2), 3>1, 3>2 -> 3.5 / 4
+    assert auc([1, 2, 2, 3], [0, 0, 1, 1]) == 0.875
+    assert math.isnan(auc([1, 2, 3], [1, 1, 1]))  # no negative: NaN, not an error
+    assert math.isnan(auc([1, 2, 3], [0, 0, 0]))
+    assert math.isnan(auc([], []))
+
+
+def test_auc_is_mann_whitney_with_ties():
+    rng = np.random.default_rng(3)
+    scores = rng.integers(0, 6, 300).astype(float)  # many ties
+    labels = rng.random(300) < 0.35
+    u = stats.mannwhitneyu(scores[labels], scores[~labels]).statistic
+    assert auc(scores, labels) == pytest.approx(u / (labels.sum() * (~labels).sum()), abs=1e-12)
+
+
+def test_weighted_auc_counts_copies():
+    rng = np.random.default_rng(4)
+    scores, labels = rng.random(50).round(1), rng.random(50) < 0.5
+    weights = rng.integers(0, 4, (3, 50))
+    got = weighted_auc(scores, labels, weights)
+    for row, w in zip(got, weights):
+        copies = np.repeat(np.arange(50), w)
+        assert row == pytest.approx(auc(scores[copies], labels[copies]), abs=1e-12)
+
+
+def test_bootstrap_is_seeded_and_reproducible():
+    rng = np.random.default_rng(5)
+    scores, labels = rng.random((40, 3)), (rng.random((40, 3)) < 0.5).astype(float)
+    first = query_auc(scores, labels, n_boot=300, seed=11)
+    assert query_auc(scores, labels, n_boot=300, seed=11) == first
+    other = query_auc(scores, labels, n_boot=300, seed=12)
+    assert other["auc"] == first["auc"] and other["ci_low"] != first["ci_low"]
+    assert first["ci_low"] <= first["auc"] <= first["ci_high"]
+    assert (first["n_points"], first["n_queries"], first["n_boot_valid"]) == (120, 40, 300)
+    none = query_auc(scores, labels, n_boot=0)
+    assert none["auc"] == first["auc"] and math.isnan(none["ci_low"]) and none["n_boot"] == 0
+
+
+def test_bootstrap_moves_a_querys_points_together():
+    """D identical descriptors: each query's D points are copies. Resampling queries gives
+    exactly the single descriptor's bootstrap; resampling points would not."""
+    rng = np.random.default_rng(6)
+    scores, labels = rng.random(60), (rng.random(60) < 0.4).astype(float)
+    single = query_auc(scores, labels, n_boot=400, seed=2)
+    copies = query_auc(np.column_stack([scores] * 4), np.column_stack([labels] * 4),
+                       n_boot=400, seed=2)
+    assert copies["auc"] == pytest.approx(single["auc"], abs=1e-12)
+    assert (copies["ci_low"], copies["ci_high"]) == pytest.approx((single["ci_low"],
+                                                                   single["ci_high"]), abs=1e-12)
+    assert copies["n_points"] == 240 and copies["n_queries"] == 60
+    # Resampling the 240 points independently would treat copies as independent evidence and
+    # shrink the interval by about a factor 2 (sqrt 4).
+    independent = query_auc(np.repeat(scores, 4), np.repeat(labels, 4), n_boot=400, seed=2)
+    assert (independent["ci_high"] - independent["ci_low"]) < 0.7 * (single["ci_high"]
+                                                                      - single["ci_low"])
+
+
+# ----------------------------------------------------------------------------- measures
+
+def test_retrieval_measures_by_hand():
+    scene = line_scene()
+    got = retrieval_measures(np.array(RANKINGS["b"]), scene["relevance"], 2,
+                             scene["query_centers"], scene["db_centers"])
+    np.testing.assert_array_equal(got[("relevant_in_top_k", "covisibility")], [0, 1, 0, 1, 0, 1])
+    np.testing.assert_array_equal(got[("precision_at_k", "covisibility")], [0, 1, 0, 1, 0, 1])
+    np.testing.assert_array_equal(got[("relevant_in_top_k", "pose")], [0, 1, 1, 1, 0, 1])
+    np.testing.assert_array_equal(got[("precision_at_k", "pose")], [0, 1, 0.5, 1, 0, 1])
+    # top-1: db6 for q0 at x=1 (59 m), db1 for q1 (1 m), db0 for q2 at 21 m, ...
+    np.testing.assert_allclose(got[("top1_pose_distance_m", "none")], [59, 1, 21, 1, 29, 1])
+
+
+# ----------------------------------------------------------------------------- the table
+
+def test_table_by_hand(tmp_path):
+    scene = line_scene()
+    qs = query_set(scene, RANKINGS)
+    runs = base_runs(scene, root=tmp_path)  # through errors.csv and read_run
+    rows = predictiveness_table(runs, {"line": qs}, n_boot=200, seed=0)
+    assert set(rows[0]) == set(TABLE_COLUMNS)
+    tested = rows_by(rows, points="descriptors", threshold=LOW, subset="all")
+    assert len(tested) == 5  # 2 measures x 2 relevance kinds + the distance
+    for r in tested:
+        assert (r["dataset"], r["task"], r["method"], r["feature"], r["k"]) == \
+            ("line", "task2b", "global-sfm", "sift", 2)
+        assert r["descriptors"] == "a;b"
+        assert (r["n_points"], r["n_positive"], r["n_negative"], r["n_queries"]) == (12, 6, 6, 6)
+    # Localized exactly where a covisible image was retrieved: perfect predictors.
+    for measure in ("relevant_in_top_k", "precision_at_k"):
+        r = one(tested, measure=measure, relevance="covisibility")
+        assert r["auc"] == 1.0 and r["ci_low"] == 1.0 and r["ci_high"] == 1.0
+        assert r["n_without_relevant"] == 0
+    r = one(tested, measure="top1_pose_distance_m")
+    assert r["auc"] == 1.0 and r["orientation"] == "lower" and r["relevance"] == "none"
+    assert math.isnan(r["n_without_relevant"])
+    # Pose relevance: b's q2 (not localized) retrieves a pose-relevant db1.
+    # any relevant: positives all 1, negatives five 0 and one 1 -> (30 + 6 * 0.5) / 36
+    assert one(tested, measure="relevant_in_top_k", relevance="pose")["auc"] == \
+        pytest.approx(33 / 36, abs=1e-12)
+    # P@2: positives [.5, .5, 1, 1, 1, 1], negatives [0, 0, 0, 0, .5, 0] -> 35 / 36
+    assert one(tested, measure="precision_at_k", relevance="pose")["auc"] == \
+        pytest.approx(35 / 36, abs=1e-12)
+    for r in tested:
+        assert r["ci_low"] <= r["auc"] <= r["ci_high"] and r["n_boot_valid"] > 190
+
+
+def test_inverted_outcomes_give_zero():
+    scene = line_scene()
+    qs = query_set(scene, RANKINGS)
+    runs = scene_runs(scene, {"a": [not x for x in A_LOC], "b": [not x for x in B_LOC]})
+    rows = predictiveness_table(runs, {"line": qs}, n_boot=50)
+    r = one(rows, points="descriptors", threshold=LOW, subset="all",
+            measure="relevant_in_top_k", relevance="covisibility")
+    assert r["auc"] == 0.0
+
+
+def test_bounds_are_references_never_points():
+    scene = line_scene()
+    qs = query_set(scene, RANKINGS)
+    one_way = predictiveness_table(base_runs(scene), {"line": qs}, n_boot=100, seed=3)
+    other_way = predictiveness_table(base_runs(scene, oracle=(False, True) * 3,
+                                               random=(True,) * 6), {"line": qs},
+                                     n_boot=100, seed=3)
+    tested = [r for r in one_way if r["points"] == "descriptors"]
+    assert tested == [r for r in other_way if r["points"] == "descriptors"]
+    assert {r["points"] for r in one_way} == {"descriptors", "oracle", "random"}
+    oracle = one(one_way, points="oracle", threshold=LOW, subset="all",
+                 measure="relevant_in_top_k", relevance="covisibility")
+    # Every oracle query localized: no negative class, NaN and no error.
+    assert math.isnan(oracle["auc"]) and oracle["n_negative"] == 0 and oracle["n_points"] == 6
+    assert oracle["descriptors"] == "oracle" and oracle["n_boot_valid"] == 0
+    # The random bound's localized queries (q1, q3, q5) retrieved db5, db2, db4 first: top-1
+    # distances 39, 11, 11 m against q0's 29, q2's 39 (a tie), q4's 31 m -> (0.5 + 3 + 3) / 9.
+    rand = one(one_way, points="random", threshold=LOW, subset="all",
+               measure="top1_pose_distance_m")
+    assert rand["auc"] == pytest.approx(6.5 / 9, abs=1e-12)
+
+
+def test_queries_without_ground_truth_are_not_points():
+    scene = line_scene()
+    qs = query_set(scene, RANKINGS)
+    outcomes = {d: outcomes_for(loc) for d, loc in (("a", A_LOC), ("b", B_LOC))}
+    runs = []
+    for d, outs in outcomes.items():
+        outs = list(outs)
+        outs[0] = None  # q0 has no ground truth
+        runs.append(run_of("line", "task2a", d, "sift", 2,
+                           errors_frame(scene["query_names"], scene["query_centers"], outs)))
+    rows = predictiveness_table(runs, {"line": qs}, thresholds=[HIGH], n_boot=20)
+    for r in rows:
+        assert (r["n_points"], r["n_queries"], r["threshold"]) == (10, 5, HIGH)
+        assert r["method"] == "local-sfm"
+
+
+def test_subsets_and_groups():
+    subsets = [("day",)] * 3 + [("night",)] * 3
+    scene = line_scene(subsets=subsets)
+    qs = query_set(scene, RANKINGS)
+    runs = (scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
+            + scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task2b", variant="sift", k=2))
+    rows = predictiveness_table(runs, {"line": qs}, n_boot=10)
+    assert {(r["task"], r["method"], r["feature"], r["k"]) for r in rows} == \
+        {("task1", "csi", "none", 1), ("task2b", "global-sfm", "sift", 2)}
+    assert [s for s in dict.fromkeys(r["subset"] for r in rows)] == ["day", "night", "all"]
+    for subset, n in (("day", 3), ("night", 3), ("all", 6)):
+        assert {r["n_queries"] for r in rows if r["subset"] == subset} == {n}
+    # A group's result does not depend on the other groups in the table.
+    alone = predictiveness_table(runs[2:], {"line": qs}, n_boot=10)
+    assert alone == [r for r in rows if r["task"] == "task2b"]
+
+
+def test_errors_name_the_problem(tmp_path):
+    scene = line_scene()
+    qs = query_set(scene, {"a": RANKINGS["a"]})
+    runs = scene_runs(scene, {"a": A_LOC, "b": B_LOC})
+    with pytest.raises(PredictivenessError, match="no ranking of descriptor 'b'"):
+        predictiveness_table(runs, {"line": qs})
+    runs = scene_runs(scene, {"a": A_LOC}, k=5)
+    with pytest.raises(PredictivenessError, match="k = 5 but the retrieval kept only the top 3"):
+        predictiveness_table(runs, {"line": qs})
+    with pytest.raises(PredictivenessError, match=r"no column\(s\) \['within_1m,1deg'\]"):
+        predictiveness_table(scene_runs(scene, {"a": A_LOC}), {"line": qs}, thresholds=["1m,1deg"])
+    with pytest.raises(PredictivenessError, match="no query set"):
+        predictiveness_table(scene_runs(scene, {"a": A_LOC}), {})
+    path = tmp_path / "line" / "task2b" / "a" / "sift" / "k2" / "errors.csv"
+    path.parent.mkdir(parents=True)
+    errors_frame(scene["query_names"], scene["query_centers"], outcomes_for(A_LOC)) \
+        .drop(columns=["localized"]).to_csv(path, index=False)
+    from locbench.predictiveness import read_run
+    with pytest.raises(PredictivenessError, match=r"errors\.csv: missing column\(s\) \['localized'\]"):
+        read_run(path)
+    with pytest.raises(PredictivenessError, match="not a run's errors file"):
+        read_run(tmp_path / "errors.csv")
+    short = scene_runs(scene, {"a": A_LOC})[0]
+    short.errors = short.errors.iloc[1:]
+    with pytest.raises(PredictivenessError, match=r"missing \['q0'\]"):
+        predictiveness_table([short], {"line": qs})
+
+
+# ----------------------------------------------------------------------------- best measure
+
+def _row(measure, relevance, auc_value, low, high, **key):
+    base = {"dataset": "d", "subset": "all", "task": "task2b", "method": "global-sfm",
+            "feature": "sift", "k": 5, "threshold": LOW, "points": "descriptors"}
+    return {**base, **key, "measure": measure, "relevance": relevance, "auc": auc_value,
+            "ci_low": low, "ci_high": high}
+
+
+def test_best_measure_and_overlap():
+    rows = [_row("relevant_in_top_k", "covisibility", 0.70, 0.65, 0.75),
+            _row("precision_at_k", "covisibility", 0.80, 0.76, 0.84),
+            _row("top1_pose_distance_m", "none", 0.60, 0.50, 0.70),
+            _row("relevant_in_top_k", "pose", math.nan, math.nan, math.nan),
+            # another group: overlapping intervals
+            _row("relevant_in_top_k", "covisibility", 0.70, 0.60, 0.80, k=10),
+            _row("precision_at_k", "covisibility", 0.72, 0.62, 0.82, k=10),
+            # the bounds never compete
+            _row("top1_pose_distance_m", "none", 0.99, 0.98, 1.0, points="oracle")]
+    best = {r["k"]: r for r in best_measures(pd.DataFrame(rows))}
+    assert set(best[5]) == set(BEST_COLUMNS)
+    assert (best[5]["best_measure"], best[5]["best_relevance"], best[5]["best_auc"]) == \
+        ("precision_at_k", "covisibility", 0.80)
+    assert (best[5]["runner_up_measure"], best[5]["runner_up_auc"]) == ("relevant_in_top_k", 0.70)
+    assert best[5]["ci_overlap"] is False and best[5]["n_measures"] == 3  # NaN does not compete
+    assert best[10]["best_measure"] == "precision_at_k" and best[10]["ci_overlap"] is True
+    # Equal AUCs (at k = 1 the two relevance measures coincide): the fixed order decides.
+    tie = best_measures([_row("precision_at_k", "pose", 0.7, 0.6, 0.8),
+                         _row("relevant_in_top_k", "pose", 0.7, 0.6, 0.8)])[0]
+    assert tie["best_measure"] == "relevant_in_top_k" and tie["ci_overlap"] is True
+    alone = best_measures([_row("precision_at_k", "pose", 0.7, math.nan, math.nan)])[0]
+    assert alone["runner_up_measure"] == "" and alone["ci_overlap"] is None
+
+
+def test_table_round_trip_and_best(tmp_path):
+    scene = line_scene()
+    rows = predictiveness_table(base_runs(scene), {"line": query_set(scene, RANKINGS)}, n_boot=50)
+    path = tmp_path / "predictiveness.csv"
+    write_table(rows, path, TABLE_COLUMNS)
+    assert list(pd.read_csv(path).columns) == TABLE_COLUMNS
+    from_file = best_measures(path)
+    assert from_file == best_measures(rows)
+    row = [r for r in from_file if r["threshold"] == LOW and r["subset"] == "all"][0]
+    # Three measures tie at AUC 1; the fixed order names the first.
+    assert row["best_measure"] == "relevant_in_top_k" and row["best_auc"] == 1.0
+    write_table([], tmp_path / "empty.csv", TABLE_COLUMNS)
+    assert best_measures(tmp_path / "empty.csv") == []

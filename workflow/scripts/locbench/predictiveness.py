@@ -1,0 +1,594 @@
+"""Per-query predictiveness: does a query's own retrieval outcome predict its localization?
+
+The correlation table (``correlation.py``) relates *aggregate* retrieval metrics to aggregate
+accuracy over a few dozen (descriptor, k) points. Here the unit is the query: for each task
+(and method, local feature), dataset, subset, k, accuracy threshold and relevance definition,
+every (query, descriptor) pair is a point with
+
+- a retrieval measure of that query under that descriptor at k (:data:`MEASURES`):
+  ``relevant_in_top_k`` (1 if any relevant database image is among the top k, else 0),
+  ``precision_at_k`` (relevant among the top k / k) and ``top1_pose_distance_m`` (camera-centre
+  distance of the top-1 database image to the query; it needs no relevance definition, so its
+  rows have ``relevance = "none"``);
+- a label: the query was localized within the threshold (the ``within_<threshold>`` column of
+  the run's ``errors.csv``; failures are never dropped, they are negatives).
+
+The statistic is the ROC AUC of the measure as a score for the label, i.e. the Mann-Whitney
+probability that a localized point scores higher than a non-localized one, ties counting 1/2.
+Every measure is oriented so that AUC > 0.5 means "a better retrieval outcome goes with
+localization": the distance is scored as its negative. AUC is NaN (not an error) when a class
+is empty.
+
+Points are the descriptors *under test* only. The oracle and random bounds (``bounds``) are
+never points of that statistic; each bound gets its own rows (``points`` = the bound's name)
+as a clearly labelled reference: e.g. the oracle's ``relevant_in_top_k`` is nearly constant,
+so its AUC says how much of the signal survives once retrieval is perfect.
+
+Queries without any relevant database image (under a relevance definition) stay in: their
+retrieval outcome is genuinely "nothing relevant retrieved", exactly what failure attribution
+(``failures.py``) calls a retrieval failure, and keeping them gives every measure of a group the
+same points, so that AUCs of different measures are comparable. Their number is reported
+(``n_without_relevant``). Queries without ground truth are not points.
+
+Confidence intervals: percentile bootstrap over *queries*. A resample draws the subset's
+queries with replacement; every point of a drawn query (one per descriptor) moves with it, so
+the interval reflects that the D points of one query are not independent. The AUC of a
+resample is the weighted Mann-Whitney statistic with the draw counts as weights. Resamples
+come from ``np.random.default_rng(seed)`` afresh for every row, so a row does not depend on
+which other rows are computed, and all measures (and bounds) of one (group, subset) see the
+same resamples.
+
+Inputs (plain Python, no Snakemake): :class:`QuerySet` per dataset (query names, subsets,
+camera centres, relevance matrices, rankings) and :class:`Run` per localization run (its
+``errors.csv`` as a DataFrame). :func:`read_run` reads a run from its path in the workflow's
+layout, :func:`query_set_from_dataset` builds a QuerySet from a ``Dataset``.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.sparse as sp
+
+from .evaluation import ALL_SUBSET
+from .retrieval_metrics import relevant_in_top_k
+
+MEASURES = ("relevant_in_top_k", "precision_at_k", "top1_pose_distance_m")
+# +1: higher measure = better retrieval; -1: lower is better (scored as its negative).
+ORIENTATION = {"relevant_in_top_k": 1, "precision_at_k": 1, "top1_pose_distance_m": -1}
+RELEVANCE_FREE = ("top1_pose_distance_m",)
+NO_RELEVANCE = "none"
+DEFAULT_BOUNDS = ("oracle", "random")
+DESCRIPTORS_UNDER_TEST = "descriptors"
+TASK2_METHOD = {"task2a": "local-sfm", "task2b": "global-sfm"}
+WITHIN_PREFIX = "within_"
+ERRORS_COLUMNS = ("query", "localized", "has_ground_truth", "position_error_m")
+
+TABLE_COLUMNS = ["dataset", "subset", "task", "method", "feature", "k", "threshold",
+                 "relevance", "measure", "orientation", "points", "descriptors", "auc",
+                 "ci_low", "ci_high", "confidence", "n_points", "n_positive", "n_negative",
+                 "n_queries", "n_without_relevant", "n_boot", "n_boot_valid"]
+BEST_KEY = ["dataset", "subset", "task", "method", "feature", "k", "threshold"]
+BEST_COLUMNS = BEST_KEY + ["best_measure", "best_relevance", "best_auc", "best_ci_low",
+                           "best_ci_high", "runner_up_measure", "runner_up_relevance",
+                           "runner_up_auc", "runner_up_ci_low", "runner_up_ci_high",
+                           "ci_overlap", "n_measures"]
+
+
+class PredictivenessError(ValueError):
+    """Bad input to the per-query analyses; the message names the run / file and column."""
+
+
+# ----------------------------------------------------------------------------- inputs
+
+@dataclass
+class QuerySet:
+    """Everything per dataset that the per-query analyses need, in the dataset's query order.
+
+    ``query_centers`` (Q, 3) may hold NaN rows for queries without ground truth;
+    ``relevance``: kind ("covisibility", "pose") -> bool (Q, N); ``rankings``: descriptor ->
+    database indices (Q, K), best first (``Retrieval.indices``). ``image_paths`` (image name ->
+    file) is only needed by the gallery.
+    """
+    dataset: str
+    query_names: list[str]
+    query_subsets: list[tuple[str, ...]]
+    subsets: list[str]
+    query_centers: np.ndarray
+    db_centers: np.ndarray
+    relevance: dict[str, np.ndarray]
+    rankings: dict[str, np.ndarray]
+    db_names: list[str] | None = None
+    image_paths: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        where = f"query set of dataset {self.dataset!r}"
+        self.query_names = [str(n) for n in self.query_names]
+        q = len(self.query_names)
+        if len(set(self.query_names)) != q:
+            raise PredictivenessError(f"{where}: query names are not unique")
+        self.query_subsets = [tuple(s) for s in self.query_subsets]
+        if len(self.query_subsets) != q:
+            raise PredictivenessError(f"{where}: {len(self.query_subsets)} subset lists for {q} queries")
+        self.query_centers = np.asarray(self.query_centers, np.float64).reshape(-1, 3)
+        self.db_centers = np.asarray(self.db_centers, np.float64).reshape(-1, 3)
+        if len(self.query_centers) != q:
+            raise PredictivenessError(f"{where}: {len(self.query_centers)} query centres for {q} queries")
+        n = len(self.db_centers)
+        if self.db_names is not None and len(self.db_names) != n:
+            raise PredictivenessError(f"{where}: {len(self.db_names)} database names for {n} centres")
+        relevance = {}
+        for kind, matrix in self.relevance.items():
+            matrix = np.asarray(getattr(matrix, "relevant", matrix), bool)
+            if matrix.shape != (q, n):
+                raise PredictivenessError(f"{where}: {kind} relevance has shape {matrix.shape}, "
+                                          f"expected (queries, database) = ({q}, {n})")
+            relevance[str(kind)] = matrix
+        self.relevance = relevance
+        rankings = {}
+        for descriptor, ranking in self.rankings.items():
+            indices = np.asarray(getattr(ranking, "indices", ranking))
+            if indices.ndim != 2 or len(indices) != q:
+                raise PredictivenessError(f"{where}: the ranking of {descriptor!r} has shape "
+                                          f"{indices.shape}, expected ({q}, K)")
+            if indices.size and (indices.min() < 0 or indices.max() >= n):
+                raise PredictivenessError(f"{where}: the ranking of {descriptor!r} has database "
+                                          f"indices outside [0, {n})")
+            rankings[str(descriptor)] = indices.astype(np.intp)
+        self.rankings = rankings
+
+    def subset_mask(self, subset: str) -> np.ndarray:
+        if subset == ALL_SUBSET:
+            return np.ones(len(self.query_names), bool)
+        if subset not in self.subsets:
+            raise PredictivenessError(f"dataset {self.dataset!r} has no query subset {subset!r} "
+                                      f"(it has {self.subsets})")
+        return np.array([subset in s for s in self.query_subsets], bool)
+
+    def analysis_subsets(self, include_all: bool = True) -> list[str]:
+        """The dataset's subsets, plus "all" over every query when there are several (as the
+        evaluation's summary has it)."""
+        subsets = list(self.subsets)
+        if include_all and ALL_SUBSET not in subsets:
+            subsets.append(ALL_SUBSET)
+        return subsets
+
+    def ranking(self, descriptor: str) -> np.ndarray:
+        if descriptor not in self.rankings:
+            raise PredictivenessError(f"dataset {self.dataset!r}: no ranking of descriptor "
+                                      f"{descriptor!r} (have {sorted(self.rankings)})")
+        return self.rankings[descriptor]
+
+    def relevant(self, kind: str) -> np.ndarray:
+        if kind not in self.relevance:
+            raise PredictivenessError(f"dataset {self.dataset!r}: no {kind!r} relevance "
+                                      f"(have {sorted(self.relevance)})")
+        return self.relevance[kind]
+
+
+def query_set_from_dataset(dataset, relevance: Mapping, rankings: Mapping) -> QuerySet:
+    """A QuerySet from a ``locbench.dataset.Dataset``, relevance (kind -> Relevance or bool
+    array) and rankings (descriptor -> Retrieval or index array).
+
+    Relevance and Retrieval objects carry their query / database names; they must be the
+    dataset's, in its order (the files are written that way; a mismatch means a stale file).
+    """
+    queries, mapping = dataset.queries, dataset.mapping
+    names = [q.name for q in queries]
+    db_names = [im.name for im in mapping]
+    for what, objects in (("relevance", relevance), ("retrieval", rankings)):
+        for key, obj in objects.items():
+            for attr, expected in (("query_names", names), ("db_names", db_names)):
+                got = getattr(obj, attr, None)
+                if got is not None and list(got) != expected:
+                    raise PredictivenessError(f"dataset {dataset.name!r}: the {what} of {key!r} is "
+                                              f"over other {attr} than the dataset (stale file?)")
+    centers = np.array([q.center if q.pose is not None else np.full(3, np.nan) for q in queries],
+                       np.float64).reshape(-1, 3)
+    return QuerySet(dataset.name, names, [tuple(q.subsets) for q in queries], list(dataset.subsets),
+                    centers, dataset.centers(mapping), dict(relevance), dict(rankings),
+                    db_names, {im.name: im.path for im in dataset.images})
+
+
+@dataclass
+class Run:
+    """One localization run: its labels and its per-query ``errors.csv`` (a DataFrame with the
+    columns query, localized, has_ground_truth, position_error_m, rotation_error_deg,
+    within_<threshold>..., reason, as ``query_results.write_run`` writes it)."""
+    dataset: str
+    task: str
+    method: str
+    feature: str
+    descriptor: str
+    k: int
+    errors: pd.DataFrame
+    source: str = ""
+
+    def __post_init__(self):
+        self.k = int(self.k)
+        if self.k < 1:
+            raise PredictivenessError(f"{self.where}: k must be >= 1, got {self.k}")
+        missing = [c for c in ERRORS_COLUMNS if c not in self.errors.columns]
+        if missing:
+            raise PredictivenessError(f"{self.where}: missing column(s) {missing} "
+                                      f"(it has {list(self.errors.columns)})")
+
+    @property
+    def where(self) -> str:
+        return self.source or (f"run {self.dataset}/{self.task}/{self.method}/{self.feature}/"
+                               f"{self.descriptor}/k{self.k}")
+
+    @property
+    def group(self) -> tuple:
+        return (self.dataset, self.task, self.method, self.feature, self.k)
+
+    def thresholds(self) -> list[str]:
+        return [c[len(WITHIN_PREFIX):] for c in self.errors.columns if c.startswith(WITHIN_PREFIX)]
+
+    def aligned(self, query_names: Sequence[str]) -> pd.DataFrame:
+        """errors indexed by query in the given order; every query exactly once."""
+        frame = self.errors
+        names = frame["query"].astype(str)
+        if names.duplicated().any():
+            raise PredictivenessError(f"{self.where}: query {names[names.duplicated()].iloc[0]!r} "
+                                      "appears twice in column 'query'")
+        frame = frame.set_index(names)
+        missing = [n for n in query_names if n not in frame.index]
+        extra = sorted(set(frame.index) - set(query_names))
+        if missing or extra:
+            raise PredictivenessError(f"{self.where}: column 'query' does not list the dataset's "
+                                      f"queries exactly (missing {missing[:3]}, extra {extra[:3]})")
+        return frame.loc[list(query_names)]
+
+    def within(self, query_names: Sequence[str], threshold: str) -> np.ndarray:
+        """float (Q,): 1 localized within, 0 not, NaN without ground truth."""
+        column = WITHIN_PREFIX + threshold
+        frame = self.aligned(query_names)
+        if column not in frame.columns:
+            raise PredictivenessError(f"{self.where}: no column {column!r} (thresholds in the file: "
+                                      f"{self.thresholds()})")
+        gt = _bool_column(frame, "has_ground_truth", self.where)
+        value = _bool_column(frame, column, self.where).astype(np.float64)
+        return np.where(gt, value, np.nan)
+
+
+def _bool_column(frame: pd.DataFrame, column: str, where: str) -> np.ndarray:
+    values = frame[column]
+    if values.dtype == bool:
+        return values.to_numpy(bool)
+    text = values.astype(str).str.strip().str.lower()
+    known = text.isin(["true", "false", "1", "0", "1.0", "0.0"])
+    if not known.all():
+        raise PredictivenessError(f"{where}: column {column!r} must be boolean, found "
+                                  f"{values[~known].iloc[0]!r}")
+    return text.isin(["true", "1", "1.0"]).to_numpy(bool)
+
+
+def run_labels(task: str, variant: str) -> tuple[str, str]:
+    """(method, feature) of a run folder's variant: Task 1's variant is its method, Task 2's
+    its local feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` layout)."""
+    if task == "task1":
+        return variant, "none"
+    if task in TASK2_METHOD:
+        return TASK2_METHOD[task], variant
+    raise PredictivenessError(f"unknown task {task!r} (expected task1, task2a or task2b)")
+
+
+def read_run(path: str | os.PathLike) -> Run:
+    """A Run from ``.../{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv``."""
+    path = Path(path)
+    parts = path.parts
+    if len(parts) < 6 or not parts[-2].startswith("k") or not parts[-2][1:].isdigit():
+        raise PredictivenessError(f"{path}: not a run's errors file "
+                                  "(expected .../{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv)")
+    dataset, task, descriptor, variant, k = parts[-6:-1]
+    method, feature = run_labels(task, variant)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: the run's errors file does not exist")
+    try:
+        errors = pd.read_csv(path, dtype={"query": str, "subsets": str, "reason": str},
+                             keep_default_na=False, na_values={"position_error_m": ["", "nan"],
+                                                               "rotation_error_deg": ["", "nan"]})
+    except pd.errors.EmptyDataError as error:
+        raise PredictivenessError(f"{path}: empty errors file") from error
+    for column in ("position_error_m", "rotation_error_deg"):
+        if column in errors.columns:
+            errors[column] = pd.to_numeric(errors[column], errors="raise")
+    return Run(dataset, task, method, feature, descriptor, int(k[1:]), errors, str(path))
+
+
+def group_runs(runs: Iterable[Run]) -> dict[tuple, dict[str, Run]]:
+    """(dataset, task, method, feature, k) -> {descriptor: run}, keys sorted."""
+    groups: dict[tuple, dict[str, Run]] = {}
+    for run in runs:
+        by_descriptor = groups.setdefault(run.group, {})
+        if run.descriptor in by_descriptor:
+            raise PredictivenessError(f"{run.where}: a second run of descriptor {run.descriptor!r} "
+                                      f"for {run.group} (first: {by_descriptor[run.descriptor].where})")
+        by_descriptor[run.descriptor] = run
+    return {key: groups[key] for key in sorted(groups, key=lambda g: tuple(map(str, g)))}
+
+
+def common_thresholds(runs: Iterable[Run], thresholds=None) -> list[str]:
+    """The thresholds to analyse: those given (checked present in every run), else the
+    ``within_*`` columns that every run has, in the first run's order."""
+    runs = list(runs)
+    if thresholds is not None:
+        wanted = [str(t) for t in thresholds]
+        for run in runs:
+            have = run.thresholds()
+            missing = [t for t in wanted if t not in have]
+            if missing:
+                raise PredictivenessError(f"{run.where}: no column(s) "
+                                          f"{[WITHIN_PREFIX + t for t in missing]} (has {have})")
+        return wanted
+    if not runs:
+        return []
+    common = runs[0].thresholds()
+    for run in runs[1:]:
+        common = [t for t in common if t in run.thresholds()]
+    return common
+
+
+# ----------------------------------------------------------------------------- statistic
+
+def _resample_counts(rng: np.random.Generator, n_boot: int, n_queries: int) -> np.ndarray:
+    """(B, Q) draw counts of a bootstrap over queries (the same draws as ``correlation.py``)."""
+    sample = rng.integers(0, n_queries, size=(n_boot, n_queries))
+    offsets = (np.arange(n_boot)[:, None] * n_queries + sample).ravel()
+    return np.bincount(offsets, minlength=n_boot * n_queries).reshape(n_boot, n_queries)
+
+
+def weighted_auc(scores, positive, weights) -> np.ndarray:
+    """Mann-Whitney AUC (ties 1/2) of ``scores`` for the bool labels ``positive`` (P,), one
+    value per row of ``weights`` (B, P) (a point of weight w counts as w copies); NaN where a
+    class has zero weight. Exact for integer weights (all sums are of integers in float64).
+    """
+    scores = np.asarray(scores, np.float64)
+    positive = np.asarray(positive, bool)
+    weights = np.atleast_2d(np.asarray(weights, np.float64))
+    if scores.ndim != 1 or positive.shape != scores.shape or weights.shape[1] != len(scores):
+        raise ValueError(f"scores {scores.shape}, labels {positive.shape} and weights "
+                         f"{weights.shape} must be (P,), (P,) and (B, P)")
+    values, inverse = np.unique(scores, return_inverse=True)
+    n_values = len(values)
+    out = np.full(len(weights), np.nan)
+    if n_values == 0:
+        return out
+    columns = np.arange(len(scores))
+    # (U, P) indicators of each point's score value, split by class: times the weights they
+    # give the total weight of each class at each distinct score, per resample.
+    pos_t = sp.csr_matrix((positive.astype(np.float64), (inverse, columns)),
+                          shape=(n_values, len(scores)))
+    neg_t = sp.csr_matrix(((~positive).astype(np.float64), (inverse, columns)),
+                          shape=(n_values, len(scores)))
+    step = max(1, 2_000_000 // n_values)  # bounds the (rows, U) blocks below
+    for start in range(0, len(weights), step):
+        w_t = weights[start:start + step].T  # (P, rows)
+        p = np.asarray(pos_t @ w_t).T
+        n = np.asarray(neg_t @ w_t).T
+        below = np.cumsum(n, axis=1) - n  # negative weight at strictly lower scores
+        total_p, total_n = p.sum(axis=1), n.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            auc = (p * (below + 0.5 * n)).sum(axis=1) / (total_p * total_n)
+        out[start:start + step] = np.where((total_p > 0) & (total_n > 0), auc, np.nan)
+    return out
+
+
+def auc(scores, positive) -> float:
+    """ROC AUC = Mann-Whitney U / (n_pos n_neg), ties 1/2; NaN when a class is empty."""
+    scores = np.asarray(scores, np.float64)
+    return float(weighted_auc(scores, positive, np.ones((1, len(scores))))[0])
+
+
+def query_auc(scores, labels, n_boot: int = 1000, seed: int = 0, confidence: float = 0.95
+              ) -> dict:
+    """AUC of points laid out (Q, D): row q holds the D points of query q (NaN = no point).
+
+    The bootstrap resamples rows (queries) with replacement, so a query's points move
+    together. Returns {auc, ci_low, ci_high, n_points, n_positive, n_negative, n_queries,
+    n_boot, n_boot_valid}; n_queries counts the rows with at least one point.
+    """
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if int(n_boot) < 0:
+        raise ValueError(f"n_boot must be >= 0, got {n_boot}")
+    scores = np.asarray(scores, np.float64)
+    labels = np.asarray(labels, np.float64)
+    if scores.ndim == 1:
+        scores, labels = scores[:, None], labels[:, None]
+    if scores.shape != labels.shape or scores.ndim != 2:
+        raise ValueError(f"scores {scores.shape} and labels {labels.shape} must be the same (Q, D)")
+    valid = np.isfinite(scores) & np.isfinite(labels)
+    rows = np.nonzero(valid.any(axis=1))[0]
+    scores, labels, valid = scores[rows], labels[rows], valid[rows]
+    query_of_point, column = np.nonzero(valid)
+    point_scores = scores[query_of_point, column]
+    point_labels = labels[query_of_point, column] > 0.5
+    n_pos = int(point_labels.sum())
+    result = {"auc": auc(point_scores, point_labels), "ci_low": math.nan, "ci_high": math.nan,
+              "n_points": len(point_scores), "n_positive": n_pos,
+              "n_negative": int(len(point_scores) - n_pos), "n_queries": len(rows),
+              "n_boot": int(n_boot), "n_boot_valid": 0}
+    if int(n_boot) > 0 and len(rows) > 0 and n_pos > 0 and result["n_negative"] > 0:
+        counts = _resample_counts(np.random.default_rng(seed), int(n_boot), len(rows))
+        boot = weighted_auc(point_scores, point_labels, counts[:, query_of_point])
+        boot = boot[np.isfinite(boot)]
+        result["n_boot_valid"] = len(boot)
+        if len(boot):
+            low, high = np.percentile(boot, [50 * (1 - confidence), 50 * (1 + confidence)])
+            result["ci_low"], result["ci_high"] = float(low), float(high)
+    return result
+
+
+# ----------------------------------------------------------------------------- measures
+
+def retrieval_measures(indices, relevant, k: int, query_centers, db_centers
+                       ) -> dict[tuple[str, str], np.ndarray]:
+    """Per-query measures of one ranking at k: {(measure, relevance kind): float (Q,)}.
+
+    ``relevant``: kind -> bool (Q, N). The distance has the relevance kind "none"; it is NaN
+    for queries without a (finite) centre.
+    """
+    indices = np.asarray(indices)
+    out = {}
+    for kind, matrix in relevant.items():
+        hits = relevant_in_top_k(indices, matrix, int(k)).astype(np.float64)
+        out[("relevant_in_top_k", kind)] = (hits > 0).astype(np.float64)
+        out[("precision_at_k", kind)] = hits / int(k)
+    top1 = np.asarray(db_centers, np.float64)[indices[:, 0]]
+    out[("top1_pose_distance_m", NO_RELEVANCE)] = np.linalg.norm(
+        top1 - np.asarray(query_centers, np.float64), axis=1)
+    return out
+
+
+def _measure_order(measure: str, relevance: str) -> tuple:
+    kinds = ("covisibility", "pose", NO_RELEVANCE)
+    return (MEASURES.index(measure) if measure in MEASURES else len(MEASURES),
+            kinds.index(relevance) if relevance in kinds else len(kinds), relevance)
+
+
+def predictiveness_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet],
+                         thresholds=None, relevance_kinds=None, bounds=DEFAULT_BOUNDS,
+                         n_boot: int = 1000, seed: int = 0, confidence: float = 0.95,
+                         include_all: bool = True) -> list[dict]:
+    """Rows of ``predictiveness.csv`` (columns :data:`TABLE_COLUMNS`).
+
+    ``runs``: every localization run to analyse (any tasks); runs of one (dataset, task,
+    method, feature, k) form a group whose descriptors other than ``bounds`` are the points.
+    ``query_sets``: dataset name -> QuerySet (its rankings must include every run's
+    descriptor). ``thresholds``: threshold labels ("5m,10deg"; default: the ``within_*``
+    columns all runs share). ``relevance_kinds``: default every kind of the query set.
+
+    One row per (group, subset, threshold, measure, relevance) with ``points`` =
+    "descriptors" (the statistic) and, for each bound present in the group, a reference row
+    with ``points`` = the bound's name. ``descriptors`` lists the descriptors whose points
+    made the row (``;``-joined, sorted).
+    """
+    runs = list(runs)
+    bounds = tuple(str(b) for b in bounds)
+    thresholds = common_thresholds(runs, thresholds)
+    rows = []
+    for (dataset, task, method, feature, k), by_descriptor in group_runs(runs).items():
+        if dataset not in query_sets:
+            raise PredictivenessError(f"runs of dataset {dataset!r} but no query set for it "
+                                      f"(have {sorted(query_sets)})")
+        qs = query_sets[dataset]
+        kinds = sorted(qs.relevance) if relevance_kinds is None else [str(r) for r in relevance_kinds]
+        relevant = {kind: qs.relevant(kind) for kind in kinds}
+        measures, labels = {}, {}
+        for descriptor, run in by_descriptor.items():
+            try:
+                measures[descriptor] = retrieval_measures(qs.ranking(descriptor), relevant, k,
+                                                          qs.query_centers, qs.db_centers)
+            except ValueError as error:
+                raise PredictivenessError(f"{run.where}: {error}") from error
+            labels[descriptor] = {t: run.within(qs.query_names, t) for t in thresholds}
+        tested = sorted(d for d in by_descriptor if d not in bounds)
+        point_sets = [(DESCRIPTORS_UNDER_TEST, tested)] + [(b, [b]) for b in bounds
+                                                           if b in by_descriptor]
+        keys = sorted(next(iter(measures.values())), key=lambda mk: _measure_order(*mk))
+        for subset in qs.analysis_subsets(include_all):
+            mask = qs.subset_mask(subset)
+            without = {kind: int((mask & ~relevant[kind].any(axis=1)).sum()) for kind in kinds}
+            for threshold in thresholds:
+                for measure, kind in keys:
+                    for points, names in point_sets:
+                        if names:
+                            score = np.column_stack([measures[d][(measure, kind)][mask]
+                                                     for d in names]) * ORIENTATION[measure]
+                            label = np.column_stack([labels[d][threshold][mask] for d in names])
+                        else:
+                            score = label = np.zeros((int(mask.sum()), 0))
+                        stat = query_auc(score, label, n_boot, seed, confidence)
+                        rows.append({
+                            "dataset": dataset, "subset": subset, "task": task, "method": method,
+                            "feature": feature, "k": int(k), "threshold": threshold,
+                            "relevance": kind, "measure": measure,
+                            "orientation": "higher" if ORIENTATION[measure] > 0 else "lower",
+                            "points": points, "descriptors": ";".join(names),
+                            "auc": stat["auc"], "ci_low": stat["ci_low"],
+                            "ci_high": stat["ci_high"], "confidence": float(confidence),
+                            "n_points": stat["n_points"], "n_positive": stat["n_positive"],
+                            "n_negative": stat["n_negative"], "n_queries": stat["n_queries"],
+                            "n_without_relevant": (math.nan if kind == NO_RELEVANCE
+                                                   else without[kind]),
+                            "n_boot": stat["n_boot"], "n_boot_valid": stat["n_boot_valid"]})
+    return rows
+
+
+def _read_frame(table, what: str, required) -> pd.DataFrame:
+    if isinstance(table, (str, os.PathLike)):
+        path = Path(table)
+        if not path.exists():
+            raise FileNotFoundError(f"{what} table {path} does not exist")
+        try:
+            frame = pd.read_csv(path, keep_default_na=True,
+                                dtype={c: str for c in ("dataset", "subset", "task", "method",
+                                                        "feature", "threshold", "relevance",
+                                                        "measure", "points", "descriptors")})
+        except pd.errors.EmptyDataError:
+            frame = pd.DataFrame(columns=list(required))
+        source = f"{what} table {path}"
+    elif isinstance(table, pd.DataFrame):
+        frame, source = table.copy(), f"{what} table"
+    else:
+        frame, source = pd.DataFrame(list(table)), f"{what} rows"
+    if len(frame) == 0:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in required})
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        raise PredictivenessError(f"{source}: missing column(s) {missing} (it has {list(frame.columns)})")
+    return frame
+
+
+def best_measures(table, points: str = DESCRIPTORS_UNDER_TEST) -> list[dict]:
+    """Per (dataset, subset, task, method, feature, k, threshold): the (measure, relevance)
+    with the highest AUC among the rows of ``points`` (default: the descriptors under test),
+    and the runner-up; ``ci_overlap`` is True when the two confidence intervals intersect (the
+    ranking is then not resolved at that confidence), None when either interval is unknown.
+
+    Measures with a NaN AUC do not compete; equal AUCs are ordered by :data:`MEASURES` and
+    relevance (covisibility, pose, none), e.g. at k = 1 relevant_in_top_k and precision_at_k
+    are the same measure and the former is named. ``table``: rows, DataFrame or CSV path.
+    """
+    frame = _read_frame(table, "predictiveness", BEST_KEY + ["points", "measure", "relevance",
+                                                             "auc", "ci_low", "ci_high"])
+    frame = frame[frame["points"].astype(str) == points]
+    out = []
+    for key, rows in frame.groupby(BEST_KEY, sort=False):
+        ranked = [r for r in rows.to_dict("records") if np.isfinite(float(r["auc"]))]
+        ranked.sort(key=lambda r: (-float(r["auc"]),
+                                   _measure_order(str(r["measure"]), str(r["relevance"]))))
+        row = dict(zip(BEST_KEY, key))
+        row["k"] = int(row["k"])
+        for prefix, r in (("best", ranked[0] if ranked else None),
+                          ("runner_up", ranked[1] if len(ranked) > 1 else None)):
+            row[f"{prefix}_measure"] = r["measure"] if r else ""
+            row[f"{prefix}_relevance"] = r["relevance"] if r else ""
+            for column in ("auc", "ci_low", "ci_high"):
+                row[f"{prefix}_{column}"] = float(r[column]) if r else math.nan
+        bounds = [row["best_ci_low"], row["best_ci_high"], row["runner_up_ci_low"],
+                  row["runner_up_ci_high"]]
+        if len(ranked) < 2 or not all(np.isfinite(bounds)):
+            row["ci_overlap"] = None
+        else:
+            row["ci_overlap"] = bool(row["runner_up_ci_high"] >= row["best_ci_low"]
+                                     and row["best_ci_high"] >= row["runner_up_ci_low"])
+        row["n_measures"] = len(ranked)
+        out.append(row)
+    return out
+
+
+def write_table(rows: list[dict], path: str | os.PathLike, columns: Sequence[str]) -> None:
+    """CSV through ``atomic_path`` with a fixed column order (also for zero rows)."""
+    from .io_utils import atomic_path
+
+    frame = pd.DataFrame(list(rows), columns=list(columns))
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.6g")
