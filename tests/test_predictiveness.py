@@ -12,8 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
+from matplotlib.colors import to_hex
 from scipy import stats
 
+from locbench import figures_analysis
 from locbench.predictiveness import (BEST_COLUMNS, TABLE_COLUMNS, PredictivenessError, auc,
                                      best_measures, predictiveness_table, query_auc,
                                      retrieval_measures, weighted_auc, write_table)
@@ -312,3 +314,52 @@ def test_table_round_trip_and_best(tmp_path):
     assert row["best_measure"] == "relevant_in_top_k" and row["best_auc"] == 1.0
     write_table([], tmp_path / "empty.csv", TABLE_COLUMNS)
     assert best_measures(tmp_path / "empty.csv") == []
+
+
+# ----------------------------------------------------------------------------- figure
+
+def test_predictiveness_figure(tmp_path):
+    subsets = [("day",)] * 3 + [("night",)] * 3
+    scene = line_scene(subsets=subsets)
+    qs = query_set(scene, RANKINGS)
+    runs = []
+    for k in (2, 3):
+        runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC, "oracle": [True] * 6,
+                                   "random": [False, True] * 3}, task="task2b", variant="sift", k=k)
+    runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=2)
+    table = pd.DataFrame(predictiveness_table(runs, {"line": qs}, n_boot=50))
+    pdf, png = tmp_path / "p.pdf", tmp_path / "p.png"
+    fig = figures_analysis.plot_predictiveness(table, pdf, png, threshold=LOW)
+    cells = {(ax.get_subplotspec().rowspan.start, ax.get_subplotspec().colspan.start): ax
+             for ax in fig.axes if hasattr(ax, "get_subplotspec") and ax.get_subplotspec()}
+    assert max(cells) == (1, 1)  # rows: task1 csi, task2b; columns: day, night ("all" dropped)
+    assert [cells[(0, c)].get_title() for c in range(2)] == ["line / day", "line / night"]
+    assert "Task 1 CSI" in cells[(0, 0)].get_ylabel() and "Task 2b" in cells[(1, 0)].get_ylabel()
+    best = {(r["task"], r["subset"], r["k"]): r for r in best_measures(table)
+            if r["threshold"] == LOW}
+    for (r, c), ax in cells.items():
+        subset = ("day", "night")[c]
+        task = ("task1", "task2b")[r]
+        ks = (2,) if task == "task1" else (2, 3)
+        labels = [t.get_text() for t in ax.get_xticklabels()]
+        assert labels[0] == "relevant\nin top k\n(covis.)" and labels[-1] == "top-1\ndistance"
+        stars = {}
+        for line in ax.get_lines():
+            gid = line.get_gid() or ""
+            if gid.endswith("|best"):
+                measure, relevance, k, _ = gid.split("|")
+                stars[int(k)] = (measure, relevance)
+        # exactly one star per k, on the best measure of the best-measure table
+        assert stars == {k: (best[(task, subset, k)]["best_measure"],
+                             best[(task, subset, k)]["best_relevance"]) for k in ks}
+        crosses = [line for line in ax.get_lines() if (line.get_gid() or "").endswith("|random")]
+        if task == "task2b":
+            assert crosses and all(to_hex(x.get_color()) == "#7f7f7f" for x in crosses)
+        else:
+            assert not crosses  # no bound runs for Task 1 CSI
+    pdf2, png2 = tmp_path / "q.pdf", tmp_path / "q.png"
+    figures_analysis.plot_predictiveness(table, pdf2, png2, threshold=LOW)
+    assert pdf.read_bytes() == pdf2.read_bytes() and png.read_bytes() == png2.read_bytes()
+    assert pdf.read_bytes().startswith(b"%PDF-") and len(png.read_bytes()) > 20000
+    empty = figures_analysis.plot_predictiveness(pd.DataFrame(), None, None)
+    assert empty.axes[0].texts[0].get_text() == "no data"

@@ -1,0 +1,432 @@
+"""Figures of the per-query analyses: failure causes, the oracle gap, predictiveness.
+
+Conventions of ``figures.py``: Figure without pyplot, drawn and saved under its fixed style so
+that the same table gives the same PDF / PNG bytes (``figures.save_figure``); one column per
+(dataset, subset) (``figures.panels_of``: "all" only for single-subset datasets), one row per
+task (task, method, feature), panel titles "dataset / subset", one figure-level legend,
+"no data" on an empty panel, descriptor colours from ``figures.descriptor_style`` (here on the
+descriptor names under the bars, as the bars' own colours are the causes).
+
+- :func:`plot_failures`: per descriptor (and k), a stacked bar of the share of queries lost
+  to each cause (``failures.CAUSES``); the bar's height is 100 % minus the accuracy.
+- :func:`plot_oracle_gap`: per descriptor (and k), the gap to the oracle (accuracy points)
+  split into its retrieval part and its downstream part (positive parts stacked up from 0,
+  negative parts down), the total as a diamond with its bootstrap CI.
+- :func:`plot_predictiveness`: per retrieval measure (and relevance), the ROC AUC over the
+  descriptors' (query, descriptor) points with its bootstrap CI, one marker colour per k; the
+  best measure at each k is a star (hollow when its CI overlaps the runner-up's); the bounds'
+  own AUCs are small reference crosses in their colours; the 0.5 chance line dashed.
+"""
+from __future__ import annotations
+
+import math
+
+import matplotlib
+import matplotlib.cm
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from . import figures
+from .failures import CAUSES, DEFAULT_ORACLE, FAILURE_COLUMNS, GAP_COLUMNS
+from .figures import (DEFAULT_CORRELATION_TASKS, NO_DATA, PANEL_SIZE, descriptor_order,
+                      descriptor_style, panel_title, panels_of, read_table, save_figure,
+                      task_label, threshold_key, threshold_label)
+from .predictiveness import (DESCRIPTORS_UNDER_TEST, NO_RELEVANCE, TABLE_COLUMNS, _measure_order,
+                             best_measures)
+
+# Cause colours: a qualitative palette none of the descriptor colours use, so that a stack is
+# never read as a descriptor.
+CAUSE_COLOURS = {"retrieval": "#5e3c99", "matching": "#e08214", "model": "#fdb863",
+                 "registration": "#b2abd2", "wrong pose": "#8c8c8c"}
+DOWNSTREAM_COLOUR = "#bdbdbd"
+TOTAL_COLOUR = "#000000"
+MEASURE_LABELS = {"relevant_in_top_k": "relevant\nin top k", "precision_at_k": "P@k",
+                  "top1_pose_distance_m": "top-1\ndistance"}
+RELEVANCE_LABELS = {"covisibility": "covis.", "pose": "pose", NO_RELEVANCE: ""}
+BAR_WIDTH = 0.8
+GROUP_GAP = 0.6  # free bar widths between two descriptors' groups
+TASK_ORDER = {"task1": 0, "task2a": 1, "task2b": 2}
+METHOD_ORDER = {"ewb": 0, "bdi": 1, "csi": 2}
+
+
+def _style():
+    # The exact look of figures.py (its rc, applied at drawing and saving time).
+    return figures._style_context()
+
+
+def _new_figure(n_rows: int, n_cols: int, width_per_panel: float = PANEL_SIZE[0]):
+    fig = Figure(figsize=(max(width_per_panel * n_cols + 0.4, 6.0), PANEL_SIZE[1] * n_rows + 1.1),
+                 layout="constrained")
+    return fig, fig.subplots(n_rows, n_cols, squeeze=False)
+
+
+def _no_data(ax) -> None:
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.text(0.5, 0.5, NO_DATA, transform=ax.transAxes, ha="center", va="center",
+            color="#7f7f7f", fontsize=9)
+
+
+def _columns(frame) -> list[tuple[str, str]]:
+    return panels_of(frame) or [("", "")]
+
+
+def _title(panel) -> str:
+    return panel_title(*panel) if panel != ("", "") else NO_DATA
+
+
+def _task_rows(frame: pd.DataFrame, tasks=None, feature=None) -> list[tuple[str, str, str]]:
+    """(task, method, feature) rows present in ``frame``; ``tasks``: (task, method) pairs or
+    task names to keep; ``feature``: the Task 2 feature to keep (Task 1's is "none")."""
+    present = []
+    if len(frame):
+        present = list(dict.fromkeys(zip(frame["task"], frame["method"], frame["feature"])))
+    if tasks is not None:
+        wanted = [(t, None) if isinstance(t, str) else (str(t[0]), str(t[1])) for t in tasks]
+        present = [p for p in present if any(p[0] == t and (m is None or p[1] == m)
+                                             for t, m in wanted)]
+    if feature is not None:
+        present = [p for p in present if p[0] == "task1" or p[2] == str(feature)]
+    present.sort(key=lambda p: (TASK_ORDER.get(p[0], 9), METHOD_ORDER.get(p[1], 9), p))
+    return present or [("", "", "")]
+
+
+def _row_label(row) -> str:
+    task, method, feature = row
+    return task_label(task, method, feature) if task else NO_DATA
+
+
+def _select(frame: pd.DataFrame, row, panel) -> pd.DataFrame:
+    task, method, feature = row
+    return frame[(frame["task"] == task) & (frame["method"] == method)
+                 & (frame["feature"] == feature) & (frame["dataset"] == panel[0])
+                 & (frame["subset"] == panel[1])]
+
+
+def _bar_layout(descriptors, ks) -> tuple[dict, list[float]]:
+    """x of every (descriptor, k) bar and the centre of each descriptor's group."""
+    x, centres, position = {}, [], 0.0
+    for d in descriptors:
+        start = position
+        for k in ks:
+            x[(d, k)] = position
+            position += 1.0
+        centres.append((start + position - 1.0) / 2)
+        position += GROUP_GAP
+    return x, centres
+
+
+def _label_bars(ax, x: dict, centres, descriptors, ks, universe) -> None:
+    """k under every bar (when there are several), the descriptor under its group in the
+    descriptor's colour (a secondary axis, so that constrained layout makes room)."""
+    if len(ks) > 1:
+        positions = [x[(d, k)] for d in descriptors for k in ks]
+        ax.set_xticks(positions, [f"k={k}" for d in descriptors for k in ks], rotation=90,
+                      fontsize=6)
+        secondary = ax.secondary_xaxis("bottom")
+        secondary.set_xticks(centres, [descriptor_style(d, universe)["label"] for d in descriptors])
+        secondary.tick_params(axis="x", length=0, pad=26)
+        secondary.spines["bottom"].set_visible(False)
+        labels = secondary.get_xticklabels()
+    else:
+        ax.set_xticks(centres, [descriptor_style(d, universe)["label"] for d in descriptors])
+        labels = ax.get_xticklabels()
+    for label, d in zip(labels, descriptors):
+        label.set_color(descriptor_style(d, universe)["color"])
+    ax.grid(False, axis="x")
+
+
+def _restrict(frame: pd.DataFrame, descriptors) -> pd.DataFrame:
+    if descriptors is None or len(frame) == 0:
+        return frame
+    return frame[frame["descriptor"].isin([str(d) for d in descriptors])]
+
+
+def _ks(frame: pd.DataFrame, ks) -> list[int]:
+    if ks is not None:
+        return sorted(int(k) for k in ks)
+    return sorted({int(k) for k in frame["k"]}) if len(frame) else []
+
+
+def _grid(rows, panels, suptitle, draw, ylabel, legend_handles, out_pdf, out_png,
+          width=PANEL_SIZE[0]):
+    """rows x panels axes; ``draw(ax, row, panel)`` returns whether it drew anything."""
+    with _style():
+        fig, axes = _new_figure(len(rows), len(panels), width)
+        for r, row in enumerate(rows):
+            for c, panel in enumerate(panels):
+                ax = axes[r, c]
+                if not draw(ax, row, panel):
+                    _no_data(ax)
+                ax.set_title(_title(panel))
+                if c == 0:
+                    ax.set_ylabel(f"{_row_label(row)}\n{ylabel}")
+        handles = legend_handles()
+        if handles:
+            fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 8),
+                       frameon=False)
+        fig.suptitle(suptitle)
+    save_figure(fig, out_pdf, out_png)
+    return fig
+
+
+def _bars_width(frame: pd.DataFrame, ks) -> float:
+    """Panel width (inches) that leaves every bar about a tenth of an inch."""
+    if len(frame) == 0:
+        return PANEL_SIZE[0]
+    per_panel = frame.groupby(["dataset", "subset", "task", "method", "feature"])["descriptor"]
+    n_bars = int(per_panel.nunique().max()) * max(1, len(ks))
+    return max(PANEL_SIZE[0], 0.13 * n_bars + 0.9)
+
+
+# ----------------------------------------------------------------------------- failures
+
+def plot_failures(failures_table, out_pdf, out_png, threshold="5m,10deg",
+                  relevance: str = "covisibility", tasks=None, feature=None, ks=None,
+                  descriptors=None) -> Figure:
+    """Stacked bars of failure causes (``failures.csv``), per task row and dataset/subset
+    column; a bar per descriptor and k, segments = share (%) of the queries per cause."""
+    table = _restrict(read_table(failures_table, "failures", FAILURE_COLUMNS), descriptors)
+    key = threshold_key(threshold)
+    sel = table[(table["threshold"] == key) & (table["relevance"] == relevance)] if len(table) else table
+    kk = _ks(sel, ks)
+    sel = sel[sel["k"].isin(kk)] if len(sel) else sel
+    universe = sorted(set(sel["descriptor"])) if descriptors is None else [str(d) for d in descriptors]
+    rows = _task_rows(sel, tasks, feature)
+    panels = _columns(sel)
+
+    def draw(ax, row, panel):
+        here = _select(sel, row, panel)
+        if len(here) == 0:
+            return False
+        names = descriptor_order(here["descriptor"])
+        x, centres = _bar_layout(names, kk)
+        bottom = {b: 0.0 for b in x}
+        for cause in CAUSES:
+            xs, heights, bottoms, gids = [], [], [], []
+            for (d, k), position in x.items():
+                match = here[(here["descriptor"] == d) & (here["k"] == k) & (here["cause"] == cause)]
+                if len(match) > 1:
+                    raise ValueError(f"failures table: several rows for {row}, {panel}, {d}, k={k}, "
+                                     f"{cause}")
+                share = float(match["share"].iloc[0]) * 100.0 if len(match) else math.nan
+                if not math.isfinite(share):
+                    continue
+                xs.append(position)
+                heights.append(share)
+                bottoms.append(bottom[(d, k)])
+                gids.append(f"{d}|{k}|{cause}")
+                bottom[(d, k)] += share
+            bars = ax.bar(xs, heights, BAR_WIDTH, bottom=bottoms, color=CAUSE_COLOURS[cause],
+                          label=cause, edgecolor="white", linewidth=0.3)
+            for patch, gid in zip(bars.patches, gids):
+                patch.set_gid(gid)
+        ax.set_ylim(0, 100)
+        _label_bars(ax, x, centres, names, kk, universe)
+        return True
+
+    return _grid(rows, panels,
+                 f"Why queries are not localized within {threshold_label(key)}\n"
+                 f"(retrieval: no {relevance}-relevant image in the top k, whatever failed after)",
+                 draw, "not localized (%)",
+                 lambda: [Patch(color=CAUSE_COLOURS[c], label=c) for c in CAUSES],
+                 out_pdf, out_png, width=_bars_width(sel, kk))
+
+
+# ----------------------------------------------------------------------------- oracle gap
+
+def plot_oracle_gap(gap_table, out_pdf, out_png, threshold="5m,10deg",
+                    relevance: str = "covisibility", tasks=None, feature=None, ks=None,
+                    descriptors=None) -> Figure:
+    """The gap to the oracle (``oracle_gap.csv``) per descriptor and k, split into the
+    retrieval part and the downstream part; the total gap with its bootstrap CI."""
+    table = _restrict(read_table(gap_table, "oracle gap", GAP_COLUMNS), descriptors)
+    key = threshold_key(threshold)
+    sel = table[(table["threshold"] == key) & (table["relevance"] == relevance)] if len(table) else table
+    kk = _ks(sel, ks)
+    sel = sel[sel["k"].isin(kk)] if len(sel) else sel
+    universe = sorted(set(sel["descriptor"]) | {DEFAULT_ORACLE}) if descriptors is None \
+        else [str(d) for d in descriptors]
+    rows = _task_rows(sel, tasks, feature)
+    panels = _columns(sel)
+
+    def draw(ax, row, panel):
+        here = _select(sel, row, panel)
+        if len(here) == 0:
+            return False
+        names = descriptor_order(here["descriptor"])
+        x, centres = _bar_layout(names, kk)
+        parts = {"retrieval": ([], [], [], []), "downstream": ([], [], [], [])}
+        totals = ([], [], [], [])
+        for (d, k), position in x.items():
+            match = here[(here["descriptor"] == d) & (here["k"] == k)]
+            if len(match) == 0:
+                continue
+            if len(match) > 1:
+                raise ValueError(f"oracle gap table: several rows for {row}, {panel}, {d}, k={k}")
+            m = match.iloc[0]
+            up = down = 0.0
+            for part in ("retrieval", "downstream"):
+                value = float(m[f"{part}_part"]) * 100.0
+                if not math.isfinite(value):
+                    continue
+                # Positive parts stack upwards from 0, negative ones downwards, so that the
+                # bars never overlap and their ends read as sums.
+                base = up if value >= 0 else down
+                xs, hs, bs, gids = parts[part]
+                xs.append(position)
+                hs.append(value)
+                bs.append(base)
+                gids.append(f"{d}|{k}|{part}")
+                if value >= 0:
+                    up += value
+                else:
+                    down += value
+            gap = float(m["gap"]) * 100.0
+            if math.isfinite(gap):
+                low, high = float(m["gap_ci_low"]) * 100.0, float(m["gap_ci_high"]) * 100.0
+                totals[0].append(position)
+                totals[1].append(gap)
+                totals[2].append(gap - low if math.isfinite(low) else 0.0)
+                totals[3].append(high - gap if math.isfinite(high) else 0.0)
+        for part, colour in (("retrieval", CAUSE_COLOURS["retrieval"]),
+                             ("downstream", DOWNSTREAM_COLOUR)):
+            xs, hs, bs, gids = parts[part]
+            bars = ax.bar(xs, hs, BAR_WIDTH, bottom=bs, color=colour, label=f"{part} part",
+                          edgecolor="white", linewidth=0.3)
+            for patch, gid in zip(bars.patches, gids):
+                patch.set_gid(gid)
+        if totals[0]:
+            ax.errorbar(totals[0], totals[1], yerr=[totals[2], totals[3]], fmt="D",
+                        color=TOTAL_COLOUR, markersize=3.0, elinewidth=0.8, capsize=1.5,
+                        label="gap", zorder=4)
+        ax.axhline(0.0, color="#000000", linewidth=0.6)
+        _label_bars(ax, x, centres, names, kk, universe)
+        return True
+
+    def handles():
+        return [Patch(color=CAUSE_COLOURS["retrieval"], label="retrieval part"),
+                Patch(color=DOWNSTREAM_COLOUR, label="downstream part"),
+                Line2D([], [], color=TOTAL_COLOUR, marker="D", markersize=3.0,
+                       linestyle="none", label="gap (with CI)")]
+
+    return _grid(rows, panels,
+                 f"Accuracy gap to the oracle within {threshold_label(key)}\n"
+                 f"retrieval part (extra retrieval failures, {relevance}) + downstream part",
+                 draw,
+                 "gap to the oracle\n(accuracy points, %)", handles, out_pdf, out_png,
+                 width=_bars_width(sel, kk))
+
+
+# ----------------------------------------------------------------------------- predictiveness
+
+def measure_label(measure: str, relevance: str) -> str:
+    label = MEASURE_LABELS.get(measure, measure)
+    extra = RELEVANCE_LABELS.get(relevance, relevance)
+    return f"{label}\n({extra})" if extra else label
+
+
+def _k_colours(ks) -> dict[int, str]:
+    cmap = matplotlib.colormaps["viridis"]
+    if len(ks) == 1:
+        return {ks[0]: matplotlib.colors.to_hex(cmap(0.35))}
+    return {k: matplotlib.colors.to_hex(cmap(0.85 * i / (len(ks) - 1))) for i, k in enumerate(ks)}
+
+
+def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold="5m,10deg",
+                        tasks=None, feature=None, ks=None) -> Figure:
+    """AUC (with CI) of each retrieval measure per task row and dataset/subset column
+    (``predictiveness.csv``), one colour per k, the best measure per k a star."""
+    table = read_table(predictiveness_table, "predictiveness", TABLE_COLUMNS)
+    key = threshold_key(threshold)
+    sel = table[table["threshold"] == key] if len(table) else table
+    kk = _ks(sel, ks)
+    sel = sel[sel["k"].isin(kk)] if len(sel) else sel
+    if tasks is None and len(sel):
+        present = set(zip(sel["task"], sel["method"]))
+        tasks = [t for t in DEFAULT_CORRELATION_TASKS if t in present] or None
+    rows = _task_rows(sel, tasks, feature)
+    panels = _columns(sel)
+    best = pd.DataFrame(best_measures(sel)) if len(sel) else pd.DataFrame()
+    colours = _k_colours(kk) if kk else {}
+    bounds_seen: set[str] = set()
+    stars_seen = {"filled": False, "hollow": False}
+
+    def draw(ax, row, panel):
+        here = _select(sel, row, panel)
+        if len(here) == 0:
+            return False
+        candidates = sorted(set(zip(here["measure"], here["relevance"])),
+                            key=lambda mr: _measure_order(*mr))
+        width = 0.8 / max(1, len(kk))
+        for i, k in enumerate(kk):
+            offset = (i - (len(kk) - 1) / 2) * width
+            mine = here[here["k"] == k]
+            winner = None
+            if len(best):
+                b = best[(best["task"] == row[0]) & (best["method"] == row[1])
+                         & (best["feature"] == row[2]) & (best["dataset"] == panel[0])
+                         & (best["subset"] == panel[1]) & (best["k"] == k)
+                         & (best["threshold"] == key)]
+                if len(b) and b.iloc[0]["best_measure"]:
+                    overlap = b.iloc[0]["ci_overlap"]
+                    winner = (b.iloc[0]["best_measure"], b.iloc[0]["best_relevance"],
+                              overlap is not None and not pd.isna(overlap) and bool(overlap))
+            for j, (measure, relevance) in enumerate(candidates):
+                x = j + offset
+                point = mine[(mine["measure"] == measure) & (mine["relevance"] == relevance)]
+                tested = point[point["points"] == DESCRIPTORS_UNDER_TEST]
+                if len(tested) and math.isfinite(float(tested.iloc[0]["auc"])):
+                    r = tested.iloc[0]
+                    value = float(r["auc"])
+                    low, high = float(r["ci_low"]), float(r["ci_high"])
+                    yerr = [[value - low if math.isfinite(low) else 0.0],
+                            [high - value if math.isfinite(high) else 0.0]]
+                    is_best = winner is not None and winner[:2] == (measure, relevance)
+                    marker = "*" if is_best else "o"
+                    face = "none" if is_best and winner[2] else colours[k]
+                    if is_best:
+                        stars_seen["hollow" if winner[2] else "filled"] = True
+                    ax.errorbar([x], [value], yerr=yerr, fmt=marker, color=colours[k],
+                                markerfacecolor=face, markersize=8.0 if is_best else 3.5,
+                                elinewidth=0.8, capsize=1.5, zorder=3,
+                                gid=f"{measure}|{relevance}|{k}|{'best' if is_best else 'point'}")
+                for bound in point["points"]:
+                    if bound == DESCRIPTORS_UNDER_TEST:
+                        continue
+                    r = point[point["points"] == bound].iloc[0]
+                    if math.isfinite(float(r["auc"])):
+                        style = descriptor_style(bound)
+                        ax.plot([x], [float(r["auc"])], marker="x", linestyle="none",
+                                color=style["color"], markersize=4.0, zorder=2,
+                                gid=f"{measure}|{relevance}|{k}|{bound}")
+                        bounds_seen.add(bound)
+        ax.axhline(0.5, color="#7f7f7f", linestyle="--", linewidth=0.8)
+        ax.set_ylim(-0.03, 1.06)  # room for a star at AUC 1
+        ax.set_xlim(-0.6, len(candidates) - 0.4)
+        ax.set_xticks(range(len(candidates)), [measure_label(*c) for c in candidates], fontsize=6)
+        ax.grid(False, axis="x")
+        return True
+
+    def handles():
+        out = [Line2D([], [], marker="o", linestyle="none", color=colours[k], label=f"k={k}")
+               for k in kk]
+        if stars_seen["filled"]:
+            out.append(Line2D([], [], marker="*", linestyle="none", color="#000000",
+                              markersize=8.0, label="best measure"))
+        if stars_seen["hollow"]:
+            out.append(Line2D([], [], marker="*", linestyle="none", color="#000000",
+                              markerfacecolor="none", markersize=8.0,
+                              label="best, CI overlaps runner-up"))
+        for bound in descriptor_order(bounds_seen):
+            out.append(Line2D([], [], marker="x", linestyle="none",
+                              color=descriptor_style(bound)["color"],
+                              label=f"{descriptor_style(bound)['label']} (reference)"))
+        return out
+
+    return _grid(rows, panels,
+                 f"Does a query's retrieval predict its localization within {threshold_label(key)}?\n"
+                 "ROC AUC over (query, descriptor) points, bootstrap CI over queries, 0.5 = chance",
+                 draw, "ROC AUC", handles, out_pdf, out_png, width=max(PANEL_SIZE[0], 3.2))
