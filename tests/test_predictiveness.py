@@ -309,7 +309,7 @@ def test_table_round_trip_and_best(tmp_path):
     assert list(pd.read_csv(path).columns) == TABLE_COLUMNS
     from_file = best_measures(path)
     assert from_file == best_measures(rows)
-    row = [r for r in from_file if r["threshold"] == LOW and r["subset"] == "all"][0]
+    row = next(r for r in from_file if r["threshold"] == LOW and r["subset"] == "all")
     # Three measures tie at AUC 1; the fixed order names the first.
     assert row["best_measure"] == "relevant_in_top_k" and row["best_auc"] == 1.0
     write_table([], tmp_path / "empty.csv", TABLE_COLUMNS)
