@@ -24,8 +24,8 @@ import pandas as pd
 import pytest
 from helpers.analysis import LOW, errors_frame, run_of
 
-from locbench.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, RELEVANT_COLOUR, THUMB_PX,
-                              GalleryError, companion_runs, gallery_page, page_name,
+from locbench.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, QUERY_PX, RELEVANT_COLOUR,
+                              THUMB_PX, GalleryError, companion_runs, gallery_page, page_name,
                               worst_queries, write_gallery)
 from locbench.predictiveness import query_set_from_dataset
 from locbench.relevance import dataset_pose_relevance
@@ -274,7 +274,7 @@ def test_page_renders_in_headless_chromium(gallery_inputs, tmp_path):
     worst = worst_queries(run.errors, N_WORST)
     assert probe["images"] == len(worst) * (1 + K)
     assert probe["decoded"] == probe["images"]  # every thumbnail decoded from its data URI
-    assert all(0 < w <= max(THUMB_PX, 240) for w in probe["widths"])
+    assert all(0 < w <= max(THUMB_PX, QUERY_PX) for w in probe["widths"])
     relevant = [int(qs.relevance["pose"][qs.query_names.index(q), db])
                 for q in worst for db in qs.rankings[run.descriptor][qs.query_names.index(q), :K]]
     assert [int(item["relevant"]) for item in probe["items"]] == relevant

@@ -326,7 +326,7 @@ def test_predictiveness_figure(tmp_path):
     for k in (2, 3):
         runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC, "oracle": [True] * 6,
                                    "random": [False, True] * 3}, task="task2b", variant="sift", k=k)
-    runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=2)
+    runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
     table = pd.DataFrame(predictiveness_table(runs, {"line": qs}, n_boot=50))
     pdf, png = tmp_path / "p.pdf", tmp_path / "p.png"
     fig = figures_analysis.plot_predictiveness(table, pdf, png, threshold=LOW)
@@ -340,7 +340,7 @@ def test_predictiveness_figure(tmp_path):
     for (r, c), ax in cells.items():
         subset = ("day", "night")[c]
         task = ("task1", "task2b")[r]
-        ks = (2,) if task == "task1" else (2, 3)
+        ks = (1,) if task == "task1" else (2, 3)
         labels = [t.get_text() for t in ax.get_xticklabels()]
         assert labels[0] == "relevant\nin top k\n(covis.)" and labels[-1] == "top-1\ndistance"
         stars = {}
@@ -361,5 +361,12 @@ def test_predictiveness_figure(tmp_path):
     figures_analysis.plot_predictiveness(table, pdf2, png2, threshold=LOW)
     assert pdf.read_bytes() == pdf2.read_bytes() and png.read_bytes() == png2.read_bytes()
     assert pdf.read_bytes().startswith(b"%PDF-") and len(png.read_bytes()) > 20000
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:3] == ["k=1", "k=2", "k=3"] and "random (reference)" in legend
+    only = figures_analysis.plot_predictiveness(table, None, None, threshold=LOW,
+                                                tasks=[("task2b", "global-sfm")])
+    # the k legend covers the ks of the rows drawn, not Task 1's k = 1
+    assert [t.get_text() for t in only.legends[0].get_texts()
+            if t.get_text().startswith("k=")] == ["k=2", "k=3"]
     empty = figures_analysis.plot_predictiveness(pd.DataFrame(), None, None)
     assert empty.axes[0].texts[0].get_text() == "no data"

@@ -23,6 +23,7 @@ import math
 
 import matplotlib
 import matplotlib.cm
+import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -45,6 +46,7 @@ TOTAL_COLOUR = "#000000"
 MEASURE_LABELS = {"relevant_in_top_k": "relevant\nin top k", "precision_at_k": "P@k",
                   "top1_pose_distance_m": "top-1\ndistance"}
 RELEVANCE_LABELS = {"covisibility": "covis.", "pose": "pose", NO_RELEVANCE: ""}
+UNDEFINED = "AUC undefined:\nall points localized, or none"
 BAR_WIDTH = 0.8
 GROUP_GAP = 0.6  # free bar widths between two descriptors' groups
 TASK_ORDER = {"task1": 0, "task2a": 1, "task2b": 2}
@@ -91,6 +93,14 @@ def _task_rows(frame: pd.DataFrame, tasks=None, feature=None) -> list[tuple[str,
         present = [p for p in present if p[0] == "task1" or p[2] == str(feature)]
     present.sort(key=lambda p: (TASK_ORDER.get(p[0], 9), METHOD_ORDER.get(p[1], 9), p))
     return present or [("", "", "")]
+
+
+def _in_rows(frame: pd.DataFrame, rows) -> pd.DataFrame:
+    """The rows of ``frame`` that belong to one of the figure's (task, method, feature) rows."""
+    if len(frame) == 0:
+        return frame
+    keys = pd.Series(list(zip(frame["task"], frame["method"], frame["feature"])), index=frame.index)
+    return frame[keys.isin(rows)]
 
 
 def _row_label(row) -> str:
@@ -165,8 +175,11 @@ def _grid(rows, panels, suptitle, draw, ylabel, legend_handles, out_pdf, out_png
                     ax.set_ylabel(f"{_row_label(row)}\n{ylabel}")
         handles = legend_handles()
         if handles:
-            fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 8),
-                       frameon=False)
+            # As many legend columns as fit the figure's width (about 1.6 in each), so that a
+            # long legend wraps instead of running off a one-column figure.
+            fit = max(1, int(fig.get_figwidth() / 1.6))
+            fig.legend(handles=handles, loc="outside lower center",
+                       ncols=min(len(handles), fit, 8), frameon=False)
         fig.suptitle(suptitle)
     save_figure(fig, out_pdf, out_png)
     return fig
@@ -191,10 +204,11 @@ def plot_failures(failures_table, out_pdf, out_png, threshold="5m,10deg",
     table = _restrict(read_table(failures_table, "failures", FAILURE_COLUMNS), descriptors)
     key = threshold_key(threshold)
     sel = table[(table["threshold"] == key) & (table["relevance"] == relevance)] if len(table) else table
+    rows = _task_rows(sel, tasks, feature)
+    sel = _in_rows(sel, rows)
     kk = _ks(sel, ks)
     sel = sel[sel["k"].isin(kk)] if len(sel) else sel
     universe = sorted(set(sel["descriptor"])) if descriptors is None else [str(d) for d in descriptors]
-    rows = _task_rows(sel, tasks, feature)
     panels = _columns(sel)
 
     def draw(ax, row, panel):
@@ -245,11 +259,12 @@ def plot_oracle_gap(gap_table, out_pdf, out_png, threshold="5m,10deg",
     table = _restrict(read_table(gap_table, "oracle gap", GAP_COLUMNS), descriptors)
     key = threshold_key(threshold)
     sel = table[(table["threshold"] == key) & (table["relevance"] == relevance)] if len(table) else table
+    rows = _task_rows(sel, tasks, feature)
+    sel = _in_rows(sel, rows)
     kk = _ks(sel, ks)
     sel = sel[sel["k"].isin(kk)] if len(sel) else sel
     universe = sorted(set(sel["descriptor"]) | {DEFAULT_ORACLE}) if descriptors is None \
         else [str(d) for d in descriptors]
-    rows = _task_rows(sel, tasks, feature)
     panels = _columns(sel)
 
     def draw(ax, row, panel):
@@ -342,12 +357,13 @@ def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold="5m,10
     table = read_table(predictiveness_table, "predictiveness", TABLE_COLUMNS)
     key = threshold_key(threshold)
     sel = table[table["threshold"] == key] if len(table) else table
-    kk = _ks(sel, ks)
-    sel = sel[sel["k"].isin(kk)] if len(sel) else sel
     if tasks is None and len(sel):
         present = set(zip(sel["task"], sel["method"]))
         tasks = [t for t in DEFAULT_CORRELATION_TASKS if t in present] or None
     rows = _task_rows(sel, tasks, feature)
+    sel = _in_rows(sel, rows)
+    kk = _ks(sel, ks)
+    sel = sel[sel["k"].isin(kk)] if len(sel) else sel
     panels = _columns(sel)
     best = pd.DataFrame(best_measures(sel)) if len(sel) else pd.DataFrame()
     colours = _k_colours(kk) if kk else {}
@@ -361,9 +377,11 @@ def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold="5m,10
         candidates = sorted(set(zip(here["measure"], here["relevance"])),
                             key=lambda mr: _measure_order(*mr))
         width = 0.8 / max(1, len(kk))
+        drawn_any = False
         for i, k in enumerate(kk):
             offset = (i - (len(kk) - 1) / 2) * width
             mine = here[here["k"] == k]
+            drawn_any = drawn_any or bool(np.isfinite(mine["auc"].to_numpy(np.float64)).any())
             winner = None
             if len(best):
                 b = best[(best["task"] == row[0]) & (best["method"] == row[1])
@@ -405,6 +423,10 @@ def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold="5m,10
                         bounds_seen.add(bound)
         ax.axhline(0.5, color="#7f7f7f", linestyle="--", linewidth=0.8)
         ax.set_ylim(-0.03, 1.06)  # room for a star at AUC 1
+        if not drawn_any:
+            # Rows exist but no AUC is defined: every point localized, or none.
+            ax.text(0.5, 0.75, UNDEFINED, transform=ax.transAxes, ha="center", va="center",
+                    color="#7f7f7f", fontsize=7)
         ax.set_xlim(-0.6, len(candidates) - 0.4)
         ax.set_xticks(range(len(candidates)), [measure_label(*c) for c in candidates], fontsize=6)
         ax.grid(False, axis="x")

@@ -34,9 +34,10 @@ from .predictiveness import QuerySet, Run, _bool_column
 
 DEFAULT_N = 20
 DEFAULT_THRESHOLD = "5m,10deg"
-THUMB_PX = 160  # longest side of a retrieved image's thumbnail
-QUERY_PX = 240  # longest side of the query's thumbnail
-JPEG_QUALITY = 80
+# Small thumbnails: a page of 20 queries at k = 20 holds 420 of them (about 4 kB each here).
+THUMB_PX = 128  # longest side of a retrieved image's thumbnail
+QUERY_PX = 200  # longest side of the query's thumbnail
+JPEG_QUALITY = 75
 RELEVANT_COLOUR = "#1a9850"
 IRRELEVANT_COLOUR = "#d73027"
 INDEX_NAME = "index.html"
