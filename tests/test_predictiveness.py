@@ -267,6 +267,46 @@ def test_errors_name_the_problem(tmp_path):
         predictiveness_table([short], {"line": qs})
 
 
+def test_query_sets_from_the_workflow_files(strecha, tmp_path):
+    """Real Strecha poses through dataset.json, ground_truth/pose.h5, retrieval/*.h5 and
+    errors.csv, as the rules write them."""
+    from locbench.dataset import Dataset
+    from locbench.predictiveness import load_query_sets
+    from locbench.relevance import dataset_pose_relevance, write_relevance
+    from locbench.retrieval import random_scores, rank_scores, write_retrieval
+
+    base = tmp_path / "results" / "strecha"
+    Dataset(strecha.name, strecha.cameras, strecha.images, strecha.subsets).write(
+        base / "dataset.json")
+    relevant, extra = dataset_pose_relevance(strecha)
+    queries, db = [q.name for q in strecha.queries], [m.name for m in strecha.mapping]
+    write_relevance(base / "ground_truth" / "pose.h5", queries, db, relevant, extra)
+    distance = extra["distance_m"].astype(np.float64)
+    for name, scores in (("closest", -distance), ("random", random_scores(*distance.shape, 1))):
+        write_retrieval(base / "retrieval" / f"{name}.h5", queries, db, *rank_scores(scores, 5))
+    centers = strecha.centers(strecha.queries)
+    # localized exactly when the top-1 image is closer than the median top-1 distance
+    top1 = {name: np.take_along_axis(distance, rank_scores(s, 1)[0].astype(int), 1)[:, 0]
+            for name, s in (("closest", -distance), ("random", random_scores(*distance.shape, 1)))}
+    runs = [run_of("strecha", "task2b", name, "sift", 3,
+                   errors_frame(queries, centers, [GOOD if t < np.median(top1[name]) else FAILED
+                                                   for t in top1[name]]),
+                   root=tmp_path / "results") for name in top1]
+    sets = load_query_sets(runs, tmp_path / "results", relevance_kinds=("pose",))
+    assert list(sets) == ["strecha"] and sets["strecha"].query_names == queries
+    rows = predictiveness_table(runs, sets, thresholds=[LOW], bounds=("random",), n_boot=50)
+    r = one(rows, points="descriptors", subset="all", measure="top1_pose_distance_m")
+    assert r["descriptors"] == "closest" and (r["n_points"], r["n_queries"]) == (11, 11)
+    assert r["auc"] == 1.0 and r["n_positive"] == 5  # 11 queries: 5 below the median
+    assert {r["relevance"] for r in rows} == {"pose", "none"}
+    # a stale ranking (other queries) is named by its folder
+    write_retrieval(base / "retrieval" / "closest.h5", queries[::-1], db,
+                    *rank_scores(-distance[::-1], 5))
+    with pytest.raises(PredictivenessError, match=r"retrieval/closest\.h5 is over other "
+                                                  r"query_names than the dataset"):
+        load_query_sets(runs, tmp_path / "results", relevance_kinds=("pose",))
+
+
 # ----------------------------------------------------------------------------- best measure
 
 def _row(measure, relevance, auc_value, low, high, **key):

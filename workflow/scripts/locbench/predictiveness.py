@@ -171,6 +171,18 @@ class QuerySet:
         return self.relevance[kind]
 
 
+def check_names(obj, dataset, where: str) -> None:
+    """A Relevance / Retrieval must be over the dataset's queries and database, in its order
+    (the files are written that way; a mismatch means a stale file)."""
+    expected = {"query_names": [q.name for q in dataset.queries],
+                "db_names": [im.name for im in dataset.mapping]}
+    for attr, names in expected.items():
+        got = getattr(obj, attr, None)
+        if got is not None and list(got) != names:
+            raise PredictivenessError(f"{where} is over other {attr} than the dataset "
+                                      "(stale file? rerun the rule that wrote it)")
+
+
 def query_set_from_dataset(dataset, relevance: Mapping, rankings: Mapping) -> QuerySet:
     """A QuerySet from a ``locbench.dataset.Dataset``, relevance (kind -> Relevance or bool
     array) and rankings (descriptor -> Retrieval or index array).
@@ -179,20 +191,46 @@ def query_set_from_dataset(dataset, relevance: Mapping, rankings: Mapping) -> Qu
     dataset's, in its order (the files are written that way; a mismatch means a stale file).
     """
     queries, mapping = dataset.queries, dataset.mapping
-    names = [q.name for q in queries]
-    db_names = [im.name for im in mapping]
     for what, objects in (("relevance", relevance), ("retrieval", rankings)):
         for key, obj in objects.items():
-            for attr, expected in (("query_names", names), ("db_names", db_names)):
-                got = getattr(obj, attr, None)
-                if got is not None and list(got) != expected:
-                    raise PredictivenessError(f"dataset {dataset.name!r}: the {what} of {key!r} is "
-                                              f"over other {attr} than the dataset (stale file?)")
+            check_names(obj, dataset, f"dataset {dataset.name!r}: the {what} of {key!r}")
     centers = np.array([q.center if q.pose is not None else np.full(3, np.nan) for q in queries],
                        np.float64).reshape(-1, 3)
-    return QuerySet(dataset.name, names, [tuple(q.subsets) for q in queries], list(dataset.subsets),
-                    centers, dataset.centers(mapping), dict(relevance), dict(rankings),
-                    db_names, {im.name: im.path for im in dataset.images})
+    return QuerySet(dataset.name, [q.name for q in queries], [tuple(q.subsets) for q in queries],
+                    list(dataset.subsets), centers, dataset.centers(mapping), dict(relevance),
+                    dict(rankings), [im.name for im in mapping],
+                    {im.name: im.path for im in dataset.images})
+
+
+def load_query_sets(runs: Iterable[Run], results: str | os.PathLike = "results",
+                    relevance_kinds: Sequence[str] = ("covisibility", "pose")
+                    ) -> dict[str, QuerySet]:
+    """QuerySets of the runs' datasets from the workflow's files: ``{results}/{dataset}/
+    dataset.json``, ``ground_truth/{kind}.h5`` and ``retrieval/{descriptor}.h5`` of every
+    descriptor that has a run."""
+    from .dataset import Dataset
+    from .relevance import read_relevance
+    from .retrieval import read_retrieval
+
+    descriptors: dict[str, set[str]] = {}
+    for run in runs:
+        descriptors.setdefault(run.dataset, set()).add(run.descriptor)
+    out = {}
+    for name in sorted(descriptors):
+        base = Path(results) / name
+        dataset = Dataset.read(base / "dataset.json")
+        files = {("relevance", kind): base / "ground_truth" / f"{kind}.h5"
+                 for kind in relevance_kinds}
+        files.update({("retrieval", d): base / "retrieval" / f"{d}.h5"
+                      for d in sorted(descriptors[name])})
+        loaded = {}
+        for (what, key), path in files.items():
+            loaded[(what, key)] = (read_relevance if what == "relevance" else read_retrieval)(path)
+            check_names(loaded[(what, key)], dataset, str(path))
+        out[name] = query_set_from_dataset(
+            dataset, {k: v for (w, k), v in loaded.items() if w == "relevance"},
+            {k: v for (w, k), v in loaded.items() if w == "retrieval"})
+    return out
 
 
 @dataclass
