@@ -18,7 +18,7 @@ from locbench import figures_analysis
 from locbench.failures import (CAUSES, FAILURE_COLUMNS, GAP_COLUMNS, REASON_CAUSE,
                                attribute_causes, failure_table, oracle_gap_table)
 from locbench.figures import descriptor_style
-from locbench.localize import FAILURE_REASONS
+from locbench.pose_estimation import FAILURE_REASONS
 from locbench.predictiveness import PredictivenessError, write_table
 
 RANKINGS = {

@@ -97,7 +97,7 @@ def test_companions_are_the_same_descriptor_at_the_closest_k():
 
 @pytest.fixture(scope="module")
 def gallery_inputs(strecha):
-    relevant, extra = dataset_pose_relevance(strecha)
+    relevant, extra = dataset_pose_relevance(strecha, 25.0, 45.0)
     distance = extra["distance_m"].astype(np.float64)
     rankings = {"closest": rank_scores(-distance, 10)[0],
                 "shuffled": rank_scores(random_scores(*distance.shape, seed=3), 10)[0]}

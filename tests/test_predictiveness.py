@@ -256,11 +256,11 @@ def test_errors_name_the_problem(tmp_path):
     path.parent.mkdir(parents=True)
     errors_frame(scene["query_names"], scene["query_centers"], outcomes_for(A_LOC)) \
         .drop(columns=["localized"]).to_csv(path, index=False)
-    from locbench.predictiveness import read_run
+    from locbench.query_outcomes import read_run
     with pytest.raises(PredictivenessError, match=r"errors\.csv: missing column\(s\) \['localized'\]"):
-        read_run(path)
-    with pytest.raises(PredictivenessError, match="not a run's errors file"):
-        read_run(tmp_path / "errors.csv")
+        read_run(path, "line", "task2b", "a", "sift", 2)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_run(tmp_path / "errors.csv", "line", "task2b", "a", "sift", 2)
     short = scene_runs(scene, {"a": A_LOC})[0]
     short.errors = short.errors.iloc[1:]
     with pytest.raises(PredictivenessError, match=r"missing \['q0'\]"):
@@ -271,14 +271,14 @@ def test_query_sets_from_the_workflow_files(strecha, tmp_path):
     """Real Strecha poses through dataset.json, ground_truth/pose.h5, retrieval/*.h5 and
     errors.csv, as the rules write them."""
     from locbench.dataset import Dataset
-    from locbench.predictiveness import load_query_sets
+    from locbench.query_outcomes import load_query_set
     from locbench.relevance import dataset_pose_relevance, write_relevance
     from locbench.retrieval import random_scores, rank_scores, write_retrieval
 
     base = tmp_path / "results" / "strecha"
     Dataset(strecha.name, strecha.cameras, strecha.images, strecha.subsets).write(
         base / "dataset.json")
-    relevant, extra = dataset_pose_relevance(strecha)
+    relevant, extra = dataset_pose_relevance(strecha, 25.0, 45.0)
     queries, db = [q.name for q in strecha.queries], [m.name for m in strecha.mapping]
     write_relevance(base / "ground_truth" / "pose.h5", queries, db, relevant, extra)
     distance = extra["distance_m"].astype(np.float64)
@@ -292,7 +292,9 @@ def test_query_sets_from_the_workflow_files(strecha, tmp_path):
                    errors_frame(queries, centers, [GOOD if t < np.median(top1[name]) else FAILED
                                                    for t in top1[name]]),
                    root=tmp_path / "results") for name in top1]
-    sets = load_query_sets(runs, tmp_path / "results", relevance_kinds=("pose",))
+    sets = {"strecha": load_query_set(base / "dataset.json",
+                                      {"pose": base / "ground_truth" / "pose.h5"},
+                                      {name: base / "retrieval" / f"{name}.h5" for name in top1})}
     assert list(sets) == ["strecha"] and sets["strecha"].query_names == queries
     rows = predictiveness_table(runs, sets, thresholds=[LOW], bounds=("random",), n_boot=50)
     r = one(rows, points="descriptors", subset="all", measure="top1_pose_distance_m")
@@ -304,7 +306,8 @@ def test_query_sets_from_the_workflow_files(strecha, tmp_path):
                     *rank_scores(-distance[::-1], 5))
     with pytest.raises(PredictivenessError, match=r"retrieval/closest\.h5 is over other "
                                                   r"query_names than the dataset"):
-        load_query_sets(runs, tmp_path / "results", relevance_kinds=("pose",))
+        load_query_set(base / "dataset.json", {"pose": base / "ground_truth" / "pose.h5"},
+                       {name: base / "retrieval" / f"{name}.h5" for name in top1})
 
 
 # ----------------------------------------------------------------------------- best measure

@@ -7,7 +7,7 @@ from :data:`CAUSES`, decided in this order (the first that applies):
 1. ``retrieval``: no relevant database image among its top k (relevance by covisibility by
    default, any relevance kind of the QuerySet on request). It takes precedence: with nothing
    relevant retrieved, whatever failed downstream had nothing to work with.
-2. the run's failure ``reason`` (``localize.FAILURE_REASONS``), for a query that was not
+2. the run's failure ``reason`` (``pose_estimation.FAILURE_REASONS``), for a query that was not
    registered: ``matching`` (too few correspondences), ``model`` (model too small / no
    retrieved image in the model), ``registration`` (pnp failed / too few inliers);
 3. ``wrong pose``: registered, but outside the threshold.
@@ -38,11 +38,12 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from .localize import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS, MODEL_TOO_SMALL,
-                       NOT_IN_MODEL, PNP_FAILED)
-from .predictiveness import (PredictivenessError, QuerySet, Run, _bool_column, _resample_counts,
+from .pose_estimation import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,
+                              MODEL_TOO_SMALL, NOT_IN_MODEL, PNP_FAILED)
+from .precision_recall import relevant_in_top_k
+from .predictiveness import _resample_counts
+from .query_outcomes import (PredictivenessError, QuerySet, Run, _bool_column,
                              common_thresholds, group_runs)
-from .retrieval_metrics import relevant_in_top_k
 
 RETRIEVAL, MATCHING, MODEL, REGISTRATION, WRONG_POSE = ("retrieval", "matching", "model",
                                                         "registration", "wrong pose")
@@ -50,10 +51,10 @@ CAUSES = (RETRIEVAL, MATCHING, MODEL, REGISTRATION, WRONG_POSE)
 DOWNSTREAM = CAUSES[1:]
 REASON_CAUSE = {FEW_CORRESPONDENCES: MATCHING, MODEL_TOO_SMALL: MODEL, NOT_IN_MODEL: MODEL,
                 PNP_FAILED: REGISTRATION, FEW_INLIERS: REGISTRATION}
-# A new failure reason in localize.py must get a cause here, not silently fall through.
+# A new failure reason in pose_estimation.py must get a cause here, not silently fall through.
 if set(REASON_CAUSE) != set(FAILURE_REASONS):
     raise ImportError(f"failures.REASON_CAUSE covers {sorted(REASON_CAUSE)} but "
-                      f"localize.FAILURE_REASONS is {sorted(FAILURE_REASONS)}")
+                      f"pose_estimation.FAILURE_REASONS is {sorted(FAILURE_REASONS)}")
 DEFAULT_RELEVANCE = "covisibility"
 DEFAULT_TASKS = ("task2a", "task2b")
 DEFAULT_ORACLE = "oracle"
@@ -80,7 +81,7 @@ def attribute_causes(run: Run, query_set: QuerySet, threshold: str,
     """The cause of every query of the run, object (Q,) in the QuerySet's query order: one of
     :data:`CAUSES`, or "" when localized within ``threshold`` or without ground truth.
 
-    A failed query whose ``reason`` is missing or not in ``localize.FAILURE_REASONS`` (and
+    A failed query whose ``reason`` is missing or not in ``pose_estimation.FAILURE_REASONS`` (and
     that is not already a retrieval failure) is an error naming the run and the query.
     """
     names = query_set.query_names

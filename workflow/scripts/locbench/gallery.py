@@ -30,7 +30,7 @@ import pandas as pd
 from .evaluation import format_threshold, parse_threshold
 from .failures import CAUSES, DEFAULT_RELEVANCE, attribute_causes
 from .io_utils import atomic_path
-from .predictiveness import QuerySet, Run, _bool_column
+from .query_outcomes import QuerySet, Run, _bool_column
 
 DEFAULT_N = 20
 DEFAULT_THRESHOLD = "5m,10deg"
