@@ -10,7 +10,7 @@ import torch
 
 from locbench.dataset import Camera, Dataset, Image
 from locbench.geometry import look_at, rotation_to_quaternion
-from locbench.global_descriptors import KINDS, encode_images as gd_encode, fit_descriptor
+from locbench.global_descriptors import TRAINED_KINDS, encode_images as gd_encode, fit_descriptor
 from locbench.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import generate_scene
 from locbench.training import (ModelFileError, build_supervision, encode_images,
@@ -179,7 +179,7 @@ def test_parameters_are_checked_with_their_names():
         resolve({"objective": "localization", "fine_tune": "yes"})
     p = resolve({"objective": "place-recognition"})
     assert (p["clusters"], p["dim"], p["margin"], p["negatives"]) == (32, 256, 0.1, 10)
-    assert "trained" in KINDS
+    assert TRAINED_KINDS == ("trained",)
 
 
 # -- training on real images ---------------------------------------------------------------------

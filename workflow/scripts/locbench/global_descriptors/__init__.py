@@ -31,18 +31,22 @@ import numpy as np
 from . import cnn, densevlad, paper
 from ._common import ArrayCache, WeightsError, resolve_params, thread_limit
 
-KINDS = ("densevlad", "densevlad-mono", "gem", "netvlad", "apgem", "netvlad-vgg16", "trained")
+KINDS = ("densevlad", "densevlad-mono", "gem", "netvlad", "apgem", "netvlad-vgg16")
+# Kinds whose learned parts come from a training job on the training split (a model file the
+# workflow passes as ``model``), not from the fit on the mapping images.
+TRAINED_KINDS = ("trained",)
 
-__all__ = ["KINDS", "fit_descriptor", "encode_images", "effective_dim", "WeightsError",
-           "save_image_cache", "load_image_cache"]
+__all__ = ["KINDS", "TRAINED_KINDS", "fit_descriptor", "encode_images", "effective_dim",
+           "WeightsError", "save_image_cache", "load_image_cache"]
 
 # The per-image caches of the kinds that have one, by a name that routes saved entries back.
 _CACHES = {"densevlad": densevlad._VLAD_CACHE, "lite0": cnn._FEATURE_CACHE}
 
 
 def _check_kind(kind):
-    if kind not in KINDS:
-        raise ValueError(f"unknown global descriptor kind {kind!r}; supported: {', '.join(KINDS)}")
+    if kind not in KINDS + TRAINED_KINDS:
+        raise ValueError(f"unknown global descriptor kind {kind!r}; supported: "
+                         f"{', '.join(KINDS + TRAINED_KINDS)}")
 
 
 def _check_paths(paths, what):

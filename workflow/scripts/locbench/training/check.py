@@ -5,8 +5,9 @@ the database, queries with ground truth), what the training is meant to improve:
 
 - R@k under pose relevance (``relevance.pose_relevance``, 25 m / 45 deg) and under
   covisibility (at least one shared observed point) when observations are given;
-- Task 1 accuracy within (5 m, 10 deg) of EWB and CSI at each k
-  (``pose_approximation.approximate_poses`` + ``evaluation.evaluate_queries``);
+- Task 1 accuracy within (5 m, 10 deg) of EWB and CSI at each k, and their median position
+  and rotation errors (``pose_approximation.approximate_poses`` +
+  ``evaluation.evaluate_queries``);
 - the spread of database-to-database cosines (mean, std, 5th / 95th percentile of the
   off-diagonal similarities): a descriptor whose cosines all sit at one value cannot weigh.
 
@@ -59,6 +60,8 @@ def retrieval_report(dataset, db_desc: np.ndarray, query_desc: np.ndarray,
                                               truth, [threshold], subsets=["all"],
                                               include_all=False)
             out[f"task1 {method.upper()}@{k}"] = summary[0]["accuracy"]
+            out[f"task1 {method.upper()}@{k} median m"] = summary[0]["median_position_error_m"]
+            out[f"task1 {method.upper()}@{k} median deg"] = summary[0]["median_rotation_error_deg"]
     cos = np.asarray(db_desc, np.float64) @ np.asarray(db_desc, np.float64).T
     off = cos[~np.eye(len(cos), dtype=bool)]
     out.update({"db cos mean": float(off.mean()), "db cos std": float(off.std()),

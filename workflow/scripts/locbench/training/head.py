@@ -114,11 +114,11 @@ def vlads(head: TrainedHead, locals_: list[np.ndarray], chunk: int = 64) -> np.n
 def initial_head(locals_: list[np.ndarray], clusters: int, dim: int, seed: int,
                  max_training_descriptors: int, kmeans_iterations: int,
                  whiten_regularization: float, where: str) -> TrainedHead:
-    """k-means NetVLAD + PCA-whitening projection learned on the training images."""
-    if len(locals_) <= dim:
-        raise ValueError(f"{where}: {len(locals_)} training images cannot initialise a "
-                         f"{dim}-d projection by PCA (needs more than {dim} images); lower the "
-                         "parameter 'dim' or add training images")
+    """k-means NetVLAD + PCA-whitening projection learned on the training images (rows past
+    the PCA's rank start at zero)."""
+    if len(locals_) < 2:
+        raise ValueError(f"{where}: {len(locals_)} training image(s); the initialisation needs "
+                         "at least 2")
     train = sample_locals(locals_, max_training_descriptors, seed)
     init = netvlad_init(train, clusters, seed, kmeans_iterations)
     head = TrainedHead(clusters, dim, train.shape[1])
@@ -128,11 +128,12 @@ def initial_head(locals_: list[np.ndarray], clusters: int, dim: int, seed: int,
         head.centroids.copy_(torch.from_numpy(init["centroids"]))
     v = vlads(head, locals_)
     pca = fit_pca_whitening(v, dim, whiten_regularization, f"{where}: PCA")
-    if pca["pca_components"].shape[0] < dim:
-        raise ValueError(f"{where}: the training VLADs span only "
-                         f"{pca['pca_components'].shape[0]} directions, fewer than the parameter "
-                         f"'dim' = {dim}; lower it or add training images")
-    w = pca["pca_components"].astype(np.float64) * pca["pca_scale"][:, None]
+    # N training images span at most N - 1 centred directions: the rows beyond them start at
+    # zero (silent output dimensions that the training may put to use), so that a split of
+    # fewer images than ``dim`` still gives the configured architecture.
+    w = np.zeros((dim, v.shape[1]))
+    kept = pca["pca_components"].shape[0]
+    w[:kept] = pca["pca_components"].astype(np.float64) * pca["pca_scale"][:, None]
     b = -w @ pca["pca_mean"].astype(np.float64)
     with torch.no_grad():
         head.projection_weight.copy_(torch.from_numpy(w.astype(np.float32)))

@@ -48,8 +48,8 @@ SPEC = {
     "max_side": (480, integer(32, 4096)),
     "clusters": (32, integer(2, 256)),
     "dim": (256, integer(8, 4096)),
-    "max_training_descriptors": (50_000, integer(100)),
-    "kmeans_iterations": (30, integer(1, 1000)),
+    "max_training_descriptors": (20_000, integer(100)),
+    "kmeans_iterations": (20, integer(1, 1000)),
     # Damps the whitening of the projection's initial PCA (sqrt(eig + r * largest eig)):
     # plain whitening of a few hundred training VLADs blows up their noisiest directions.
     "whiten_regularization": (0.1, number(0.0)),
@@ -62,10 +62,13 @@ SPEC = {
     "epochs": (12, integer(1, 10_000)),
     "batch": (32, integer(1, 100_000)),
     "learning_rate": (1e-3, number(strictly_positive=True)),
-    "weight_decay": (1e-4, number(0.0)),
+    # Decoupled decay towards the initial (or fine-tuned-from) weights, per unit learning rate
+    # (NetVLAD's 0.001, there towards zero). Larger values (20, 200) keep the k-means / PCA
+    # start's similarity spread, and CSI with it, at the cost of the recall gained.
+    "weight_decay": (1e-3, number(0.0)),
     # Augmentation: each training step sees a random crop keeping this share of each side of
     # every backbone map (1: whole images).
-    "crop": (0.75, number(0.05, 1.0)),
+    "crop": (0.5, number(0.05, 1.0)),
     # -- place recognition: NetVLAD's triplet ranking loss -----------------------------------
     "margin": (0.1, number(strictly_positive=True)),
     "negatives": (10, integer(1, 1000)),

@@ -19,7 +19,7 @@ def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | N
     if not items:
         raise ValueError("plot_loss_curves: no training history to plot")
     with _style_context():
-        fig = Figure(figsize=(max(PANEL_SIZE[0] * len(items) + 0.4, 4.0), PANEL_SIZE[1] + 0.8),
+        fig = Figure(figsize=(max(PANEL_SIZE[0] * len(items) + 0.4, 6.0), PANEL_SIZE[1] + 0.9),
                      layout="constrained")
         axes = fig.subplots(1, len(items), squeeze=False)[0]
         for ax, (label, history) in zip(axes, items):
@@ -27,16 +27,17 @@ def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | N
                 raise ValueError(f"plot_loss_curves: the history of {label!r} is empty")
             epochs = [h["epoch"] for h in history]
             ax.plot(epochs, [h["loss"] for h in history], marker="o", color="#1f77b4",
-                    label="objective (all training queries)")
+                    label="objective, all training queries")
             colours = {"listwise": "#2ca02c", "task1": "#d62728", "triplet": "#ff7f0e"}
             for name in _COMPONENTS:
-                if name in history[0] and not (name == "triplet"):
+                # The triplet loss is the whole objective: no separate line.
+                if name in history[0] and name != "triplet":
                     ax.plot(epochs, [h[name] for h in history], linestyle="--",
                             color=colours[name], label=name)
             running = [(h["epoch"], h["running_loss"]) for h in history if "running_loss" in h]
             if running:
                 ax.plot(*zip(*running), linestyle=":", color="#7f7f7f",
-                        label="mean batch loss in the epoch")
+                        label="batch mean in the epoch (crops)")
             ax.set_title(label)
             ax.set_xlabel("epoch")
             ax.set_ylim(bottom=0)
@@ -48,7 +49,7 @@ def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | N
                     handles[l] = h
                     labels.append(l)
         fig.legend([handles[l] for l in labels], labels, loc="outside upper center",
-                   ncols=min(4, len(labels)), frameon=False)
+                   ncols=2, frameon=False)
         if title:
             fig.suptitle(title)
     save_figure(fig, out_pdf, out_png)

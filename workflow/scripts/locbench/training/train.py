@@ -11,7 +11,8 @@ Determinism (same seed -> same weight bytes, same file bytes):
   all the same, for any future op that would);
 - torch runs on one thread inside training (reductions then have one order; a different
   thread count changes oneDNN's and BLAS's rounding);
-- AdamW and the cosine schedule are deterministic functions of the step.
+- Adam, the decay towards the start and the cosine schedule are deterministic functions of
+  the step.
 """
 from __future__ import annotations
 
@@ -117,8 +118,12 @@ def _optimise(head: TrainedHead, sets: list[TrainingSet], p: dict, epochs: int, 
     rng = np.random.default_rng([int(seed), 3])
     crop_rng = np.random.default_rng([int(seed), 5])
     tensors = [stack(ts.features.locals) for ts in sets]
-    optimiser = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=p["weight_decay"],
-                                  foreach=False)
+    # Adam, with decoupled weight decay (AdamW's form) towards the STARTING weights rather
+    # than towards zero (L2-SP, Li et al., ICML 2018): the start is the k-means / PCA-whitening
+    # head of the training split (or the model being fine-tuned), a meaningful prior for a
+    # few hundred training images, whereas a zero projection is no descriptor at all.
+    optimiser = torch.optim.Adam(head.parameters(), lr=lr, foreach=False)
+    anchors = [q.detach().clone() for q in head.parameters()]
     steps_per_epoch = sum(math.ceil(len(ts.supervision) / p["batch"]) for ts in sets)
     total_steps = epochs * steps_per_epoch
     history = [_round({"epoch": 0, **_evaluate(head, tensors, sets, objective, p)})]
@@ -145,6 +150,11 @@ def _optimise(head: TrainedHead, sets: list[TrainingSet], p: dict, epochs: int, 
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()
+            if p["weight_decay"] > 0:
+                with torch.no_grad():
+                    rate = optimiser.param_groups[0]["lr"] * p["weight_decay"]
+                    for q, anchor in zip(head.parameters(), anchors):
+                        q.sub_(rate * (q - anchor))
             running += float(loss.detach()) * used
             used_sum += used
         head.eval()

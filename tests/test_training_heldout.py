@@ -1,0 +1,85 @@
+"""Both objectives decrease on their training scene AND on a held-out scene of another seed.
+
+Measured at this scale (a 60 + 40 image handheld training scene of 320 x 240, a 40 + 40 image
+held-out scene; 16 clusters, 32 dimensions, 8 epochs): the held-out triplet objective falls
+from 1.19 (the untrained head: k-means + PCA whitening of the training scene) to 1.06, the
+held-out localization objective from 20.3 to 9.9. Held-out R@1 / R@5 stay where the untrained
+head is (0.47 / 0.78 under pose relevance, 40 queries): at this scale the gain does not yet
+reach the ranking. R@k gains need the default training split (three scenes, 300 images of
+640 x 480): ``python -m locbench.training.experiment`` measures them (README table).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from locbench.kapture import read_kapture_dataset
+from locbench.synthetic import generate_scene
+from locbench.training import read_observations, resolve, train_descriptor, training_set
+from locbench.training.check import retrieval_report
+from locbench.training.features import stack
+from locbench.training.head import initial_head
+from locbench.training.train import _evaluate
+
+PARAMS = {"max_side": 320, "clusters": 16, "dim": 32, "epochs": 8}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    root = tmp_path_factory.mktemp("heldout")
+    generate_scene("handheld", root / "train", seed=31, n_mapping=60, n_query=40, width=320,
+                   height=240)
+    generate_scene("handheld", root / "heldout", seed=32, n_mapping=40, n_query=40, width=320,
+                   height=240)
+    out = {}
+    for name in ("train", "heldout"):
+        ds = read_kapture_dataset(name, root / name)
+        out[name] = training_set(ds, read_observations(root / name),
+                                 dict(PARAMS, objective="localization"))
+        out[name + "_dataset"] = ds
+        out[name + "_observed"] = read_observations(root / name)
+    return out
+
+
+def _descriptors(head, ts, names):
+    with torch.no_grad():
+        x, mask = stack(ts.features.subset(names, "held-out").locals)
+        return head(x, mask).numpy().astype(np.float64)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("objective, max_ratio", [("place-recognition", 0.95),
+                                                  ("localization", 0.7)])
+def test_objective_falls_on_the_training_and_on_a_held_out_scene(scenes, objective, max_ratio):
+    params = dict(PARAMS, objective=objective)
+    p = resolve(params)
+    train, heldout = scenes["train"], scenes["heldout"]
+    model = train_descriptor([train], params, seed=0)
+    losses = [h["loss"] for h in model.history]
+    assert losses[-1] < 0.8 * losses[0], losses                   # measured 0.60 and 0.51
+    untrained = initial_head(train.features.locals, p["clusters"], p["dim"], 0,
+                             p["max_training_descriptors"], p["kmeans_iterations"],
+                             p["whiten_regularization"], "untrained")
+
+    def held_out(head):
+        return _evaluate(head, [stack(heldout.features.locals)], [heldout], objective, p)["loss"]
+
+    before, after = held_out(untrained), held_out(model.head())
+    assert after < max_ratio * before, (before, after)            # measured 0.90 and 0.49
+    # The ranking of the held-out queries must not collapse (no gain is claimed here).
+    ds = scenes["heldout_dataset"]
+    db, qs = [d.name for d in ds.mapping], [q.name for q in ds.queries]
+    report = {name: retrieval_report(ds, _descriptors(h, heldout, db),
+                                     _descriptors(h, heldout, qs), scenes["heldout_observed"])
+              for name, h in (("untrained", untrained), ("trained", model.head()))}
+    for key in ("R@5 pose", "R@5 covisibility"):
+        assert report["trained"][key] >= report["untrained"][key] - 0.1, report
