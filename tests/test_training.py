@@ -7,16 +7,28 @@ import zipfile
 import numpy as np
 import pytest
 import torch
-
 from locbench.dataset import Camera, Dataset, Image
 from locbench.geometry import look_at, rotation_to_quaternion
-from locbench.global_descriptors import TRAINED_KINDS, encode_images as gd_encode, fit_descriptor
+from locbench.global_descriptors import TRAINED_KINDS, fit_descriptor
+from locbench.global_descriptors import encode_images as gd_encode
 from locbench.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import generate_scene
-from locbench.training import (ModelFileError, build_supervision, encode_images,
-                               extract_features, fine_tune, load_features, load_model,
-                               overlap_matrix, plot_loss_curves, read_observations, resolve,
-                               save_features, save_model, train_descriptor, training_set)
+from locbench.training import (
+    ModelFileError,
+    build_supervision,
+    encode_images,
+    extract_features,
+    fine_tune,
+    load_features,
+    load_model,
+    overlap_matrix,
+    plot_loss_curves,
+    read_observations,
+    resolve,
+    save_features,
+    train_descriptor,
+    training_set,
+)
 from locbench.training.store import read_npz, write_npz
 from locbench.training.train import _batches
 
@@ -186,7 +198,7 @@ def test_parameters_are_checked_with_their_names():
 
 @pytest.fixture(scope="module")
 def tiny_features(tiny_scene, tmp_path_factory):
-    root, ds = tiny_scene
+    _root, ds = tiny_scene
     ims = ds.mapping + ds.queries
     features = extract_features([im.name for im in ims], [im.path for im in ims], 320)
     path = tmp_path_factory.mktemp("features") / "features.npz"
@@ -272,7 +284,7 @@ def test_model_file_records_the_objective_and_errors_name_the_file(tiny_scene, t
 
 
 def test_trained_kind_encodes_like_the_library(tiny_scene, tiny_features, tmp_path):
-    root, ds = tiny_scene
+    _root, ds = tiny_scene
     params = dict(TINY, objective="localization", epochs=1)
     model = train_descriptor([_tiny_set(tiny_scene, tiny_features, params)], params, seed=0,
                              out_path=tmp_path / "loc.npz")
@@ -318,3 +330,10 @@ def test_loss_curves_figure_is_reproducible(tiny_scene, tiny_features, tmp_path)
     assert (tmp_path / "a.pdf").read_bytes() == (tmp_path / "b.pdf").read_bytes()
     with pytest.raises(ValueError, match="no training history"):
         plot_loss_curves({})
+
+
+def test_training_refuses_supervision_built_with_other_thresholds(tiny_scene, tiny_features):
+    params = dict(TINY, objective="place-recognition", epochs=1)
+    ts = _tiny_set(tiny_scene, tiny_features, dict(params, negative_distance_m=30.0))
+    with pytest.raises(ValueError, match=r"negative_distance_m 30\.0 vs 25\.0"):
+        train_descriptor([ts], params, seed=0)

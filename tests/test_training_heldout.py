@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from locbench.kapture import read_kapture_dataset
 from locbench.synthetic import generate_scene
 from locbench.training import read_observations, resolve, train_descriptor, training_set

@@ -24,11 +24,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..global_descriptors import encode_images as gd_encode, fit_descriptor
+from ..global_descriptors import encode_images as gd_encode
+from ..global_descriptors import fit_descriptor
 from ..kapture import read_kapture_dataset
 from ..synthetic import SUBSETS, generate_scene
-from . import (extract_features, fine_tune, load_features, plot_loss_curves, read_observations,
-               resolve, save_features, train_descriptor, training_set)
+from . import (
+    extract_features,
+    fine_tune,
+    load_features,
+    plot_loss_curves,
+    read_observations,
+    resolve,
+    save_features,
+    train_descriptor,
+    training_set,
+)
 from .check import retrieval_report
 from .features import stack
 from .head import initial_head

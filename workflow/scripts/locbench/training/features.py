@@ -12,6 +12,7 @@ job per training dataset.
 """
 from __future__ import annotations
 
+import itertools
 import os
 from dataclasses import dataclass
 
@@ -19,8 +20,13 @@ import numpy as np
 import torch
 
 from ..global_descriptors import cnn
-from ..global_descriptors._common import (l2_normalize, read_image, report, resize_max_side,
-                                          thread_limit)
+from ..global_descriptors._common import (
+    l2_normalize,
+    read_image,
+    report,
+    resize_max_side,
+    thread_limit,
+)
 from .params import BACKBONE_CHANNELS, BACKBONE_LAYER
 from .store import read_npz, write_npz
 
@@ -39,7 +45,7 @@ class Features:
     def __len__(self) -> int:
         return len(self.image_names)
 
-    def subset(self, names: list[str], where: str) -> "Features":
+    def subset(self, names: list[str], where: str) -> Features:
         index = {n: i for i, n in enumerate(self.image_names)}
         missing = [n for n in names if n not in index]
         if missing:
@@ -118,7 +124,7 @@ def load_features(path: str | os.PathLike, max_side: int | None = None) -> Featu
     if data.shape != (BACKBONE_CHANNELS, bounds[-1]):
         raise ValueError(f"{path}: descriptors of shape {data.shape}, expected "
                          f"({BACKBONE_CHANNELS}, {bounds[-1]})")
-    locals_ = [data[:, a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+    locals_ = [data[:, a:b] for a, b in itertools.pairwise(bounds)]
     return Features([str(n) for n in arrays["image_names"]],
                     [str(p) for p in arrays["image_paths"]], locals_, int(arrays["max_side"]),
                     shapes)
@@ -144,7 +150,7 @@ def crop_masks(shapes: list[tuple[int, int]], m_max: int, keep: float,
     that has seen each of a few hundred images in one framing only learns to recognise it."""
     mask = np.zeros((len(shapes), m_max), np.float32)
     for i, (h, w) in enumerate(shapes):
-        ch, cw = max(1, int(round(keep * h))), max(1, int(round(keep * w)))
+        ch, cw = max(1, round(keep * h)), max(1, round(keep * w))
         y0 = int(rng.integers(0, h - ch + 1))
         x0 = int(rng.integers(0, w - cw + 1))
         window = np.zeros((h, w), np.float32)

@@ -67,7 +67,7 @@ class TrainedHead(nn.Module):
                 for k in STATE_KEYS}
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], where: str) -> "TrainedHead":
+    def from_arrays(cls, arrays: dict[str, np.ndarray], where: str) -> TrainedHead:
         missing = [k for k in STATE_KEYS if k not in arrays]
         if missing:
             raise ValueError(f"{where}: lacks the head's arrays {', '.join(missing)}")

@@ -30,9 +30,15 @@ from .features import Features, crop_masks, extract_features, stack
 from .head import TrainedHead, initial_head
 from .model import MODEL_FORMAT, MODEL_VERSION, ModelFileError, TrainedModel, save_model
 from .objectives import OBJECTIVE_TEXT, localization_loss, triplet_loss
-from .params import (BACKBONE_CHANNELS, BACKBONE_LAYER, FINE_TUNE_KEYS, SPEC, resolve,
-                     training_params)
-from .supervision import Supervision, build_supervision
+from .params import (
+    BACKBONE_CHANNELS,
+    BACKBONE_LAYER,
+    FINE_TUNE_KEYS,
+    SPEC,
+    resolve,
+    training_params,
+)
+from .supervision import SUPERVISION_KEYS, Supervision, build_supervision
 
 LOGGER = logging.getLogger("locbench.training")
 
@@ -183,6 +189,14 @@ def _check_sets(sets, p, what):
         if ts.features.max_side != p["max_side"]:
             raise ValueError(f"{what}: dataset {ts.supervision.name!r} has features at max_side "
                              f"{ts.features.max_side}, parameter 'max_side' is {p['max_side']}")
+        # The model file records p: the supervision must have been built with the same
+        # thresholds, or the record would not describe the training.
+        diff = [f"{k} {ts.supervision.settings[k]!r} vs {p[k]!r}" for k in SUPERVISION_KEYS
+                if ts.supervision.settings.get(k) != p[k]]
+        if diff:
+            raise ValueError(f"{what}: dataset {ts.supervision.name!r} was supervised with other "
+                             f"thresholds than the parameters ({'; '.join(diff)}); build its "
+                             "training_set with the same parameters")
 
 
 def _check_seed(seed, what):
