@@ -37,6 +37,7 @@ for _why in GRID.skipped_features.values():
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/datasets.smk"
+include: "workflow/rules/training.smk"
 include: "workflow/rules/global_features.smk"
 include: "workflow/rules/retrieval.smk"
 include: "workflow/rules/ground_truth.smk"
@@ -47,6 +48,7 @@ include: "workflow/rules/task1.smk"
 include: "workflow/rules/task2a.smk"
 include: "workflow/rules/task2b.smk"
 include: "workflow/rules/evaluation.smk"
+include: "workflow/rules/analysis.smk"
 include: "workflow/rules/figures.smk"
 
 

@@ -19,6 +19,33 @@ datasets:
     format: synthetic
     scene: indoor
     seed: 3
+  # The training split: what the vocabularies, clusters, PCA-whitening and the trained
+  # descriptors learn from, never evaluated. Other seeds and other places than the evaluated
+  # scenes: four squares, a shorter street of other bends, a longer mall of other shops.
+  train-handheld:
+    format: synthetic
+    role: training
+    scene: handheld
+    seed: 101
+    layout: {squares: 4}
+    n_mapping: 80
+    n_query: 20
+  train-driving:
+    format: synthetic
+    role: training
+    scene: driving
+    seed: 102
+    layout: {street_length: 250}
+    n_mapping: 80
+    n_query: 20
+  train-indoor:
+    format: synthetic
+    role: training
+    scene: indoor
+    seed: 103
+    layout: {corridor_length: 80, storefronts: 4}
+    n_mapping: 80
+    n_query: 20
   # A small real dataset with metric ground truth (see ../shared/data/strecha/README.md);
   # defined here, built when a grid names it (config/strecha.yaml).
   strecha:
@@ -30,6 +57,10 @@ descriptors:
   densevlad-mono: {kind: densevlad-mono}
   gem: {kind: gem}
   netvlad: {kind: netvlad}
+  # Trained by the workflow on the training split (README, "The trained descriptors"): the same
+  # head, the place-recognition objective of NetVLAD and one made for localization.
+  netvlad-pr: {kind: trained, objective: place-recognition}
+  netvlad-loc: {kind: trained, objective: localization}
   oracle: {kind: oracle}
   random: {kind: random}
 
@@ -49,7 +80,8 @@ features:
 
 grid:
   datasets: [synthetic-handheld, synthetic-driving, synthetic-indoor]
-  descriptors: [densevlad, densevlad-mono, gem, netvlad, oracle, random]
+  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random]
+  training: [train-handheld, train-driving, train-indoor]
   features: [sift, r2d2]
   task1_methods: [ewb, bdi, csi]
   k:

@@ -1,7 +1,8 @@
-# The paper's grid (Pion et al., 3DV 2020) on the real datasets:
+# The paper's grid (Pion et al., 3DV 2020) on the real datasets, as the authors ran it
+# (kapture-localization's image-retrieval benchmark):
 #
-#   snakemake --configfile config/paper.yaml all                                  # locally
-#   snakemake --workflow-profile profiles/slurm --configfile config/paper.yaml all   # SLURM
+#   snakemake all --configfile config/paper.yaml                                  # locally
+#   snakemake all --workflow-profile profiles/slurm --configfile config/paper.yaml   # SLURM
 #
 # Merged over config/config.yaml key by key (the synthetic scenes stay defined, the grid below
 # replaces theirs). Every path is relative to the directory snakemake runs in (the repository
@@ -9,7 +10,7 @@
 #   datasets/  the kapture downloader's folder (`kapture_download_dataset.py install ...` was
 #              run in it), prepared as the README says: each dataset holds mapping/, query/
 #              and the query subset lists;
-#   models/    the checkpoints of the learned models (README: where to get each file).
+#   models/    the checkpoints of the learned local features (README: where to get each file).
 # A dataset elsewhere: change its `path` (or give `--config` / another --configfile).
 #
 # Sources: main paper Sec. 4 and supplementary Sec. 1 (datasets, thresholds, frustum pairs,
@@ -49,22 +50,34 @@ datasets:
     query_ground_truth: true
 
 descriptors:
-  densevlad: {kind: densevlad}            # region widths 16, 24, 32, 40
-  densevlad-mono: {kind: densevlad-mono}  # region width 24
-  # VGG-16 NetVLAD trained on Pitts30k (Relja/netvlad, converted to PyTorch).
-  netvlad-vgg16:
+  # The authors' own global features, as the kapture downloader ships them beside each
+  # dataset's kaptures (kapture_download_dataset.py install "<dataset>_global_features_*");
+  # {dataset_path} stands for the dataset's `path`. These are the descriptors of the paper.
+  apgem:                                  # ResNet-101 AP-GeM trained on Google Landmarks 2018
+    kind: precomputed
+    path: "{dataset_path}/global_features/AP-GeM-LM18/global_features"
+  delg:                                   # DELG (ResNet-50, GLD)
+    kind: precomputed
+    path: "{dataset_path}/global_features/DELG/global_features"
+  densevlad:                              # DenseVLAD, region widths 16, 24, 32, 40
+    kind: precomputed
+    path: "{dataset_path}/global_features/densevlad_multi/global_features"
+  netvlad:                                # VGG-16 NetVLAD trained on Pitts30k
+    kind: precomputed
+    path: "{dataset_path}/global_features/netvlad_vd16pitts/global_features"
+  # This project's own implementations, for comparison with the authors' features (not in the
+  # grid; the downloader ships no DenseVLAD-mono, the paper's single-scale variant): add them
+  # to grid.descriptors to compute them (DenseVLAD's vocabulary and PCA then learn on
+  # grid.training).
+  densevlad-computed: {kind: densevlad}
+  densevlad-mono-computed: {kind: densevlad-mono}
+  netvlad-vgg16-computed:
     kind: netvlad-vgg16
     weights: models/netvlad_vgg16_pitts30k.pth
-  # ResNet-101 AP-GeM trained on Google Landmarks 2018 (naver/deep-image-retrieval).
-  apgem:
+  apgem-computed:
     kind: apgem
     weights: models/Resnet101-AP-GeM-LM18.pt
     whiten: Landmarks_clean
-  # DELG (ResNet-50, GLD) as the kapture downloader ships it for each dataset; {dataset_path}
-  # stands for the dataset's `path`.
-  delg:
-    kind: precomputed
-    path: "{dataset_path}/global_features/DELG/global_features"
 
 features:
   # The paper's R2D2 (20k keypoints, full resolution); r2d2_WASF_N8_big.pt is the checkpoint of
@@ -85,7 +98,7 @@ features:
 
 grid:
   datasets: [aachen, robotcar, baidu]
-  descriptors: [densevlad, densevlad-mono, netvlad-vgg16, apgem, delg]
+  descriptors: [densevlad, netvlad, apgem, delg]
   features: [r2d2, d2net, sift]
   task1_methods: [ewb, bdi, csi]
   tasks: [task1, task2a, task2b]
@@ -101,6 +114,7 @@ retrieval:
 relevance:
   max_distance_m: 25.0        # pose relevance: 25 m and 45 degrees (supplementary, Sec. 1.4)
   max_angle_deg: 45.0
+  angle: rotation             # the full relative rotation, as the authors' pairing code has it
   covisibility_feature: r2d2  # the paper's ground-truth model of database and query images
 
 # Frustum pairs of the global map (supplementary, Sec. 1.3): frusta cut at 50 m, pairs whose
@@ -109,6 +123,28 @@ global_map:
   far_m: 50.0
   min_radius_m: 10.0
   top_n_per_image: null
+  # COLMAP point_triangulator as the authors ran it (kapture-localization --config 2): tracks
+  # seen in two images only are dropped (its default), observations beyond 12 px filtered
+  # (config 2's Mapper.filter_max_reproj_error). The local models of Task 2a use the same.
+  ignore_two_view_tracks: true
+  max_reprojection_error_px: 12.0
+
+# Registration as the authors' benchmark script runs COLMAP's image_registrator
+# (kapture_localization/colmap/colmap_command.py, CONFIGS[2]): abs_pose_max_error 20,
+# abs_pose_min_num_inliers 4, abs_pose_min_inlier_ratio 0.05.
+task2a:
+  ransac_threshold_px: 20.0
+  min_inliers: 4
+  min_inlier_ratio: 0.05
+task2b:
+  ransac_threshold_px: 20.0
+  min_inliers: 4
+  min_inlier_ratio: 0.05
+
+# The query's matches are verified by two-view geometry before registration, as COLMAP's
+# matches_importer does in the authors' pipeline.
+matching:
+  verify_query_pairs: true
 
 evaluation:
   # (metres, degrees): high, medium and low accuracy.

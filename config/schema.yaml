@@ -55,8 +55,23 @@ $defs:
         description: >-
           A pose with fewer RANSAC inliers is a failure ("too few inliers"), and fewer 2D-3D
           correspondences than this is "too few correspondences": pycolmap returns a pose even
-          from outliers, so the benchmark applies its own rule. 30 is COLMAP's
-          abs_pose_min_num_inliers, the registration the paper used.
+          from outliers, so the benchmark applies its own rule. 30 is COLMAP's default
+          abs_pose_min_num_inliers; the authors' benchmark script runs with 4, 20 px and an
+          inlier ratio of 0.05 (kapture-localization's --config 2, config/paper.yaml). The
+          embedded default keeps 30 and 12 px, measured (Task 2b at k = 5 within (5 m, 10
+          deg), acceptance sizes, tools/protocol_comparison.py): on the driving scene the
+          authors' values raise the random ranking from 0.45 to 0.60 and leave the oracle at
+          1.00, narrowing the gap between the bounds, the room the benchmark has to tell
+          descriptors apart; on the handheld scene they raise both (random 0.25 -> 0.35,
+          oracle 0.70 -> 0.90), on Strecha random 0.82 -> 0.91 with the oracle at 1.00.
+      min_inlier_ratio:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.0
+        description: >-
+          A pose whose inliers are a smaller share of the 2D-3D candidates is a failure ("too
+          few inliers"), COLMAP's abs_pose_min_inlier_ratio (0.05 in the authors' script).
       ransac_confidence:
         type: number
         exclusiveMinimum: 0
@@ -90,6 +105,14 @@ properties:
       type: object
       required: [format]
       properties:
+        role:
+          enum: [evaluation, training]
+          default: evaluation
+          description: >-
+            evaluation: a dataset the grid may evaluate (grid.datasets). training: part of the
+            training split (grid.training): its images and poses (and exact visibility or
+            model tracks, where it has them) are what the vocabularies, clusters,
+            PCA-whitening and trained descriptors learn from; it is never evaluated.
         format:
           enum: [kapture, colmap, synthetic]
           description: >-
@@ -127,6 +150,14 @@ properties:
         seed:
           type: integer
           description: (synthetic) Seed of the scene; the same seed gives the same files.
+        layout:
+          type: object
+          default: {}
+          description: >-
+            (synthetic) The place itself, beyond what the seed draws: handheld `squares`
+            (default 3), driving `street_length` in metres (300), indoor `corridor_length` in
+            metres (60) and `storefronts` (templates, 3). A training split's scenes take other
+            layouts than the evaluated ones (more squares, another street, another mall).
         n_mapping:
           type: integer
           minimum: 2
@@ -195,12 +226,16 @@ properties:
       required: [kind]
       properties:
         kind:
-          enum: [densevlad, densevlad-mono, gem, netvlad, apgem, netvlad-vgg16, precomputed,
-                 oracle, random]
+          enum: [densevlad, densevlad-mono, gem, netvlad, apgem, netvlad-vgg16, trained,
+                 precomputed, oracle, random]
           description: >-
             densevlad / densevlad-mono: dense multi-scale / single-scale RootSIFT + VLAD + PCA
             whitening. gem / netvlad: GeM and NetVLAD heads over ImageNet EfficientNet-Lite0.
             apgem / netvlad-vgg16: the paper's learned models, weights given by `weights`.
+            trained: a NetVLAD head over EfficientNet-Lite0 trained by the workflow on the
+            training split with `objective` place-recognition or localization (README).
+            The learned parts of densevlad, densevlad-mono and netvlad are fitted on the
+            training split too.
             precomputed: read from `path` (kapture global_features or HDF5). oracle: ranks by
             the ground truth (`relevance`: pose or covisibility). random: seeded random ranking.
         weights:
@@ -212,6 +247,17 @@ properties:
         relevance:
           enum: [pose, covisibility]
           description: (oracle) Which ground truth the oracle ranks by (default pose).
+        objective:
+          enum: [place-recognition, localization]
+          description: >-
+            (trained) NetVLAD's weakly supervised triplet ranking, or the localization
+            objective (README, "The trained descriptors").
+        fine_tune:
+          type: boolean
+          description: >-
+            (trained) Fine-tune the model trained on the training split on each evaluated
+            dataset's own mapping images and poses (never its queries): a variant of its own,
+            whose results stay apart under its own name.
         seed:
           type: integer
           description: (random and learned-on-mapping kinds) Seed; defaults to the global seed.
@@ -254,7 +300,14 @@ properties:
         items: {type: string}
         minItems: 1
         uniqueItems: true
-        description: Datasets to evaluate.
+        description: Datasets to evaluate (role evaluation).
+      training:
+        type: array
+        items: {type: string}
+        uniqueItems: true
+        description: >-
+          The training split: datasets with role training that the learned parts of the
+          descriptors learn from. Without this key, every dataset whose role is training.
       descriptors:
         type: array
         items: {type: string}
@@ -338,7 +391,16 @@ properties:
         type: number
         exclusiveMinimum: 0
         default: 45.0
-        description: (pose relevance) Optical axes at most this many degrees apart.
+        description: (pose relevance) Orientations less than this many degrees apart.
+      angle:
+        enum: [optical_axis, rotation]
+        default: optical_axis
+        description: >-
+          (pose relevance) Which angle max_angle_deg bounds: between the two optical axes (roll
+          about the axis does not count), or of the full relative rotation, as the authors'
+          pairing code computes it (config/paper.yaml). The two agree on every (query,
+          database) pair of the synthetic scenes (their cameras roll by a degree or two) and
+          on 384 of Strecha's 385.
       covisibility_feature:
         type: string
         default: sift
@@ -369,6 +431,30 @@ properties:
         minimum: 1
         default: 32
         description: Partner images whose descriptors are multiplied in one matrix product.
+      verify_query_pairs:
+        type: boolean
+        default: false
+        description: >-
+          Verify the matches of each query with its retrieved images by two-view RANSAC (an
+          essential matrix, the query's intrinsics being known) before registration, as the
+          authors' pipeline does with COLMAP's matches_importer (config/paper.yaml). Off in the
+          embedded default: PnP RANSAC rejects the same outliers, and the accuracies moved by
+          at most one query in twenty on the synthetic scenes and not at all on Strecha
+          (tools/protocol_comparison.py), for a RANSAC per query pair.
+      query_ransac_threshold_px:
+        type: number
+        exclusiveMinimum: 0
+        default: 4.0
+        description: >-
+          (verify_query_pairs) Maximum epipolar error of an inlier in pixels (COLMAP's
+          two-view geometry max_error).
+      query_min_inliers:
+        type: integer
+        minimum: 5
+        default: 15
+        description: >-
+          (verify_query_pairs) A query pair with fewer RANSAC inliers keeps no match (COLMAP's
+          two-view geometry min_num_inliers).
 
   global_map:
     type: object
@@ -409,10 +495,14 @@ properties:
         type: boolean
         default: false
         description: >-
-          Drop 3D points seen in only two images (COLMAP's point_triangulator does by default,
-          because in incremental SfM their poses are uncertain). With known poses and
-          pose-verified matches a two-view point is as trustworthy as any, and a local model of
-          k = 2 images would otherwise be empty by construction.
+          Drop 3D points seen in only two images, as COLMAP's point_triangulator does by
+          default (because in incremental SfM their poses are uncertain) and the authors ran it
+          (config/paper.yaml). With known poses and pose-verified matches a two-view point is
+          as trustworthy as any, and the synthetic scenes' small databases have short tracks:
+          dropping them takes Task 2a at k = 5 within (5 m, 10 deg) with DenseVLAD from 0.55
+          to 0.10 on the handheld scene and from 0.70 to 0.25 on the driving one, and Task 2b
+          with the oracle from 0.70 to 0.50 on the handheld one (acceptance sizes,
+          tools/protocol_comparison.py). The embedded default keeps them.
 
   task1:
     description: Task 1 (pose approximation from the top-k poses).

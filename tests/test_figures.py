@@ -16,7 +16,7 @@ import pytest
 from matplotlib.collections import PathCollection
 from matplotlib.colors import to_hex
 
-from locbench import correlation, figures
+from locbench import correlation, figures, figures_correlation
 from locbench.figures import descriptor_style
 
 DESCRIPTORS = ["netvlad", "oracle", "random"]
@@ -251,7 +251,7 @@ def test_task2_figure_per_feature(tables, tmp_path):
 
 def test_correlation_points_join(tables):
     ret, loc, corr = tables
-    points = figures.correlation_points(loc, ret, "task2b", "global-sfm", "r2d2", "5m,10deg",
+    points = figures_correlation.correlation_points(loc, ret, "task2b", "global-sfm", "r2d2", "5m,10deg",
                                         "covisibility", "R@k")
     # (dataset, subset) x 3 descriptors x 4 k, joined: handheld day / night / all (this
     # retrieval table has "all" rows too; only the figure drops that column) and indoor all
@@ -271,13 +271,13 @@ def test_correlation_figure(tables, tmp_path):
     ret, loc, corr = tables
     pdf, png = tmp_path / "corr.pdf", tmp_path / "corr.png"
     tasks = [("task1", "ewb"), ("task2b", "global-sfm")]
-    fig = figures.plot_correlation(loc, ret, corr, pdf, png, tasks=tasks, feature="r2d2")
+    fig = figures_correlation.plot_correlation(loc, ret, corr, pdf, png, tasks=tasks, feature="r2d2")
     cells = check_common(fig, (4, 3), TITLES, DESCRIPTORS)
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend[3:] == [f"k={k}" for k in KS]
     rows = [(t, m, f, metric) for (t, m), f in zip(tasks, ["none", "r2d2"]) for metric in ("P@k", "R@k")]
     for r, (task, method, feature, metric) in enumerate(rows):
-        points = figures.correlation_points(loc, ret, task, method, feature, "5m,10deg",
+        points = figures_correlation.correlation_points(loc, ret, task, method, feature, "5m,10deg",
                                             "covisibility", metric)
         assert cells[(r, 0)].get_ylabel().endswith("accuracy (%)")
         for c, (dataset, subset) in enumerate(COLUMNS):
@@ -287,7 +287,12 @@ def test_correlation_figure(tables, tmp_path):
             assert len(scatters) == 3
             for sc in scatters:
                 descriptor = {descriptor_style(d)["label"]: d for d in DESCRIPTORS}[sc.get_label()]
-                assert to_hex(sc.get_facecolor()[0]) == to_hex(descriptor_style(descriptor)["color"])
+                colour = to_hex(descriptor_style(descriptor)["color"])
+                if descriptor in ("oracle", "random"):  # references: hollow, outside the stats
+                    assert len(sc.get_facecolor()) == 0 or sc.get_facecolor()[0][3] == 0
+                    assert to_hex(sc.get_edgecolor()[0]) == colour
+                else:
+                    assert to_hex(sc.get_facecolor()[0]) == colour
                 expected = points[(points.dataset == dataset) & (points.subset == subset)
                                   & (points.descriptor == descriptor)].sort_values("k")
                 np.testing.assert_allclose(sc.get_offsets()[:, 0], expected.retrieval)
@@ -304,7 +309,7 @@ def test_correlation_figure(tables, tmp_path):
                 assert f"{label} {g.value:+.2f} [{g.ci_low:+.2f}, {g.ci_high:+.2f}]" in text
             assert f"{int(group.n_points.iloc[0])} points" in text
     # the coefficients on a panel are the correlation module's own, over the plotted points
-    pts = figures.correlation_points(loc, ret, "task2b", "global-sfm", "r2d2", "5m,10deg",
+    pts = figures_correlation.correlation_points(loc, ret, "task2b", "global-sfm", "r2d2", "5m,10deg",
                                      "covisibility", "R@k")
     here = pts[(pts.dataset == "handheld") & (pts.subset == "day")]
     pearson = corr[(corr.dataset == "handheld") & (corr.subset == "day") & (corr.task == "task2b")
@@ -316,7 +321,7 @@ def test_correlation_figure(tables, tmp_path):
 
 def test_correlation_defaults_pick_present_tasks(tables, tmp_path):
     ret, loc, corr = tables
-    fig = figures.plot_correlation(loc, ret, corr, None, None, feature="r2d2")
+    fig = figures_correlation.plot_correlation(loc, ret, corr, None, None, feature="r2d2")
     cells, shape = grid(fig)
     # task1 CSI and task2b global-sfm are in the table, task2a is not
     assert shape == (4, 3)
@@ -333,7 +338,7 @@ def test_empty_tables_give_no_data_panels(tmp_path):
         "relevance": lambda a, b: figures.plot_relevance(empty, a, b),
         "task1": lambda a, b: figures.plot_task1(empty, a, b),
         "task2": lambda a, b: figures.plot_task2(empty, "task2a", "r2d2", a, b),
-        "correlation": lambda a, b: figures.plot_correlation(empty, empty, empty, a, b),
+        "correlation": lambda a, b: figures_correlation.plot_correlation(empty, empty, empty, a, b),
     }
     for name, call in calls.items():
         pdf, png = tmp_path / f"{name}.pdf", tmp_path / f"{name}.png"

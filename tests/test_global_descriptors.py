@@ -238,50 +238,6 @@ def test_densevlad_fit_is_deterministic_and_reusable(strecha_small, tmp_path):
         encode_images("densevlad", FAST_DENSEVLAD, a, q)
 
 
-@pytest.mark.parametrize("kind,params", [("densevlad-mono", FAST_DENSEVLAD),
-                                         ("netvlad", {"clusters": 16})])
-def test_fit_cache_spares_the_encoding_a_second_pass(kind, params, strecha_small, tmp_path,
-                                                     monkeypatch):
-    """The fit's per-image arrays, saved and loaded in a fresh cache (a separate job), give
-    the same encodings without recomputing the mapping images; an edited image is
-    recomputed."""
-    from locbench.global_descriptors import _CACHES, cnn, load_image_cache, save_image_cache
-
-    mapping, queries = strecha_small
-    paths = [str(tmp_path / Path(p).name) for _, p in mapping]
-    for (_, src), dst in zip(mapping, paths):
-        Path(dst).write_bytes(Path(src).read_bytes())
-    for cache in _CACHES.values():
-        cache.clear()
-    fitted = fit_descriptor(kind, params, paths, seed=3)
-    saved = save_image_cache(tmp_path / "cache.npz")
-    assert saved == len(paths)
-    expected = encode_images(kind, params, fitted, paths)
-
-    computed = []
-    real = densevlad.image_descriptors if kind.startswith("densevlad") else cnn.network
-
-    def counting(*args):
-        computed.append(args[0] if args else None)
-        return real(*args)
-
-    name = "image_descriptors" if kind.startswith("densevlad") else "network"
-    monkeypatch.setattr(densevlad if kind.startswith("densevlad") else cnn, name, counting)
-    for cache in _CACHES.values():
-        cache.clear()
-    assert load_image_cache(tmp_path / "cache.npz") == saved
-    # Equal to float32 rounding (MKL's kernels depend on the arrays' memory alignment).
-    np.testing.assert_allclose(encode_images(kind, params, fitted, paths), expected, atol=1e-6)
-    assert computed == []
-    # Rewrite one image (a new modification time): its entry no longer applies.
-    os.utime(paths[0], ns=(0, 0))
-    encode_images(kind, params, fitted, paths)
-    assert len(computed) >= 1
-    (tmp_path / "junk.npz").write_bytes(b"not a cache")
-    with pytest.raises(ValueError, match="junk.npz.*not a readable cache"):
-        load_image_cache(tmp_path / "junk.npz")
-
-
 # -- errors ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kind,params,name", [

@@ -77,12 +77,14 @@ def test_sift_matches_agree_with_ground_truth_epipolar_geometry(strecha):
     fa, fb = features[a], features[b]
     matches, _ = match_descriptors(fa.descriptors, fb.descriptors, ratio=0.8)
     K = strecha.camera_of(strecha.image(a)).calibration_matrix()
-    mask = verify_ransac(fa.keypoints, fb.keypoints, matches, K, K, threshold_px=2.0)
+    mask = verify_ransac(fa.keypoints, fb.keypoints, matches, K, K, threshold_px=2.0,
+                         min_inliers=15)
     error = sampson_error(fa.keypoints[matches[:, 0]], fb.keypoints[matches[:, 1]],
                           pair_geometry(strecha, a, b))
     assert mask.sum() >= 0.9 * len(matches)
     assert np.mean(error[mask] < 2.0) > 0.98
-    again = verify_ransac(fa.keypoints, fb.keypoints, matches, K, K, threshold_px=2.0)
+    again = verify_ransac(fa.keypoints, fb.keypoints, matches, K, K, threshold_px=2.0,
+                          min_inliers=15)
     assert np.array_equal(mask, again), "RANSAC is not deterministic"
 
 

@@ -287,10 +287,56 @@ def test_verify_ransac_is_deterministic_and_finds_the_inliers():
     wrong = rng.permutation(300)[:90]
     matches[wrong, 1] = (matches[wrong, 1] + 31) % 300  # 30 % outliers
     truth = matches[:, 0] == matches[:, 1]
-    mask = verify_ransac(kp0, kp1, matches, K0, K1, threshold_px=2.0)
+    mask = verify_ransac(kp0, kp1, matches, K0, K1, threshold_px=2.0, min_inliers=15)
     assert mask[truth].mean() > 0.97 and mask[~truth].mean() < 0.1
-    assert np.array_equal(mask, verify_ransac(kp0, kp1, matches, K0, K1, threshold_px=2.0))
+    assert np.array_equal(mask, verify_ransac(kp0, kp1, matches, K0, K1, threshold_px=2.0,
+                                              min_inliers=15))
     # Too few matches (or inliers): nothing is verified.
-    assert not verify_ransac(kp0, kp1, matches[:10], K0, K1, min_inliers=15).any()
+    assert not verify_ransac(kp0, kp1, matches[:10], K0, K1, 2.0, min_inliers=15).any()
     with pytest.raises(ValueError, match="min_inliers"):
-        verify_ransac(kp0, kp1, matches, K0, K1, min_inliers=3)
+        verify_ransac(kp0, kp1, matches, K0, K1, 2.0, min_inliers=3)
+
+
+def test_query_pairs_verified_by_ransac_keep_true_matches_and_drop_shuffled_ones(strecha):
+    """Two-view RANSAC of the pairs with a query (their relative pose unknown to localization):
+    SIFT matches of a Strecha query with its neighbour keep most of their inliers under the
+    true epipolar geometry; the same pair with shuffled matches keeps none; database pairs are
+    left alone."""
+    from locbench.features_io import build_pair_matches
+    from locbench.local_features import extract_features
+    from locbench.verification import verify_query_pairs_by_ransac
+
+    query = strecha.queries[0]
+    scene = query.name.split("/")[0]
+    db = [im for im in strecha.mapping if im.name.startswith(scene)][:2]
+    images = [query] + db
+    features = extract_features("sift", {"max_keypoints": 2048}, [im.path for im in images],
+                                [im.name for im in images])
+    pairs, per_pair = [], []
+    for a, b in [(query.name, db[0].name), (db[0].name, db[1].name)]:
+        m, _ = match_descriptors(features[a].descriptors, features[b].descriptors, ratio=0.9)
+        pairs.append((a, b) if a < b else (b, a))
+        per_pair.append(m if a < b else m[:, ::-1])
+    shuffled = per_pair[0].copy()
+    shuffled[:, 1] = np.random.default_rng(0).permutation(shuffled[:, 1])
+    for matches_of_query, expect_kept in ((per_pair[0], True), (shuffled, False)):
+        matches = build_pair_matches(pairs, [matches_of_query, per_pair[1]],
+                                     [np.ones(len(m)) for m in (matches_of_query, per_pair[1])])
+        inlier = np.ones(len(matches.matches), bool)
+        assert verify_query_pairs_by_ransac(strecha, features, matches, inlier, 4.0, 15) == 1
+        rows = slice(matches.offsets[0], matches.offsets[1])
+        database = slice(matches.offsets[1], matches.offsets[2])
+        assert inlier[database].all()  # a database pair is verified by its known poses instead
+        if expect_kept:
+            q, d = (0, 1) if pairs[0][0] == query.name else (1, 0)
+            kept = matches.matches[rows][inlier[rows]]
+            cam_q, cam_d = strecha.camera_of(query), strecha.camera_of(db[0])
+            error = sampson_error(features[query.name].keypoints[kept[:, q]],
+                                  features[db[0].name].keypoints[kept[:, d]],
+                                  fundamental_from_poses(cam_q.calibration_matrix(),
+                                                         query.rotation, query.tvec,
+                                                         cam_d.calibration_matrix(),
+                                                         db[0].rotation, db[0].tvec))
+            assert inlier[rows].mean() > 0.7 and np.median(error) < 1.0
+        else:
+            assert not inlier[rows].any()

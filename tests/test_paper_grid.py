@@ -123,6 +123,26 @@ def test_paper_grid_dag_builds(workdir, paper):
     # Retrieval metrics and the covisibility model need query poses: Baidu only.
     assert counts["retrieval_metrics"] == n_desc
     assert counts["ground_truth_model"] == 1
-    assert counts["total"] > 800   # 911 jobs: the grid is the paper's, not a toy
+    assert counts["import_precomputed_descriptors"] == n_data * n_desc  # the authors' features
+    assert counts["total"] > 700   # 736 jobs: the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"
+
+
+def test_paper_config_is_the_authors_benchmark(paper):
+    """The authors' global features as the downloader lays them out, and their registration
+    and triangulation (kapture-localization's --config 2)."""
+    folders = {"apgem": "AP-GeM-LM18", "delg": "DELG", "densevlad": "densevlad_multi",
+               "netvlad": "netvlad_vd16pitts"}
+    assert sorted(paper["grid"]["descriptors"]) == sorted(folders)
+    for name, folder in folders.items():
+        entry = paper["descriptors"][name]
+        assert entry == {"kind": "precomputed",
+                         "path": f"{{dataset_path}}/global_features/{folder}/global_features"}
+    for task in ("task2a", "task2b"):
+        assert paper[task] == {"ransac_threshold_px": 20.0, "min_inliers": 4,
+                               "min_inlier_ratio": 0.05}
+    assert paper["global_map"]["ignore_two_view_tracks"] is True
+    assert paper["global_map"]["max_reprojection_error_px"] == 12.0
+    assert paper["matching"]["verify_query_pairs"] is True
+    assert paper["relevance"]["angle"] == "rotation"

@@ -58,6 +58,13 @@ def test_estimate_pose_with_distortion():
     assert inliers.sum() < len(p2)
 
 
+def test_a_pose_most_candidates_disagree_with_is_rejected_by_the_inlier_ratio():
+    """COLMAP's abs_pose_min_inlier_ratio: 200 inliers among 2200 candidates is 9%."""
+    p2, p3, *_ = synthetic_correspondences(n_inliers=200, n_outliers=2000, seed=4)
+    assert estimate_pose(p2, p3, CAMERA, PNP(min_inlier_ratio=0.05)) is not None
+    assert estimate_pose(p2, p3, CAMERA, PNP(min_inlier_ratio=0.2)) is None
+
+
 def test_estimate_pose_rejects_too_little_evidence():
     p2, p3, *_ = synthetic_correspondences(n_inliers=3, n_outliers=0)
     assert estimate_pose(p2, p3, CAMERA, PNP()) is None  # pycolmap alone returns a pose here

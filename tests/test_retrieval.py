@@ -257,3 +257,27 @@ def test_k_beyond_the_list():
     assert row["P@k"] == pytest.approx(2 / 5) and row["R@k"] == 1.0  # divide by k (paper)
     with pytest.raises(ValueError, match="top_k >= k"):
         precision_recall_at_k(whole[:, :2], relevant, [3])
+
+
+def test_pose_relevance_angle_of_the_optical_axes_or_of_the_whole_rotation(strecha):
+    """A camera rolled 60 degrees about its optical axis looks the same way: relevant by the
+    optical axes, not by the full relative rotation (the authors' reading)."""
+    from locbench.dataset import Dataset, Image
+    from locbench.geometry import rotation_to_quaternion
+
+    mapping = strecha.mapping[0]
+    roll = np.radians(60.0)
+    rolled = np.array([[np.cos(roll), -np.sin(roll), 0], [np.sin(roll), np.cos(roll), 0],
+                       [0, 0, 1]]) @ mapping.rotation
+    center = mapping.center
+    pose = tuple(rotation_to_quaternion(rolled)) + tuple(-rolled @ center)
+    query = Image("rolled.jpg", "query", mapping.path, mapping.camera, pose, ("all",))
+    data = Dataset("rolled", strecha.cameras, [mapping, query])
+    axis, extra = dataset_pose_relevance(data, 25.0, 45.0, "optical_axis")
+    rotation, extra_rotation = dataset_pose_relevance(data, 25.0, 45.0, "rotation")
+    assert axis[0, 0] and not rotation[0, 0]
+    assert extra["angle_deg"][0, 0] < 1e-3
+    assert abs(extra_rotation["angle_deg"][0, 0] - 60.0) < 1e-3
+    assert extra_rotation["angle"] == "rotation"
+    with pytest.raises(ValueError, match="angle must be one of"):
+        dataset_pose_relevance(data, 25.0, 45.0, "yaw")

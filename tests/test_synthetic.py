@@ -287,3 +287,19 @@ def test_depth_is_exact_on_the_ground_and_infinite_in_the_sky():
             sky = np.isinf(depth)
             assert sky.mean() > 0.2
             assert np.all(ray_world[..., 2][sky] > 0)              # only rays going upwards
+
+
+def test_layouts_change_the_place():
+    """A training split takes other places than the evaluated scenes: more squares, another
+    street length, another corridor with other shop templates."""
+    three = build_scene("handheld", 1)
+    four = build_scene("handheld", 1, {"squares": 4})
+    assert len(three.layout["centres"]) == 3 and len(four.layout["centres"]) == 4
+    street = build_scene("driving", 2, {"street_length": 150})
+    assert street.layout["length"] == 150.0
+    mall = build_scene("indoor", 3, {"corridor_length": 80, "storefronts": 4})
+    assert mall.layout["length"] == 80.0 and mall.n_quads > build_scene("indoor", 3).n_quads
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['towers'\]"):
+        build_scene("handheld", 1, {"towers": 2})
+    with pytest.raises(ValueError, match=r"layout.squares: must be a number in \[1, 12\]"):
+        build_scene("handheld", 1, {"squares": 0})

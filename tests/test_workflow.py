@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -13,10 +14,17 @@ from conftest import REPO
 
 TINY = {
     "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 5,
-                          "n_mapping": 16, "n_query": 6, "width": 320, "height": 240}},
-    "descriptors": {"dvlad": {"kind": "densevlad-mono", "vocabulary_size": 16, "step": 8}},
+                          "n_mapping": 16, "n_query": 6, "width": 320, "height": 240},
+                 # The training split: another seed and another place (two squares).
+                 "tiny-train": {"format": "synthetic", "role": "training", "scene": "handheld",
+                                "seed": 6, "layout": {"squares": 2}, "n_mapping": 14,
+                                "n_query": 2, "width": 320, "height": 240}},
+    "descriptors": {"dvlad": {"kind": "densevlad-mono", "vocabulary_size": 16, "step": 8},
+                    "tpr": {"kind": "trained", "objective": "place-recognition", "clusters": 8,
+                            "dim": 16, "epochs": 2}},
     "features": {"sift512": {"kind": "sift", "max_keypoints": 512}},
-    "grid": {"datasets": ["tiny"], "descriptors": ["dvlad", "oracle", "random"],
+    "grid": {"datasets": ["tiny"], "descriptors": ["dvlad", "tpr", "oracle", "random"],
+             "training": ["tiny-train"],
              "features": ["sift512"], "task1_methods": ["ewb", "csi"],
              "k": {"retrieval": [1, 3], "task1": [1, 3], "task2a": [3], "task2b": [3]}},
     "task2a": {"min_inliers": 12, "min_model_points": 12},
@@ -61,8 +69,9 @@ def test_every_output_is_complete(finished):
     results = finished / "results"
     localization = pd.read_csv(results / "tables" / "localization.csv")
     runs = localization.groupby(["descriptor", "task", "method", "k"]).size()
-    # Task 1: dvlad x (ewb, csi) x 2 k + the bounds with EWB only; Tasks 2a, 2b: 3 descriptors.
-    assert len(runs) == 4 + 2 * 2 + 3 * 2
+    # Task 1: dvlad, tpr x (ewb, csi) x 2 k + the bounds with EWB only; Tasks 2a, 2b: 4
+    # descriptors.
+    assert len(runs) == 8 + 2 * 2 + 4 * 2
     assert localization["accuracy"].between(0, 1).all()
     assert set(localization["subset"]) == {"day", "night", "all"}
     for poses in results.glob("tiny/task*/*/*/k*/poses.csv"):
@@ -76,8 +85,29 @@ def test_every_output_is_complete(finished):
     assert (oracle["value"] == 1.0).all()
     correlation = pd.read_csv(results / "tables" / "correlation.csv")
     assert set(correlation["coefficient"]) == {"pearson", "spearman", "kendall"}
+    # The bounds are references, never points: only dvlad's and tpr's (descriptor, k) points
+    # remain, pooled over the two k and at each k.
+    assert set(correlation["scope"]) == {"all k", "k=1", "k=3"}
+    assert correlation.loc[correlation.scope == "all k", "n_points"].max() == 4
+    assert correlation.loc[correlation.scope != "all k", "n_points"].max() == 2
+    predictiveness = pd.read_csv(results / "tables" / "predictiveness.csv")
+    under_test = predictiveness[predictiveness.points == "descriptors"]
+    assert set(under_test["descriptors"].dropna()) == {"dvlad;tpr"}
+    assert {"oracle", "random"} <= set(predictiveness["points"])
+    failures = pd.read_csv(results / "tables" / "failures.csv")
+    totals = failures.groupby(["task", "descriptor", "k", "subset", "threshold"]).agg(
+        share=("share", "sum"), accuracy=("accuracy", "first"))
+    assert np.allclose(totals["share"] + totals["accuracy"], 1.0)
+    pages = sorted(p.name for p in (results / "tiny" / "gallery").glob("*.html"))
+    assert "index.html" in pages and len(pages) == 1 + 6 + 4 + 4
+    # The trained descriptor: its model, its loss per epoch and its curves.
+    training = results / "training" / "tpr"
+    loss = pd.read_csv(training / "loss.csv")
+    assert list(loss["epoch"]) == [0, 1, 2] and np.isfinite(loss["loss"]).all()
+    assert (training / "loss.pdf").read_bytes()[:4] == b"%PDF"
     for figure in ("retrieval", "relevance", "task1_pose_approximation", "task2a_local_sfm",
-                   "task2b_global_map", "correlation"):
+                   "task2b_global_map", "correlation", "predictiveness", "failures",
+                   "oracle_gap"):
         assert (results / "figures" / f"{figure}.pdf").read_bytes()[:4] == b"%PDF"
     maps = pd.read_csv(results / "tables" / "maps.csv")
     assert maps.loc[0, "num_points"] > 100
@@ -100,11 +130,12 @@ def test_adding_a_k_reruns_only_its_jobs(finished):
     config = yaml.safe_load(yaml.safe_dump(TINY))
     config["grid"]["k"]["task1"] = [1, 2, 3]
     jobs = planned_jobs(finished, "all", config=config)
-    compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all"))
+    # Besides the new runs, only what summarises every run: tables, figures, the gallery.
+    compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all", "gallery"))
                and not rule.endswith("_table")]
     assert compute and all(rule.startswith("approximate_poses") and "k=2" in w
                            for rule, w in compute)
-    assert len(compute) == 3  # dvlad (every method), oracle and random (EWB)
+    assert len(compute) == 4  # dvlad, tpr (every method), oracle and random (EWB)
 
 
 def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
@@ -112,7 +143,7 @@ def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
     config["descriptors"]["dvlad8"] = {"kind": "densevlad-mono", "vocabulary_size": 8, "step": 8}
     config["grid"]["descriptors"].append("dvlad8")
     jobs = planned_jobs(finished, "all", config=config)
-    compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all"))
+    compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all", "gallery"))
                and not rule.endswith("_table")]
     assert compute
     for rule, wildcards in compute:

@@ -185,16 +185,12 @@ class Run:
         return DescriptorSpec.from_config(name, config()["descriptors"][name], config()["seed"])
 
     def descriptors_path(self, descriptor: str) -> str:
-        """fit_global_descriptor + encode_global_descriptors"""
+        """fit_global_descriptor (on the training split) + encode_global_descriptors"""
         def compute():
-            model = self._path("global", descriptor, "model.npz")
-            cache = self._path("global", descriptor, "mapping_cache.npz")
             path = self._path("global", descriptor, "descriptors.h5")
-            spec = self.descriptor(descriptor)
-            stages.fit_global_descriptor(dataset=str(self.dataset_path), model=model,
-                                         image_cache=cache, descriptor=spec, threads=THREADS)
-            stages.encode_global_descriptors(dataset=str(self.dataset_path), model=model,
-                                             image_cache=cache, descriptors=path, descriptor=spec,
+            stages.encode_global_descriptors(dataset=str(self.dataset_path),
+                                             model=fitted_model(descriptor), descriptors=path,
+                                             descriptor=self.descriptor(descriptor),
                                              threads=THREADS)
             return path
         return self._once(("descriptors", descriptor), compute)
@@ -332,7 +328,7 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
     name = f"synthetic-{kind}-{seed}-{n_mapping}x{n_query}-{width}x{height}"
     kapture_root = session_dir() / name / "kapture"
     entry = {"format": "synthetic", "scene": kind, "seed": seed, "n_mapping": n_mapping,
-             "n_query": n_query, "width": width, "height": height}
+             "n_query": n_query, "width": width, "height": height, "layout": {}}
     stages.generate_synthetic_scene(kapture=str(kapture_root),
                                     scene=SyntheticSceneOptions.from_config(entry))
     # The default config's own options for this scene (the corridor's shorter frusta).
@@ -340,6 +336,37 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
         if defined.get("scene") == kind and "global_map" in defined:
             entry["global_map"] = dict(defined["global_map"])
     return Run(name, entry, kapture_root)
+
+
+# The training split of the acceptance tests: config.yaml's training scenes (their seeds and
+# layouts) at the sizes of the evaluated test scenes.
+TRAINING_SIZE = {"n_mapping": 30, "n_query": 6, "width": 480, "height": 360}
+
+
+@functools.lru_cache(maxsize=None)
+def training_split() -> tuple[str, ...]:
+    """generate_synthetic_scene + import_dataset of each training scene; their dataset files."""
+    paths = []
+    for name in config()["grid"]["training"]:
+        entry = {**config()["datasets"][name], **TRAINING_SIZE}
+        root = session_dir() / name
+        stages.generate_synthetic_scene(kapture=str(root / "kapture"),
+                                        scene=SyntheticSceneOptions.from_config(entry))
+        stages.import_dataset(dataset=str(root / "dataset.json"), name=name, entry=entry,
+                              kapture=str(root / "kapture"))
+        paths.append(str(root / "dataset.json"))
+    return tuple(paths)
+
+
+@functools.lru_cache(maxsize=None)
+def fitted_model(descriptor: str) -> str:
+    """fit_global_descriptor: what a descriptor learns, learned on the training split."""
+    path = session_dir() / "training" / "global" / descriptor / "model.npz"
+    spec = DescriptorSpec.from_config(descriptor, config()["descriptors"][descriptor],
+                                      config()["seed"])
+    stages.fit_global_descriptor(datasets=list(training_split()), model=str(path),
+                                 descriptor=spec, threads=THREADS)
+    return str(path)
 
 
 # -- checks shared by the tests ---------------------------------------------------------------

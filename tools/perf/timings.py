@@ -54,7 +54,7 @@ def make_scene(plan: Plan, folder: Path) -> tuple[Dataset, str]:
     """The plan's synthetic scene, generated and imported by the workflow's stages."""
     entry = {"format": "synthetic", "scene": plan.scene, "seed": plan.scene_seed,
              "n_mapping": plan.n_mapping, "n_query": plan.n_query, "width": plan.width,
-             "height": plan.height}
+             "height": plan.height, "layout": {}}
     kapture = folder / "kapture"
     stages.generate_synthetic_scene(kapture=str(kapture),
                                     scene=SyntheticSceneOptions.from_config(entry))

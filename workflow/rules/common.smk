@@ -15,6 +15,8 @@ SYNTHETIC = [name for name, d in DATASETS.items() if d["format"] == "synthetic"]
 BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in ("oracle", "random")]
 IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
                      if d["kind"] not in ("oracle", "random", "precomputed")]
+TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
+FINE_TUNED = [n for n in TRAINED if DESCRIPTORS[n].get("fine_tune")]
 TASK2 = [task for task in ("task2a", "task2b") if task in GRID.tasks]
 
 wildcard_constraints:
@@ -110,13 +112,24 @@ def cost_measurements():
         records.append({"file": f"{COSTS}/{dataset}/{job}.tsv", "dataset": dataset,
                         "stage": stage, "job": job})
 
+    learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
+    for d in learners:
+        if d in TRAINED:
+            add("training", "train_global_descriptor", f"train_global_descriptor_{d}")
+        else:
+            add("training", "fit_global_descriptor", f"fit_global_descriptor_{d}")
+    trains = any(d in TRAINED for d in GRID.descriptors)
+    for dataset in GRID.training if learners else []:
+        if DATASETS[dataset]["format"] == "synthetic":
+            add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
+        if trains:
+            add(dataset, "describe_training_images", "describe_training_images_480")
     for dataset in GRID.datasets:
         if DATASETS[dataset]["format"] == "synthetic":
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
         descriptors = grid_descriptors(dataset)
         for d in descriptors:
             if d in IMAGE_DESCRIPTORS:
-                add(dataset, "fit_global_descriptor", f"fit_global_descriptor_{d}")
                 add(dataset, "encode_global_descriptors", f"encode_global_descriptors_{d}")
             add(dataset, "retrieve", f"retrieve_{d}")
         for f in GRID.features if TASK2 else []:

@@ -10,13 +10,14 @@ def evaluated_runs():
     return localization_runs(evaluated_datasets())
 
 
-def correlation_runs():
-    """What the correlation stage needs of each evaluated run: its labels and errors file."""
-    return [{"dataset": dataset, "task": task, "descriptor": descriptor, "k": k,
-             "method": variant if task == "task1" else TASK2_METHODS[task],
+def run_records(runs=None):
+    """What the tables of evaluated runs need of each: its labels and its errors file."""
+    return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
+             "k": k, "method": variant if task == "task1" else TASK2_METHODS[task],
              "feature": "none" if task == "task1" else variant,
              "errors": f"{run_dir(dataset, task, descriptor, variant, k)}/errors.csv"}
-            for dataset, task, descriptor, variant, k in evaluated_runs()]
+            for dataset, task, descriptor, variant, k in (evaluated_runs() if runs is None
+                                                          else runs)]
 
 
 def ranking_files():
@@ -31,7 +32,7 @@ def relevance_files():
 
 def table_targets():
     return [LOCALIZATION_TABLE, RETRIEVAL_METRICS_TABLE, CORRELATION_TABLE, MAPS_TABLE,
-            COST_TABLE]
+            COST_TABLE] + analysis_targets()
 
 
 rule localization_table:
@@ -53,7 +54,7 @@ rule localization_table:
 rule correlation_table:
     """Correlate each retrieval metric with each task's accuracy over descriptors x k."""
     input:
-        errors=[run["errors"] for run in correlation_runs()],
+        errors=[run["errors"] for run in run_records()],
         datasets=[f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
         rankings=[path for files in ranking_files().values() for path in files.values()],
         relevance=[path for files in relevance_files().values() for path in files.values()],
@@ -61,10 +62,11 @@ rule correlation_table:
         correlation=report(CORRELATION_TABLE, category="Tables",
                            caption="../report/correlation.rst"),
     params:
-        runs=correlation_runs(),
+        runs=run_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
+        bounds=BOUNDS,
         evaluation=config["evaluation"],
         correlation=config["correlation"],
         seed=config["seed"],

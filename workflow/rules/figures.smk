@@ -25,9 +25,10 @@ def figure_targets():
     if not evaluated_datasets():
         return []
     return ([f"{FIGURES}/retrieval.pdf", f"{FIGURES}/relevance.pdf",
-             f"{FIGURES}/correlation.pdf"]
+             f"{FIGURES}/correlation.pdf", f"{FIGURES}/predictiveness.pdf"]
+            + ([f"{FIGURES}/failures.pdf", f"{FIGURES}/oracle_gap.pdf"] if TASK2 else [])
             + ([f"{FIGURES}/task1_pose_approximation.pdf"] if "task1" in GRID.tasks else [])
-            + task2_figures("task2a") + task2_figures("task2b"))
+            + task2_figures("task2a") + task2_figures("task2b") + training_figures())
 
 
 rule figure_retrieval:
@@ -122,6 +123,7 @@ rule figure_correlation:
         **figure_outputs("correlation", "../report/fig_correlation.rst"),
     params:
         descriptors=FIGURE_DESCRIPTORS,
+        bounds=BOUNDS,
         relevance="covisibility",
         threshold="5m,10deg",
         feature=GRID.features[0] if GRID.features else None,
@@ -133,6 +135,62 @@ rule figure_correlation:
         runtime=5,
     script:
         "../scripts/figure_correlation.py"
+
+
+rule figure_predictiveness:
+    """Plot each retrieval measure's AUC for each task's localization, the best one marked."""
+    input:
+        predictiveness=PREDICTIVENESS_TABLE,
+    output:
+        **figure_outputs("predictiveness", "../report/fig_predictiveness.rst"),
+    params:
+        threshold="5m,10deg",
+    log:
+        f"{LOGS}/figures/predictiveness.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../scripts/figure_predictiveness.py"
+
+
+rule figure_failures:
+    """Plot why the queries of Tasks 2a and 2b were lost, per descriptor and k."""
+    input:
+        failures=FAILURES_TABLE,
+    output:
+        **figure_outputs("failures", "../report/fig_failures.rst"),
+    params:
+        threshold="5m,10deg",
+        relevance="covisibility",
+    log:
+        f"{LOGS}/figures/failures.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../scripts/figure_failures.py"
+
+
+rule figure_oracle_gap:
+    """Plot each descriptor's gap to the oracle, split into retrieval and downstream parts."""
+    input:
+        oracle_gap=ORACLE_GAP_TABLE,
+    output:
+        **figure_outputs("oracle_gap", "../report/fig_oracle_gap.rst"),
+    params:
+        threshold="5m,10deg",
+        relevance="covisibility",
+    log:
+        f"{LOGS}/figures/oracle_gap.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../scripts/figure_oracle_gap.py"
 
 
 rule fig_retrieval:
@@ -163,3 +221,18 @@ rule fig_task2b:
 rule fig_correlation:
     input:
         f"{FIGURES}/correlation.pdf",
+
+
+rule fig_predictiveness:
+    input:
+        f"{FIGURES}/predictiveness.pdf",
+
+
+rule fig_failures:
+    input:
+        f"{FIGURES}/failures.pdf",
+
+
+rule fig_oracle_gap:
+    input:
+        f"{FIGURES}/oracle_gap.pdf",

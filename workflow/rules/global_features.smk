@@ -1,28 +1,40 @@
-# Global descriptors: what a kind learns on the mapping images (vocabulary, PCA, clusters) is a
-# job of its own, then one encoding job per dataset x descriptor.
+# Global descriptors: what a kind learns (vocabulary, PCA, clusters) is fitted once on the
+# training split; trained descriptors come from training.smk; then one encoding job per
+# evaluated dataset x descriptor.
+
+FITTED_DESCRIPTORS = [n for n in IMAGE_DESCRIPTORS if n not in TRAINED]
 
 
 def descriptor_entry(wildcards):
     return with_dataset_paths(DESCRIPTORS[wildcards.descriptor], wildcards.dataset)
 
 
+def descriptor_model(wildcards):
+    """What an encoding reads: the fit on the training split, the model trained on it, or
+    that model fine-tuned on the dataset's own mapping images."""
+    name = wildcards.descriptor
+    if name in FINE_TUNED:
+        return f"{RESULTS}/{wildcards.dataset}/training/{name}/model.npz"
+    if name in TRAINED:
+        return f"{RESULTS}/training/{name}/model.npz"
+    return f"{RESULTS}/training/global/{name}/model.npz"
+
+
 rule fit_global_descriptor:
-    """Learn a descriptor's vocabulary, clusters and PCA whitening on the mapping images."""
+    """Learn a descriptor's vocabulary, clusters and PCA whitening on the training split."""
     input:
-        dataset=dataset_json,
+        datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
     output:
-        model=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
-        # What the fit computed per mapping image, so that the encoding need not recompute it.
-        image_cache=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/mapping_cache.npz",
+        model=f"{RESULTS}/training/global/{{descriptor}}/model.npz",
     wildcard_constraints:
-        descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
+        descriptor=wildcard_pattern(FITTED_DESCRIPTORS),
     params:
-        entry=descriptor_entry,
+        entry=lambda w: DESCRIPTORS[w.descriptor],
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/fit_global_descriptor_{{descriptor}}.log",
+        f"{LOGS}/training/fit_global_descriptor_{{descriptor}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/fit_global_descriptor_{{descriptor}}.tsv"
+        f"{COSTS}/training/fit_global_descriptor_{{descriptor}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,
@@ -35,8 +47,7 @@ rule encode_global_descriptors:
     """Describe every mapping and query image with one global descriptor."""
     input:
         dataset=dataset_json,
-        model=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/model.npz",
-        image_cache=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/mapping_cache.npz",
+        model=descriptor_model,
     output:
         descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     wildcard_constraints:

@@ -7,4 +7,5 @@ p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
 correlation_table(**snakemake.output, runs=p.runs, datasets=p.datasets, rankings=p.rankings,
                   relevance=p.relevance, thresholds=thresholds_from_config(p.evaluation),
-                  options=BootstrapOptions.from_config(p.correlation, seed=p.seed))
+                  bounds=p.bounds, options=BootstrapOptions.from_config(p.correlation,
+                                                                        seed=p.seed))

@@ -20,6 +20,11 @@ LEARNED_DESCRIPTOR_SOURCES = {
 }
 
 
+# Descriptor kinds with parts learned on the training split: a vocabulary, clusters, a
+# PCA-whitening or trained weights.
+LEARNS_ON_TRAINING_SPLIT = ("densevlad", "densevlad-mono", "netvlad", "trained")
+
+
 class ConfigError(ValueError):
     """The configuration is inconsistent; the message names the key and the value."""
 
@@ -33,6 +38,7 @@ class Grid:
     task1_methods: list[str]
     tasks: list[str]
     k: dict[str, list[int]]
+    training: list[str]  # the training split: datasets learned on, never evaluated
 
 
 def check_config(config: dict) -> None:
@@ -58,7 +64,27 @@ def check_config(config: dict) -> None:
             if key not in entry:
                 raise ConfigError(f"datasets.{name}: format {fmt} needs the key {key!r}")
     for name in grid["datasets"]:
+        if config["datasets"][name]["role"] == "training":
+            raise ConfigError(f"grid.datasets names {name!r}, a dataset with role training: "
+                              "the training split is used to learn and train, never evaluated "
+                              "(list it under grid.training instead)")
         check_dataset_paths(name, config["datasets"][name])
+    training = training_split(config)
+    for name in training:
+        if name not in config["datasets"]:
+            raise ConfigError(f"grid.training names {name!r}, which is not defined under "
+                              "'datasets:'")
+        if config["datasets"][name]["role"] != "training":
+            raise ConfigError(f"grid.training names {name!r}, whose role is "
+                              f"{config['datasets'][name]['role']!r}: give it role: training "
+                              "(a dataset is either evaluated or trained on, never both)")
+        check_dataset_paths(name, config["datasets"][name])
+    learning = [d for d in grid["descriptors"]
+                if config["descriptors"][d]["kind"] in LEARNS_ON_TRAINING_SPLIT]
+    if learning and not training:
+        raise ConfigError(f"grid.descriptors {learning} learn on the training split, and it is "
+                          "empty: define datasets with role: training and list them under "
+                          "grid.training")
     for name, entry in config["descriptors"].items():
         if entry["kind"] in LEARNED_DESCRIPTOR_SOURCES and "weights" not in entry:
             raise ConfigError(f"descriptors.{name}: kind {entry['kind']} needs 'weights' (path of "
@@ -69,6 +95,14 @@ def check_config(config: dict) -> None:
         if entry["kind"] in LEARNED_FEATURE_SOURCES and "weights" not in entry:
             raise ConfigError(f"features.{name}: kind {entry['kind']} needs 'weights' (path of the "
                               f"checkpoint; from {LEARNED_FEATURE_SOURCES[entry['kind']]})")
+
+
+def training_split(config: dict) -> list[str]:
+    """The training datasets: grid.training, else every dataset whose role is training."""
+    listed = config["grid"].get("training")
+    if listed is not None:
+        return list(listed)
+    return [name for name, entry in config["datasets"].items() if entry["role"] == "training"]
 
 
 def check_dataset_paths(name: str, entry: dict) -> None:
@@ -114,7 +148,7 @@ def resolve_grid(config: dict) -> Grid:
             features.append(name)
     return Grid(list(grid["datasets"]), list(grid["descriptors"]), features, skipped,
                 list(grid["task1_methods"]), list(grid["tasks"]),
-                {task: sorted(ks) for task, ks in grid["k"].items()})
+                {task: sorted(ks) for task, ks in grid["k"].items()}, training_split(config))
 
 
 def wildcard_pattern(names) -> str:

@@ -1,4 +1,5 @@
-"""Atomic file output: a killed job never leaves a complete-looking partial file.
+"""Atomic file output: a killed job never leaves a complete-looking partial file; byte-reproducible
+.npz files.
 
 Every writer in the library writes to a temporary file in the destination folder and renames it
 into place (``os.replace`` is atomic on POSIX within one file system).
@@ -6,9 +7,13 @@ into place (``os.replace`` is atomic on POSIX within one file system).
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import tempfile
+import zipfile
 from pathlib import Path
+
+import numpy as np
 
 
 @contextlib.contextmanager
@@ -52,3 +57,30 @@ def replace_directory(tmp: str | os.PathLike, folder: str | os.PathLike) -> None
         shutil.rmtree(old, ignore_errors=True)
     else:
         os.replace(tmp, folder)
+
+
+# Byte-reproducible .npz files: ``numpy.savez`` stamps every zip member with the current time,
+# so two identical fits or trainings would give different bytes. Here every member gets the
+# fixed zip epoch (1980-01-01 00:00), fixed permissions, no compression, and the members are
+# written in sorted name order: equal arrays give equal bytes.
+_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` (no object arrays) to ``path`` atomically, deterministically."""
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED,
+                                                   allowZip64=True) as archive:
+        for name in sorted(arrays):
+            array = np.asarray(arrays[name])
+            if array.dtype == object:
+                raise ValueError(f"{path}: array {name!r} has dtype object; store strings as "
+                                 "numpy unicode arrays")
+            buffer = io.BytesIO()
+            # (not ascontiguousarray: it turns a 0-d array into a 1-d one)
+            np.lib.format.write_array(buffer, np.array(array, order="C", copy=True),
+                                      allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
+            info.compress_type = zipfile.ZIP_STORED
+            info.external_attr = 0o644 << 16
+            info.create_system = 3  # "Unix", whatever the host, for identical headers
+            archive.writestr(info, buffer.getvalue())

@@ -75,6 +75,7 @@ class PoseEstimationOptions(_FromConfig):
     SECTION = "task2"
     ransac_threshold_px: float
     min_inliers: int
+    min_inlier_ratio: float
     ransac_confidence: float
     ransac_max_num_trials: int
     refine: bool
@@ -97,6 +98,9 @@ class MatchingOptions(_FromConfig):
     ratio: float | None
     max_sampson_error_px: float
     batch_size: int
+    verify_query_pairs: bool
+    query_ransac_threshold_px: float
+    query_min_inliers: int
 
 
 @dataclass(frozen=True)
@@ -111,6 +115,7 @@ class PoseRelevanceOptions(_FromConfig):
     SECTION = "relevance"
     max_distance_m: float
     max_angle_deg: float
+    angle: str
 
 
 @dataclass(frozen=True)
@@ -132,6 +137,7 @@ class SyntheticSceneOptions(_FromConfig):
     n_query: int
     width: int
     height: int
+    layout: dict
 
 
 @dataclass(frozen=True)

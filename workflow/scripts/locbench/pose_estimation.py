@@ -41,7 +41,7 @@ NOT_IN_MODEL = "no retrieved image in the model"  # 2b: no retrieved image is in
 MODEL_TOO_SMALL = "model too small"  # 2a: < min_images_in_model images or < min_model_points
 FEW_CORRESPONDENCES = "too few correspondences"  # fewer 2D-3D candidates than min_inliers
 PNP_FAILED = "pnp failed"  # RANSAC found no pose at all
-FEW_INLIERS = "too few inliers"  # the best pose has fewer than min_inliers inliers
+FEW_INLIERS = "too few inliers"  # fewer than min_inliers, or a smaller share than min_inlier_ratio
 FAILURE_REASONS = (NOT_IN_MODEL, MODEL_TOO_SMALL, FEW_CORRESPONDENCES, PNP_FAILED, FEW_INLIERS)
 
 # P3P has up to four solutions: a fourth correspondence is the least that can tell them apart.
@@ -132,7 +132,8 @@ def _estimate_pose(points2D, points3D, camera: Camera, options: PoseEstimationOp
     if result is None:
         return None, PNP_FAILED
     inliers = np.asarray(result["inlier_mask"], dtype=bool).reshape(-1)
-    if int(inliers.sum()) < min_inliers:
+    # COLMAP's abs_pose_min_inlier_ratio: a pose many candidates disagree with is rejected.
+    if int(inliers.sum()) < min_inliers or inliers.mean() < float(options.min_inlier_ratio):
         return None, FEW_INLIERS
     qvec, tvec = pose_from_rigid(result["cam_from_world"])
     if not (np.all(np.isfinite(qvec)) and np.all(np.isfinite(tvec))):

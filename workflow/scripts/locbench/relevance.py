@@ -3,10 +3,12 @@
 Two definitions, as in the paper:
 
 - **pose** (supplementary, after Torii et al. PAMI'15): "taken within 25 meters from each other
-  and the camera orientations are less than 45 degrees apart". Orientation = the optical axis
-  (camera +z in world coordinates, ``geometry.viewing_direction``); the angle is the one between
-  the two optical axes (roll about the axis does not count). Edges: distance ``<= 25 m`` is
-  within, angle ``< 45 deg`` is relevant ("less than"); exactly 45 deg is not.
+  and the camera orientations are less than 45 degrees apart". Two readings of "orientations
+  apart" (``ANGLES``): ``optical_axis``, the angle between the two optical axes (camera +z in
+  world coordinates, ``geometry.viewing_direction``; roll about the axis does not count), and
+  ``rotation``, the angle of the full relative rotation ``arccos((trace(R_q^T R_i) - 1) / 2)``,
+  as the authors' pairing code (kapture-localization) computes it. Edges: distance ``<= 25 m``
+  is within, angle ``< 45 deg`` is relevant ("less than"); exactly 45 deg is not.
 - **covisibility** (main paper, after Radenovic et al.): IoU of the sets of 3D points the two
   images observe; relevant iff IoU > 0, i.e. at least one shared point.
 
@@ -55,6 +57,17 @@ def _unit_rows(v, name: str) -> np.ndarray:
     return v / norm
 
 
+ANGLES = ("optical_axis", "rotation")
+
+
+def relative_rotation_angles_deg(query_rotations, db_rotations) -> np.ndarray:
+    """(Q, N) angles in degrees of the relative rotations R_q^T R_i (world-to-camera R)."""
+    qr = np.asarray(query_rotations, np.float64).reshape(-1, 3, 3)
+    dr = np.asarray(db_rotations, np.float64).reshape(-1, 3, 3)
+    trace = np.einsum("qij,dij->qd", qr, dr)  # trace(R_q^T R_i) = sum of elementwise products
+    return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
+
+
 def pose_distances(query_centers, query_dirs, db_centers, db_dirs
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Centre distances in metres and optical-axis angles in degrees, both (Q, N) float64."""
@@ -87,9 +100,13 @@ def pose_relevance(query_centers, query_dirs, db_centers, db_dirs,
     return (distance <= max_distance_m) & (angle < max_angle_deg)
 
 
-def dataset_pose_relevance(dataset, max_distance_m: float, max_angle_deg: float
+def dataset_pose_relevance(dataset, max_distance_m: float, max_angle_deg: float,
+                           angle: str = "optical_axis"
                            ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Pose relevance of a Dataset's queries (needs their poses); returns (relevant, extra)."""
+    """Pose relevance of a Dataset's queries (needs their poses), with the angle between
+    optical axes or of the relative rotation (``ANGLES``); returns (relevant, extra)."""
+    if angle not in ANGLES:
+        raise RelevanceError(f"pose relevance: angle must be one of {ANGLES}, got {angle!r}")
     missing = [q.name for q in dataset.queries if q.pose is None]
     if missing:
         raise RelevanceError(f"dataset {dataset.name!r}: pose relevance needs query poses; "
@@ -97,10 +114,16 @@ def dataset_pose_relevance(dataset, max_distance_m: float, max_angle_deg: float
     queries, mapping = dataset.queries, dataset.mapping
     qdirs = np.array([viewing_direction(im.qvec) for im in queries]).reshape(-1, 3)
     ddirs = np.array([viewing_direction(im.qvec) for im in mapping]).reshape(-1, 3)
-    distance, angle = pose_distances(dataset.centers(queries), qdirs, dataset.centers(mapping), ddirs)
-    relevant = (distance <= max_distance_m) & (angle < max_angle_deg)
-    return relevant, {"distance_m": distance.astype(np.float32), "angle_deg": angle.astype(np.float32),
-                      "max_distance_m": float(max_distance_m), "max_angle_deg": float(max_angle_deg)}
+    distance, degrees = pose_distances(dataset.centers(queries), qdirs, dataset.centers(mapping),
+                                       ddirs)
+    if angle == "rotation":
+        degrees = relative_rotation_angles_deg([im.rotation for im in queries],
+                                               [im.rotation for im in mapping])
+    relevant = (distance <= max_distance_m) & (degrees < max_angle_deg)
+    return relevant, {"distance_m": distance.astype(np.float32),
+                      "angle_deg": degrees.astype(np.float32), "angle": angle,
+                      "max_distance_m": float(max_distance_m),
+                      "max_angle_deg": float(max_angle_deg)}
 
 
 def _point_ids(points) -> np.ndarray:

@@ -8,8 +8,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-DEFAULT_RANSAC_THRESHOLD_PX = 4.0
-DEFAULT_MIN_INLIERS = 15
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -76,27 +74,36 @@ def verify_with_poses(kp0, kp1, matches, K0, R0, t0, K1, R1, t1,
     return np.nan_to_num(error, nan=np.inf) < max_error_px
 
 
-def verify_ransac(kp0, kp1, matches, K0, K1, threshold_px: float = DEFAULT_RANSAC_THRESHOLD_PX,
-                  min_inliers: int = DEFAULT_MIN_INLIERS, confidence: float = 0.9999,
-                  max_iterations: int = 10000, seed: int = 0) -> np.ndarray:
+def verify_ransac(kp0, kp1, matches, K0, K1, threshold_px: float, min_inliers: int,
+                  confidence: float = 0.9999, max_iterations: int = 10000, seed: int = 0
+                  ) -> np.ndarray:
     """Inlier mask of an essential matrix fitted by RANSAC (OpenCV USAC, seeded), for pairs
     whose relative pose is unknown. Points are normalised by their own K so the two cameras may
     differ; the inliers must also lie in front of both cameras (cheirality, via recoverPose).
     All false when fewer than ``min_inliers`` survive."""
-    if not threshold_px > 0:
-        raise ValueError(f"verify_ransac: threshold_px must be > 0, got {threshold_px}")
-    if min_inliers < 5:
-        raise ValueError(f"verify_ransac: min_inliers must be >= 5 (the five-point minimum), "
-                         f"got {min_inliers}")
     p0, p1 = _matched_points(kp0, kp1, matches)
-    mask = np.zeros(len(p0), dtype=bool)
-    if len(p0) < max(5, min_inliers):
-        return mask
     K0 = np.asarray(K0, dtype=np.float64).reshape(3, 3)
     K1 = np.asarray(K1, dtype=np.float64).reshape(3, 3)
     n0 = (p0 - K0[:2, 2]) / np.diag(K0)[:2]
     n1 = (p1 - K1[:2, 2]) / np.diag(K1)[:2]
     focal = float(np.mean([K0[0, 0], K0[1, 1], K1[0, 0], K1[1, 1]]))
+    return essential_inliers(n0, n1, threshold_px, focal, min_inliers, confidence,
+                             max_iterations, seed)
+
+
+def essential_inliers(n0: np.ndarray, n1: np.ndarray, threshold_px: float, focal: float,
+                      min_inliers: int, confidence: float = 0.9999, max_iterations: int = 10000,
+                      seed: int = 0) -> np.ndarray:
+    """RANSAC essential-matrix inliers of matched normalised image points (M, 2) each; the
+    threshold is in pixels of a camera of focal length ``focal``."""
+    if not threshold_px > 0:
+        raise ValueError(f"verify_ransac: threshold_px must be > 0, got {threshold_px}")
+    if min_inliers < 5:
+        raise ValueError(f"verify_ransac: min_inliers must be >= 5 (the five-point minimum), "
+                         f"got {min_inliers}")
+    mask = np.zeros(len(n0), dtype=bool)
+    if len(n0) < max(5, min_inliers):
+        return mask
     params = cv2.UsacParams()
     params.sampler = cv2.SAMPLING_UNIFORM
     params.score = cv2.SCORE_METHOD_MSAC
@@ -122,6 +129,35 @@ def verify_ransac(kp0, kp1, matches, K0, K1, threshold_px: float = DEFAULT_RANSA
     if mask.sum() < min_inliers:
         mask[:] = False
     return mask
+
+
+def verify_query_pairs_by_ransac(dataset, features, matches, inlier: np.ndarray,
+                                 threshold_px: float, min_inliers: int, seed: int = 0) -> int:
+    """Two-view RANSAC verification of the pairs with a query (their relative pose is not
+    known to localization), as COLMAP's matches_importer verifies them before registration:
+    ``inlier`` (over all matches, updated in place) keeps the essential-matrix inliers of those
+    pairs; a pair with fewer than ``min_inliers`` keeps none. Keypoints are undistorted through
+    each image's camera model. Returns the number of pairs verified."""
+    from .sfm.posed import normalized_points
+
+    verified = 0
+    for index, (a, b) in enumerate(zip(matches.names0, matches.names1)):
+        image_a, image_b = dataset.image(a), dataset.image(b)
+        if "query" not in (image_a.role, image_b.role):
+            continue
+        rows = slice(matches.offsets[index], matches.offsets[index + 1])
+        m = matches.matches[rows]
+        if len(m) == 0:
+            continue
+        cam_a, cam_b = dataset.camera_of(image_a), dataset.camera_of(image_b)
+        p0, p1 = _matched_points(features[a].keypoints, features[b].keypoints, m)
+        focal = float(np.mean([cam_a.calibration_matrix()[0, 0],
+                               cam_b.calibration_matrix()[0, 0]]))
+        inlier[rows] &= essential_inliers(normalized_points(cam_a, p0.astype(np.float64)),
+                                          normalized_points(cam_b, p1.astype(np.float64)),
+                                          threshold_px, focal, min_inliers, seed=seed)
+        verified += 1
+    return verified
 
 
 def verify_pairs_with_known_poses(dataset, features, matches, max_error_px: float,

@@ -20,16 +20,13 @@ unknown or bad values raise ValueError naming the parameter. Kinds:
 Fitted dicts carry ``kind`` and ``config`` arrays so that encoding with the parameters of
 another fit fails loudly. ``progress``, if given, is called as ``progress(done, total)``.
 
-A fit computes per-image arrays of every mapping image (raw VLADs, CNN feature maps) that the
-encoding needs again; ``save_image_cache`` after the fit and ``load_image_cache`` before the
-encoding spare that second pass when the two run as separate processes (workflow jobs).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import cnn, densevlad, paper
-from ._common import ArrayCache, WeightsError, resolve_params, thread_limit
+from ._common import WeightsError, resolve_params, thread_limit
 
 KINDS = ("densevlad", "densevlad-mono", "gem", "netvlad", "apgem", "netvlad-vgg16")
 # Kinds whose learned parts come from a training job on the training split (a model file the
@@ -37,10 +34,7 @@ KINDS = ("densevlad", "densevlad-mono", "gem", "netvlad", "apgem", "netvlad-vgg1
 TRAINED_KINDS = ("trained",)
 
 __all__ = ["KINDS", "TRAINED_KINDS", "fit_descriptor", "encode_images", "effective_dim",
-           "WeightsError", "save_image_cache", "load_image_cache"]
-
-# The per-image caches of the kinds that have one, by a name that routes saved entries back.
-_CACHES = {"densevlad": densevlad._VLAD_CACHE, "lite0": cnn._FEATURE_CACHE}
+           "WeightsError"]
 
 
 def _check_kind(kind):
@@ -114,25 +108,3 @@ def effective_dim(kind: str, fitted: dict[str, np.ndarray]) -> int | None:
     if "pca_components" in fitted:
         return int(np.asarray(fitted["pca_components"]).shape[0])
     return None
-
-
-def save_image_cache(path) -> int:
-    """Write the per-image arrays this process has computed (of every kind) to ``path``
-    (.npz); the number of arrays written."""
-    combined = ArrayCache(max_bytes=sum(c.max_bytes for c in _CACHES.values()))
-    for name, cache in _CACHES.items():
-        for key, value in cache.items.items():
-            combined.put((name,) + key, value)
-    return combined.save(path)
-
-
-def load_image_cache(path) -> int:
-    """Add the arrays of a ``save_image_cache`` file to this process's caches; the number
-    read. Entries of images that changed since (size, modification time) are never used."""
-    loaded = ArrayCache(max_bytes=sum(c.max_bytes for c in _CACHES.values()))
-    n = loaded.load(path)
-    for (name, *key), value in loaded.items.items():
-        if name not in _CACHES:
-            raise ValueError(f"{path}: unknown per-image cache {name!r}")
-        _CACHES[name].put(tuple(key), value)
-    return n

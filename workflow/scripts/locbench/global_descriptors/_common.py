@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 from collections import OrderedDict
 from pathlib import Path
@@ -277,8 +276,8 @@ def check_tag(fitted: dict, kind: str, config: str) -> None:
 class ArrayCache:
     """LRU cache of per-image arrays, bounded in bytes.
 
-    The workflow fits a descriptor on the mapping images and then encodes the same images in
-    the same process; the cache spares the second pass over the expensive local features.
+    Within one process, encoding images that were already described (by a fit, or another
+    descriptor of the same network) spares the second pass over the expensive local features.
     Keys include the file's size and modification time, so an edited image is recomputed.
     """
 
@@ -317,34 +316,6 @@ class ArrayCache:
     def clear(self) -> None:
         self.items.clear()
         self.bytes = 0
-
-    # Fitting and encoding are separate workflow jobs (a fit can also come from a file), so
-    # the arrays the fit computed on the mapping images travel to the encoding job in a file.
-    # Keys keep the image's size and modification time: a stale entry is simply never hit.
-    def save(self, path: str | os.PathLike) -> int:
-        """Write every entry to an .npz (keys as JSON); the number of entries written."""
-        arrays = {f"a{i}": value for i, value in enumerate(self.items.values())}
-        arrays["keys"] = np.array([json.dumps(key) for key in self.items], dtype=np.str_)
-        with open(path, "wb") as out:
-            np.savez(out, **arrays)
-        return len(self.items)
-
-    def load(self, path: str | os.PathLike) -> int:
-        """Add the entries of a file written by ``save``; the number of entries read."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                keys = [_as_key(json.loads(k)) for k in data["keys"]]
-                for i, key in enumerate(keys):
-                    self.put(key, data[f"a{i}"])
-        except (OSError, KeyError, ValueError) as error:
-            raise ValueError(f"{path}: not a readable cache of per-image arrays ({error})") \
-                from error
-        return len(keys)
-
-
-def _as_key(value):
-    """JSON lists back to the tuples the cache keys are made of."""
-    return tuple(_as_key(v) for v in value) if isinstance(value, list) else value
 
 
 def array_digest(*arrays: np.ndarray) -> str:

@@ -9,8 +9,8 @@ from ..dataset import Camera, Dataset
 from ..geometry import quaternion_to_rotation
 from ..options import TriangulationOptions
 from .map_index import MapIndex
-from .posed import (checked_inliers, image_keypoints, posed_images, pycolmap_camera,
-                    verified_unique_pairs)
+from .posed import (checked_inliers, image_keypoints, normalized_points, posed_images,
+                    project_points, verified_unique_pairs)
 
 
 # Gauss-Newton steps on the reprojection error after the linear solution: the linear
@@ -20,29 +20,6 @@ REFINE_ITERATIONS = 3
 # wrong match in a long track drags the point, so its good observations may look bad at first
 # and come back within the threshold once the outlier is removed.
 FILTER_ROUNDS = 3
-
-_PINHOLE_MODELS = ("SIMPLE_PINHOLE", "PINHOLE")
-
-
-def _normalized(camera: Camera, xy: np.ndarray) -> np.ndarray:
-    """Keypoints (pixels, COLMAP convention) -> normalised image coordinates (undistorted)."""
-    if camera.model in _PINHOLE_MODELS:
-        K = camera.calibration_matrix()
-        return np.stack([(xy[:, 0] - K[0, 2]) / K[0, 0], (xy[:, 1] - K[1, 2]) / K[1, 1]], axis=1)
-    return np.asarray(pycolmap_camera(camera).cam_from_img(np.ascontiguousarray(xy)),
-                      dtype=np.float64).reshape(-1, 2)
-
-
-def _project(camera: Camera, in_camera: np.ndarray) -> np.ndarray:
-    """Camera-frame points (z > 0) -> pixels."""
-    if camera.model in _PINHOLE_MODELS:
-        K = camera.calibration_matrix()
-        z = in_camera[:, 2]
-        return np.stack([K[0, 0] * in_camera[:, 0] / z + K[0, 2],
-                         K[1, 1] * in_camera[:, 1] / z + K[1, 2]], axis=1)
-    return np.asarray(pycolmap_camera(camera).img_from_cam(
-        np.ascontiguousarray(in_camera), check_cheirality=False), dtype=np.float64).reshape(-1, 2)
-
 
 def _sum_by(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     """Sum of rows of ``values`` (M, ...) per ``index`` (M,) into (n, ...)."""
@@ -284,7 +261,7 @@ def triangulate_tracks_known_poses(images, features, matches, pairs,
     for i, im in enumerate(posed):
         mask = image == i
         if mask.any():
-            uv[mask] = _normalized(im.camera, keypoints[i][keypoint[mask]])
+            uv[mask] = normalized_points(im.camera, keypoints[i][keypoint[mask]])
             K = im.camera.calibration_matrix()
             weight[mask] = 0.5 * (K[0, 0] + K[1, 1])
 
@@ -309,7 +286,7 @@ def triangulate_tracks_known_poses(images, features, matches, pairs,
         for i, im in enumerate(posed):
             mask = (im_of == i) & ~bad
             if mask.any():
-                projected = _project(im.camera, Xc[mask])
+                projected = project_points(im.camera, Xc[mask])
                 errors[mask] = np.linalg.norm(projected - keypoints[i][kp[mask]], axis=1)
         return X, bad | ~(errors <= max_error)
 

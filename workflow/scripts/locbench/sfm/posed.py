@@ -133,3 +133,26 @@ def verified_unique_pairs(matches, pairs, where: str) -> list[tuple[str, str]]:
         return canonical_unique_pairs(pairs)
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from None
+
+
+_PINHOLE_MODELS = ("SIMPLE_PINHOLE", "PINHOLE")
+
+
+def normalized_points(camera: Camera, xy: np.ndarray) -> np.ndarray:
+    """Keypoints (pixels, COLMAP convention) -> normalised image coordinates (undistorted)."""
+    if camera.model in _PINHOLE_MODELS:
+        K = camera.calibration_matrix()
+        return np.stack([(xy[:, 0] - K[0, 2]) / K[0, 0], (xy[:, 1] - K[1, 2]) / K[1, 1]], axis=1)
+    return np.asarray(pycolmap_camera(camera).cam_from_img(np.ascontiguousarray(xy)),
+                      dtype=np.float64).reshape(-1, 2)
+
+
+def project_points(camera: Camera, in_camera: np.ndarray) -> np.ndarray:
+    """Camera-frame points (z > 0) -> pixels."""
+    if camera.model in _PINHOLE_MODELS:
+        K = camera.calibration_matrix()
+        z = in_camera[:, 2]
+        return np.stack([K[0, 0] * in_camera[:, 0] / z + K[0, 2],
+                         K[1, 1] * in_camera[:, 1] / z + K[1, 2]], axis=1)
+    return np.asarray(pycolmap_camera(camera).img_from_cam(
+        np.ascontiguousarray(in_camera), check_cheirality=False), dtype=np.float64).reshape(-1, 2)

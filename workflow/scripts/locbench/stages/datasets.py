@@ -13,7 +13,8 @@ def generate_synthetic_scene(*, kapture: str, scene: SyntheticSceneOptions) -> d
     from ..synthetic import generate_scene
 
     summary = generate_scene(scene.scene, kapture, seed=scene.seed, n_mapping=scene.n_mapping,
-                             n_query=scene.n_query, width=scene.width, height=scene.height)
+                             n_query=scene.n_query, width=scene.width, height=scene.height,
+                             layout=scene.layout)
     log.info("generated %s: %s", kapture, summary)
     return summary
 

@@ -7,43 +7,47 @@ import numpy as np
 
 from ..dataset import Dataset
 from ..features_io import write_global_descriptors
-from ..io_utils import atomic_path
 from ..logs import Progress
 from ..options import DescriptorSpec
 
 log = logging.getLogger("locbench")
 
 
-def fit_global_descriptor(*, dataset: str, model: str, image_cache: str,
-                          descriptor: DescriptorSpec, threads: int = 1) -> None:
-    """Learn a descriptor's vocabulary, clusters and PCA whitening on the mapping images;
-    keep what the fit computed per image for the encoding (``image_cache``)."""
-    from ..global_descriptors import fit_descriptor, save_image_cache
+def fit_global_descriptor(*, datasets: list[str], model: str, descriptor: DescriptorSpec,
+                          threads: int = 1) -> None:
+    """Learn a descriptor's vocabulary, clusters and PCA whitening on the images of the
+    training split (``datasets``), as the methods' authors learned theirs on Pittsburgh or
+    Tokyo: nothing is fitted on a dataset that is evaluated."""
+    from ..global_descriptors import fit_descriptor
+    from ..io_utils import write_npz
 
-    data = Dataset.read(dataset)
-    fitted = fit_descriptor(descriptor.kind, descriptor.params,
-                            [im.path for im in data.mapping], seed=descriptor.seed,
+    splits = [Dataset.read(path) for path in datasets]
+    paths = [im.path for data in splits for im in data.images if im.pose is not None]
+    fitted = fit_descriptor(descriptor.kind, descriptor.params, paths, seed=descriptor.seed,
                             threads=threads)
-    with atomic_path(model) as tmp, open(tmp, "wb") as out:
-        np.savez(out, **fitted)
-    with atomic_path(image_cache) as tmp:
-        n_cached = save_image_cache(tmp)
-    log.info("%s on %s: fitted %s; %d per-image arrays kept for the encoding", descriptor.name,
-             data.name, {k: v.shape for k, v in fitted.items()}, n_cached)
+    write_npz(model, fitted)
+    log.info("%s on the training split (%s, %d images): fitted %s", descriptor.name,
+             ", ".join(d.name for d in splits), len(paths),
+             {k: v.shape for k, v in fitted.items()})
 
 
-def encode_global_descriptors(*, dataset: str, model: str, image_cache: str, descriptors: str,
+def encode_global_descriptors(*, dataset: str, model: str, descriptors: str,
                               descriptor: DescriptorSpec, threads: int = 1) -> None:
-    """Describe every mapping and query image with one global descriptor."""
-    from ..global_descriptors import encode_images, load_image_cache
+    """Describe every mapping and query image with one global descriptor: ``model`` is what
+    the fit learned on the training split, or a trained descriptor's model file."""
+    from ..global_descriptors import TRAINED_KINDS, encode_images, fit_descriptor
 
     data = Dataset.read(dataset)
-    with np.load(model) as npz:
-        fitted = {k: npz[k] for k in npz.files}
-    log.info("%d per-image arrays from the fit", load_image_cache(image_cache))
+    params = dict(descriptor.params)
+    if descriptor.kind in TRAINED_KINDS:
+        params["model"] = model
+        fitted = fit_descriptor(descriptor.kind, params, [], seed=descriptor.seed)
+    else:
+        with np.load(model) as npz:
+            fitted = {k: npz[k] for k in npz.files}
     images = data.mapping + data.queries
     progress = Progress(log, len(images), f"{descriptor.name} images")
-    desc = encode_images(descriptor.kind, descriptor.params, fitted, [im.path for im in images],
+    desc = encode_images(descriptor.kind, params, fitted, [im.path for im in images],
                          threads=threads, progress=progress)
     n = len(data.mapping)
     write_global_descriptors(descriptors, [im.name for im in data.mapping], desc[:n],

@@ -44,11 +44,35 @@ def figure_task2(*, localization: str, pdf: str, png: str, descriptors: list[str
 
 
 def figure_correlation(*, localization: str, retrieval: str, correlation: str, pdf: str,
-                       png: str, descriptors: list[str], relevance: str, threshold: str,
-                       feature: str | None) -> None:
-    """Each task's accuracy against P@k and R@k, with the correlation coefficients."""
-    from ..figures import plot_correlation
+                       png: str, descriptors: list[str], bounds: list[str], relevance: str,
+                       threshold: str, feature: str | None) -> None:
+    """Each task's accuracy against P@k and R@k, with the correlation coefficients; the
+    bounds drawn as references."""
+    from ..figures_correlation import plot_correlation
 
     _done(pdf, plot_correlation(localization, retrieval, correlation, pdf, png,
                                 relevance=relevance, threshold=threshold, feature=feature,
-                                descriptors=descriptors))
+                                descriptors=descriptors, bounds=tuple(bounds)))
+
+
+def figure_predictiveness(*, predictiveness: str, pdf: str, png: str, threshold: str) -> None:
+    """AUC of each per-query retrieval measure for each task's localization, with its CI."""
+    from ..figures_analysis import plot_predictiveness
+
+    _done(pdf, plot_predictiveness(predictiveness, pdf, png, threshold=threshold))
+
+
+def figure_failures(*, failures: str, pdf: str, png: str, threshold: str, relevance: str
+                    ) -> None:
+    """The cause of each query of Tasks 2a and 2b not localized, per descriptor and k."""
+    from ..figures_analysis import plot_failures
+
+    _done(pdf, plot_failures(failures, pdf, png, threshold=threshold, relevance=relevance))
+
+
+def figure_oracle_gap(*, oracle_gap: str, pdf: str, png: str, threshold: str, relevance: str
+                      ) -> None:
+    """Each descriptor's gap to the oracle, split into retrieval- and downstream-caused parts."""
+    from ..figures_analysis import plot_oracle_gap
+
+    _done(pdf, plot_oracle_gap(oracle_gap, pdf, png, threshold=threshold, relevance=relevance))

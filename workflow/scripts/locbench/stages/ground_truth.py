@@ -3,13 +3,10 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
-
 from ..dataset import Dataset
-from ..geometry import viewing_direction
 from ..options import PoseRelevanceOptions
 from ..relevance import covisibility_relevance as relevance_by_covisibility
-from ..relevance import pose_relevance as relevance_by_pose
+from ..relevance import dataset_pose_relevance
 from ..relevance import write_relevance
 
 log = logging.getLogger("locbench")
@@ -18,14 +15,11 @@ log = logging.getLogger("locbench")
 def pose_relevance(*, dataset: str, relevance: str, options: PoseRelevanceOptions) -> None:
     """Mark database images within the distance and angle of each query as relevant."""
     data = Dataset.read(dataset)
-    db, queries = data.mapping, data.queries
-    relevant = relevance_by_pose(
-        data.centers(queries), np.array([viewing_direction(q.qvec) for q in queries]),
-        data.centers(db), np.array([viewing_direction(d.qvec) for d in db]),
-        options.max_distance_m, options.max_angle_deg)
-    write_relevance(relevance, [q.name for q in queries], [d.name for d in db], relevant,
-                    {"kind": "pose", "max_distance_m": options.max_distance_m,
-                     "max_angle_deg": options.max_angle_deg})
+    relevant, extra = dataset_pose_relevance(data, options.max_distance_m, options.max_angle_deg,
+                                             options.angle)
+    write_relevance(relevance, [q.name for q in data.queries], [d.name for d in data.mapping],
+                    relevant, {"kind": "pose", "max_distance_m": options.max_distance_m,
+                               "max_angle_deg": options.max_angle_deg, "angle": options.angle})
     log.info("pose relevance: %.2f relevant database images per query", relevant.sum(1).mean())
 
 

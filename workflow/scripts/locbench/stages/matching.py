@@ -58,9 +58,10 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
                    threads: int = 1) -> None:
     """Match the local features of one shard of pairs; verify the pairs of posed images with
     their known relative poses (pairs with a query only when ``verify_queries_with_poses``:
-    the ground-truth model may use query poses, localization never)."""
+    the ground-truth model may use query poses, localization never); with
+    ``options.verify_query_pairs``, the pairs with a query by two-view RANSAC."""
     from ..matching import match_pairs
-    from ..verification import verify_pairs_with_known_poses
+    from ..verification import verify_pairs_with_known_poses, verify_query_pairs_by_ransac
 
     data = Dataset.read(dataset)
     pair_list = read_pairs(pairs)
@@ -71,6 +72,11 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
         inlier, n_verified = verify_pairs_with_known_poses(
             data, reader, matched, options.max_sampson_error_px,
             include_queries=verify_queries_with_poses)
+        if options.verify_query_pairs and not verify_queries_with_poses:
+            n_ransac = verify_query_pairs_by_ransac(data, reader, matched, inlier,
+                                                    options.query_ransac_threshold_px,
+                                                    options.query_min_inliers)
+            log.info("%d query pairs verified by two-view RANSAC", n_ransac)
     matched.inlier = inlier
     write_matches(matches, matched, {"feature": feature,
                                      "ratio": -1.0 if options.ratio is None else options.ratio})

@@ -60,9 +60,11 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
 
 def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str, str],
                       rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
-                      thresholds, options: BootstrapOptions) -> None:
-    """Correlate each retrieval metric with each task's accuracy over descriptors x k, with
-    bootstrap confidence intervals over queries.
+                      thresholds, bounds: list[str], options: BootstrapOptions) -> None:
+    """Correlate each retrieval metric with each task's accuracy, with bootstrap confidence
+    intervals over queries: over the points of every (descriptor, k) (scope "all k", the
+    paper's scatter plots) and over the descriptors at each k (scope "k=<k>", where k cannot
+    stand in for descriptor quality). The ``bounds`` are references, never points.
 
     ``runs``: one {dataset, task, method, feature, descriptor, k, errors} per localization run
     (``errors`` its errors.csv); ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
@@ -78,7 +80,7 @@ def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str,
     labels = [format_threshold(m, d) for m, d in thresholds]
     records = []
     loaded: dict = {}
-    for run in runs:
+    for run in (r for r in runs if r["descriptor"] not in bounds):
         name = run["dataset"]
         if name not in loaded:
             data = Dataset.read(datasets[name])
@@ -98,12 +100,13 @@ def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str,
                 for metric, values in contributions.items():
                     for threshold in labels:
                         localized = errors[f"within_{threshold}"].to_numpy(dtype=float)[mask]
-                        records.append({"dataset": name, "subset": subset, "task": run["task"],
-                                        "method": run["method"], "feature": run["feature"],
-                                        "threshold": threshold, "relevance": kind,
-                                        "metric": metric, "descriptor": run["descriptor"],
-                                        "k": run["k"], "retrieval": values,
-                                        "localized": localized})
+                        for scope in ("all k", f"k={run['k']}"):
+                            records.append({"dataset": name, "subset": subset,
+                                            "task": run["task"], "method": run["method"],
+                                            "feature": run["feature"], "threshold": threshold,
+                                            "relevance": kind, "metric": metric, "scope": scope,
+                                            "descriptor": run["descriptor"], "k": run["k"],
+                                            "retrieval": values, "localized": localized})
     rows = coefficients(records, n_boot=options.bootstrap, seed=options.seed,
                         confidence=options.confidence)
     with atomic_path(correlation) as tmp:

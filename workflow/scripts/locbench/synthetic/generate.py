@@ -60,9 +60,11 @@ def _write_keypoints(root: Path, keypoints: dict[str, np.ndarray]) -> None:
 
 
 def generate_scene(kind: str, out_dir, seed: int = 0, n_mapping: int = 100, n_query: int = 40,
-                   width: int = 640, height: int = 480) -> dict:
+                   width: int = 640, height: int = 480, layout: dict | None = None) -> dict:
     """Render a synthetic scene and write it as a benchmark dataset folder.
 
+    ``layout`` changes the place itself (layouts.LAYOUT: more squares, another street length,
+    another corridor); the same seed and layout give the same bytes.
     ``out_dir/mapping`` and ``out_dir/query`` are kaptures (images, poses, exact visibility of
     the surface points as ``groundtruth`` observations and keypoints), ``out_dir/subsets/
     <subset>.txt`` list the query names of each subset. ``n_query`` is split evenly over the
@@ -83,7 +85,7 @@ def generate_scene(kind: str, out_dir, seed: int = 0, n_mapping: int = 100, n_qu
         raise ValueError(f"width, height: {width}x{height} is too small (16 pixels at least)")
     start = time.perf_counter()
     kind_index = SCENE_KINDS.index(kind)
-    scene = build_scene(kind, seed)
+    scene = build_scene(kind, seed, layout)
     built = time.perf_counter()
     K = intrinsics(width, height)
     views = _VIEWS[kind](scene, np.random.default_rng([seed, kind_index, 1]), n_mapping, n_query)
@@ -142,7 +144,8 @@ def generate_scene(kind: str, out_dir, seed: int = 0, n_mapping: int = 100, n_qu
             atomic_write_text(tmp / "subsets" / f"{subset}.txt", "".join(f"{n}\n" for n in names))
         counts = {role: len(records[role]) for role in records}
         summary = {
-            "kind": kind, "seed": int(seed), "width": width, "height": height,
+            "kind": kind, "seed": int(seed), "layout": dict(layout or {}), "width": width,
+            "height": height,
             "focal_px": float(K[0, 0]), "n_mapping": counts["mapping"], "n_query": counts["query"],
             "queries_per_subset": {s: len(v) for s, v in subset_lists.items()},
             "n_points": int(len(scene.points)), "n_surfaces": scene.n_quads,

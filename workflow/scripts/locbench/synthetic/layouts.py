@@ -213,12 +213,12 @@ def _handheld_square(builder, rng, cx, rho_facade, rho_ground):
     return blocks, lamps
 
 
-def _build_handheld(seed: int) -> Scene:
+def _build_handheld(seed: int, squares: int = HANDHELD_SQUARES) -> Scene:
     rng = np.random.default_rng([seed, 0, 0])
     builder = _Builder(rng)
     half = HANDHELD_HALF
     rho_facade, rho_ground = 48.0, 40.0
-    centres = [i * HANDHELD_PITCH for i in range(HANDHELD_SQUARES)]
+    centres = [i * HANDHELD_PITCH for i in range(squares)]
     blocks, lamps = [], []
     for cx in centres:
         square_blocks, square_lamps = _handheld_square(builder, rng, cx, rho_facade, rho_ground)
@@ -255,10 +255,10 @@ def _street_slope(amplitude, phase, x):
     return amplitude * 2 * np.pi / STREET_PERIOD * np.cos(2 * np.pi * x / STREET_PERIOD + phase)
 
 
-def _build_driving(seed: int) -> Scene:
+def _build_driving(seed: int, street_length: float = STREET_LENGTH) -> Scene:
     rng = np.random.default_rng([seed, 1, 0])
     builder = _Builder(rng)
-    length, half_street, half_road = STREET_LENGTH, 8.0, 5.0
+    length, half_street, half_road = float(street_length), 8.0, 5.0
     amplitude, phase = rng.uniform(*STREET_AMPLITUDE), rng.uniform(0, 2 * np.pi)
     centre = _street_centre(amplitude, phase)
     x_start, x_end = -4.0, length + 4.0
@@ -327,15 +327,21 @@ def _build_driving(seed: int) -> Scene:
     return _assemble("driving", seed, builder, lighting, layout, rng, keep)
 
 
-def _build_indoor(seed: int) -> Scene:
+# The corridor: storefronts of a few templates repeat along it (Baidu's mall repeats its shops).
+CORRIDOR_LENGTH = 60.0           # metres
+STOREFRONTS = 3                  # storefront templates
+
+
+def _build_indoor(seed: int, corridor_length: float = CORRIDOR_LENGTH,
+                  storefronts: int = STOREFRONTS) -> Scene:
     rng = np.random.default_rng([seed, 2, 0])
     builder = _Builder(rng)
-    length, half_width, height = 60.0, 3.5, 4.2
+    length, half_width, height = float(corridor_length), 3.5, 4.2
     rho_wall, rho_floor = 90.0, 50.0
     shop_w = 5.4
     templates = [_storefront_template(np.random.default_rng(rng.integers(2 ** 63)),
                                       *_tex_size(shop_w, height, rho_wall), rho_wall)
-                 for _ in range(3)]
+                 for _ in range(storefronts)]
     for side in (1, -1):
         x = 0.0
         previous = -1
@@ -397,10 +403,34 @@ def _build_indoor(seed: int) -> Scene:
 _BUILDERS = {"handheld": _build_handheld, "driving": _build_driving, "indoor": _build_indoor}
 
 
-def build_scene(kind: str, seed: int = 0) -> Scene:
+# What the layout of each scene kind lets a dataset entry change (a training split's other
+# places: more squares, another street, another mall), with the range each value must be in.
+LAYOUT = {"handheld": {"squares": (int, 1, 12)},
+          "driving": {"street_length": ((int, float), 60.0, 2000.0)},
+          "indoor": {"corridor_length": ((int, float), 20.0, 400.0),
+                     "storefronts": (int, 1, 12)}}
+
+
+def check_layout(kind: str, layout: dict | None) -> dict:
+    """The layout keys of a scene kind, checked; an unknown key or a value out of range is an
+    error naming it."""
+    layout = dict(layout or {})
+    allowed = LAYOUT[kind]
+    unknown = sorted(set(layout) - set(allowed))
+    if unknown:
+        raise ValueError(f"layout: unknown key(s) {unknown} for scene {kind!r}; known: "
+                         f"{sorted(allowed)}")
+    for key, value in layout.items():
+        types, low, high = allowed[key]
+        if isinstance(value, bool) or not isinstance(value, types) or not low <= value <= high:
+            raise ValueError(f"layout.{key}: must be a number in [{low}, {high}], got {value!r}")
+    return layout
+
+
+def build_scene(kind: str, seed: int = 0, layout: dict | None = None) -> Scene:
     """The geometry, textures, surface points and lighting of a scene kind (deterministic)."""
     if kind not in SCENE_KINDS:
         raise ValueError(f"kind: unknown synthetic scene kind {kind!r}; expected one of "
                          f"{', '.join(SCENE_KINDS)}")
     _check_seed(seed)
-    return _BUILDERS[kind](int(seed))
+    return _BUILDERS[kind](int(seed), **check_layout(kind, layout))

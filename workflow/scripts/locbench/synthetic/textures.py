@@ -424,7 +424,7 @@ def _street_ground_texture(rng, w_px, h_px, rho, x0, y1, centre, half_road, half
 def _storefront_template(rng, w_px, h_px, rho):
     """A mall shop: sign band with the shop's name, display window, door, frame."""
     m = lambda metres: int(round(metres * rho))  # noqa: E731
-    h_m, w_m = h_px / rho, w_px / rho
+    w_m = w_px / rho
     wall = np.asarray(_hsv(rng, (0, 1), (0, 0.15), (0.75, 0.95)), np.float32) / 255
     base = wall[None, None, :] * (1 + 0.04 * _fractal(rng, h_px, w_px, (4, m(1))))[..., None]
     img = _finish(base, rng, rho, grain=0.03)

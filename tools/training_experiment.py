@@ -1,7 +1,7 @@
 """The measured evidence: train both descriptors on synthetic training scenes, compare them on
 separately seeded evaluation scenes with the untrained ``gem`` / ``netvlad`` kinds.
 
-    python -m locbench.training.experiment --work /tmp/locbench-training --out results.json
+    python tools/training_experiment.py --work /tmp/locbench-training --out results.json
 
 Training split: one scene of each kind (seeds 101-103, 80 mapping + 20 query images of
 640 x 480, every image a training image). Evaluation: seeds 201-203 (120 / 100 / 100 mapping
@@ -15,6 +15,13 @@ descriptors, and each fine-tuned on the evaluated dataset's mapping images and p
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path as _Path
+
+REPO = _Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "workflow" / "scripts"))
+sys.path.insert(0, str(REPO / "tests"))
+
 import argparse
 import json
 import logging
@@ -24,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..global_descriptors import encode_images as gd_encode
-from ..global_descriptors import fit_descriptor
-from ..kapture import read_kapture_dataset
-from ..synthetic import SUBSETS, generate_scene
-from . import (
+from locbench.global_descriptors import encode_images as gd_encode
+from locbench.global_descriptors import fit_descriptor
+from locbench.kapture import read_kapture_dataset
+from locbench.synthetic import SUBSETS, generate_scene
+from locbench.training import (
     extract_features,
     fine_tune,
     load_features,
@@ -39,10 +46,10 @@ from . import (
     train_descriptor,
     training_set,
 )
-from .check import retrieval_report
-from .features import stack
-from .head import initial_head
-from .model import TrainedModel
+from helpers.training_check import retrieval_report
+from locbench.training.features import stack
+from locbench.training.head import initial_head
+from locbench.training.model import TrainedModel
 
 TRAIN = (("handheld", 101, 80, 20), ("driving", 102, 80, 20), ("indoor", 103, 80, 20))
 EVAL = (("handheld", 201, 120, 40), ("driving", 202, 100, 40), ("indoor", 203, 100, 40))

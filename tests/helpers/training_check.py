@@ -11,19 +11,19 @@ the database, queries with ground truth), what the training is meant to improve:
 - the spread of database-to-database cosines (mean, std, 5th / 95th percentile of the
   off-diagonal similarities): a descriptor whose cosines all sit at one value cannot weigh.
 
-It is the tests' and ``python -m locbench.training.experiment``'s yardstick, not a workflow
+It is the tests' and ``tools/training_experiment.py``'s yardstick, not a workflow
 stage (the workflow computes the same metrics in its own rules).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..evaluation import evaluate_queries
-from ..geometry import viewing_direction
-from ..pose_approximation import approximate_poses
-from ..relevance import covisibility_relevance, pose_relevance
-from ..retrieval import rank_database
-from ..retrieval_metrics import precision_recall_at_k
+from locbench.evaluation import evaluate_queries
+from locbench.geometry import viewing_direction
+from locbench.pose_approximation import approximate_poses
+from locbench.relevance import covisibility_relevance, pose_relevance
+from locbench.retrieval import rank_database
+from locbench.precision_recall import precision_recall_at_k
 
 
 def retrieval_report(dataset, db_desc: np.ndarray, query_desc: np.ndarray,
@@ -41,7 +41,7 @@ def retrieval_report(dataset, db_desc: np.ndarray, query_desc: np.ndarray,
     qd = np.array([viewing_direction(q.qvec) for q in queries])
     dd = np.array([viewing_direction(d.qvec) for d in db])
     out = {}
-    relevances = {"pose": pose_relevance(qc, qd, dc, dd)}
+    relevances = {"pose": pose_relevance(qc, qd, dc, dd, 25.0, 45.0)}  # the paper's thresholds
     if observed is not None:
         relevances["covisibility"] = covisibility_relevance(
             [observed.get(q.name, set()) for q in queries],

@@ -1,0 +1,117 @@
+# Per-query analyses of the evaluated runs: does a query's retrieval outcome predict its
+# localization (predictiveness), why each lost query was lost (failures, the oracle gap), and
+# a gallery of the worst queries per dataset.
+
+PREDICTIVENESS_TABLE = f"{RESULTS}/tables/predictiveness.csv"
+PREDICTIVENESS_BEST = f"{RESULTS}/tables/predictiveness_best.csv"
+FAILURES_TABLE = f"{RESULTS}/tables/failures.csv"
+ORACLE_GAP_TABLE = f"{RESULTS}/tables/oracle_gap.csv"
+ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
+GALLERY_QUERIES = 12  # worst queries per page
+
+
+def task2_records():
+    return [r for r in run_records() if r["task"] in TASK2]
+
+
+def gallery_pages(dataset):
+    """One page per task, method or feature and descriptor, at the task's largest k."""
+    return [r for r in run_records(localization_runs([dataset]))
+            if r["k"] == max(GRID.k[r["task"]])]
+
+
+def analysis_inputs(records):
+    return {"errors": [r["errors"] for r in records],
+            "datasets": [f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
+            "rankings": [p for files in ranking_files().values() for p in files.values()],
+            "relevance": [p for files in relevance_files().values() for p in files.values()]}
+
+
+def analysis_targets():
+    if not evaluated_datasets():
+        return []
+    galleries = [f"{RESULTS}/{d}/gallery" for d in evaluated_datasets()]
+    return [PREDICTIVENESS_TABLE, FAILURES_TABLE] + galleries
+
+
+rule predictiveness_table:
+    """Ask of each query whether its own retrieval outcome predicts its localization (ROC AUC)."""
+    input:
+        **analysis_inputs(run_records()),
+    output:
+        predictiveness=report(PREDICTIVENESS_TABLE, category="Tables",
+                              caption="../report/predictiveness.rst"),
+        best=PREDICTIVENESS_BEST,
+    params:
+        runs=run_records(),
+        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        rankings=ranking_files(),
+        relevance=relevance_files(),
+        bounds=BOUNDS,
+        evaluation=config["evaluation"],
+        correlation=config["correlation"],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/tables/predictiveness.log",
+    benchmark:
+        f"{COSTS}/tables/predictiveness.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/predictiveness_table.py"
+
+
+rule failures_table:
+    """Give each query of Tasks 2a and 2b not localized one cause, and split each gap to the oracle."""
+    input:
+        **analysis_inputs(task2_records()),
+    output:
+        failures=report(FAILURES_TABLE, category="Tables", caption="../report/failures.rst"),
+        oracle_gap=ORACLE_GAP_TABLE,
+    params:
+        runs=task2_records(),
+        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        rankings=ranking_files(),
+        relevance=relevance_files(),
+        relevance_kind="covisibility",
+        oracle=ORACLES[0] if ORACLES else None,
+        evaluation=config["evaluation"],
+        correlation=config["correlation"],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/tables/failures.log",
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/failures_table.py"
+
+
+rule gallery:
+    """Show the worst queries of each run of a dataset: the query, its top k, every outcome."""
+    input:
+        dataset=dataset_json,
+        errors=lambda w: [r["errors"] for r in run_records(localization_runs([w.dataset]))],
+        rankings=lambda w: list(ranking_files()[w.dataset].values()),
+        relevance=lambda w: list(relevance_files()[w.dataset].values()),
+    output:
+        gallery=directory(f"{RESULTS}/{{dataset}}/gallery"),
+    params:
+        runs=lambda w: run_records(localization_runs([w.dataset])),
+        pages=lambda w: gallery_pages(w.dataset),
+        rankings=lambda w: ranking_files()[w.dataset],
+        relevance=lambda w: relevance_files()[w.dataset],
+        threshold="5m,10deg",
+        relevance_kind="covisibility",
+        queries=GALLERY_QUERIES,
+    log:
+        f"{LOGS}/{{dataset}}/gallery.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    script:
+        "../scripts/gallery.py"

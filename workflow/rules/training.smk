@@ -1,0 +1,112 @@
+# The trained descriptors: a head over the frozen EfficientNet-Lite0 trained on the training
+# split (the model a file target, so that a changed objective retrains only what depends on
+# it), and the variant fine-tuned on an evaluated dataset's own mapping images and poses.
+
+# The backbone's input size of the trained descriptors (every trained entry shares the maps).
+TRAINING_SIDE = 480
+
+
+def observations_of(dataset):
+    """Where a dataset keeps what its images see, for the training's shared-surface
+    supervision: a synthetic scene's exact visibility, a kapture's observations (when it has
+    them); None means pose supervision only."""
+    entry = DATASETS[dataset]
+    if entry["format"] == "synthetic":
+        return f"{RESULTS}/{dataset}/kapture"
+    if entry["format"] == "kapture":
+        return entry["path"]
+    return None
+
+
+def training_inputs(datasets):
+    return {"datasets": [f"{RESULTS}/{d}/dataset.json" for d in datasets],
+            "features": [f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz"
+                         for d in datasets],
+            "observed": [o for o in map(observations_of, datasets) if o is not None]}
+
+
+def training_figures():
+    return [f"{RESULTS}/training/{d}/loss.pdf" for d in GRID.descriptors if d in TRAINED]
+
+
+rule describe_training_images:
+    """Compute the frozen backbone's maps of a training dataset (or an evaluated dataset's
+    mapping images, for fine-tuning), once for every descriptor trained on them."""
+    input:
+        dataset=dataset_json,
+    output:
+        features=f"{RESULTS}/{{dataset}}/training/backbone_{{side}}.npz",
+    wildcard_constraints:
+        side=r"\d+",
+    params:
+        roles=lambda w: (["mapping", "query"] if DATASETS[w.dataset]["role"] == "training"
+                         else ["mapping"]),
+    log:
+        f"{LOGS}/{{dataset}}/describe_training_images_{{side}}.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/describe_training_images_{{side}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/describe_training_images.py"
+
+
+rule train_global_descriptor:
+    """Train a descriptor's head on the training split; its model, loss per epoch and curves."""
+    input:
+        **training_inputs(GRID.training),
+    output:
+        model=f"{RESULTS}/training/{{descriptor}}/model.npz",
+        loss=f"{RESULTS}/training/{{descriptor}}/loss.csv",
+        pdf=report(f"{RESULTS}/training/{{descriptor}}/loss.pdf", category="Training",
+                   caption="../report/training_loss.rst"),
+        png=f"{RESULTS}/training/{{descriptor}}/loss.png",
+    wildcard_constraints:
+        descriptor=wildcard_pattern(TRAINED),
+    params:
+        datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
+        features=[f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz" for d in GRID.training],
+        observations=[observations_of(d) for d in GRID.training],
+        entry=lambda w: {k: v for k, v in DESCRIPTORS[w.descriptor].items()
+                         if k != "fine_tune"},
+        seed=config["seed"],
+    log:
+        f"{LOGS}/training/train_global_descriptor_{{descriptor}}.log",
+    benchmark:
+        f"{COSTS}/training/train_global_descriptor_{{descriptor}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=6000,
+        runtime=60,
+    script:
+        "../scripts/train_global_descriptor.py"
+
+
+rule fine_tune_global_descriptor:
+    """Fine-tune a trained descriptor on an evaluated dataset's mapping images and poses."""
+    input:
+        base=f"{RESULTS}/training/{{descriptor}}/model.npz",
+        dataset=dataset_json,
+        features=f"{RESULTS}/{{dataset}}/training/backbone_{TRAINING_SIDE}.npz",
+        observed=lambda w: [o for o in [observations_of(w.dataset)] if o is not None],
+    output:
+        model=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/model.npz",
+        loss=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.csv",
+        pdf=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.pdf",
+        png=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.png",
+    wildcard_constraints:
+        descriptor=wildcard_pattern(FINE_TUNED),
+    params:
+        observations=lambda w: observations_of(w.dataset),
+        entry=lambda w: DESCRIPTORS[w.descriptor],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.log",
+    threads: 1
+    resources:
+        mem_mb=6000,
+        runtime=60,
+    script:
+        "../scripts/fine_tune_global_descriptor.py"

@@ -1,0 +1,9 @@
+"""Rule gallery: locbench.stages.gallery."""
+from locbench import logs
+from locbench.stages import gallery
+
+p = snakemake.params
+logs.setup(snakemake.log[0], snakemake.threads)
+gallery(**snakemake.output, dataset=snakemake.input.dataset, runs=p.runs, pages=p.pages,
+        rankings=p.rankings, relevance=p.relevance, threshold=p.threshold,
+        relevance_kind=p.relevance_kind, queries=p.queries)

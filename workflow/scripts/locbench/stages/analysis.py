@@ -1,0 +1,93 @@
+"""Stages of workflow/rules/analysis.smk: the per-query analyses of every evaluated run."""
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..evaluation import format_threshold
+from ..options import BootstrapOptions
+
+log = logging.getLogger("locbench")
+
+
+def _runs(runs: list[dict]):
+    """The Runs of the rule's run records ({dataset, task, descriptor, variant, k, errors})."""
+    from ..query_outcomes import read_run
+
+    return [read_run(r["errors"], r["dataset"], r["task"], r["descriptor"], r["variant"], r["k"])
+            for r in runs]
+
+
+def _query_sets(datasets: dict, relevance: dict, rankings: dict) -> dict:
+    """QuerySet per dataset from its dataset, relevance (kind -> path) and ranking files."""
+    from ..query_outcomes import load_query_set
+
+    return {name: load_query_set(path, relevance[name], rankings[name])
+            for name, path in datasets.items()}
+
+
+def predictiveness_table(*, predictiveness: str, best: str, runs: list[dict],
+                         datasets: dict[str, str], rankings: dict[str, dict[str, str]],
+                         relevance: dict[str, dict[str, str]], thresholds, bounds: list[str],
+                         options: BootstrapOptions) -> None:
+    """Does a query's own retrieval outcome predict whether it is localized? ROC AUC per task,
+    dataset, subset, k, threshold and measure over the (query, descriptor) points of the
+    descriptors under test (the bounds as separate references), and the best measure of each
+    group (``best``)."""
+    from ..predictiveness import BEST_COLUMNS, TABLE_COLUMNS, best_measures, write_table
+    from ..predictiveness import predictiveness_table as auc_rows
+
+    rows = auc_rows(_runs(runs), _query_sets(datasets, relevance, rankings),
+                    [format_threshold(m, d) for m, d in thresholds], bounds=bounds,
+                    n_boot=options.bootstrap, seed=options.seed, confidence=options.confidence)
+    write_table(rows, predictiveness, TABLE_COLUMNS)
+    write_table(best_measures(rows), best, BEST_COLUMNS)
+    log.info("%d predictiveness rows from %d runs", len(rows), len(runs))
+
+
+def failures_table(*, failures: str, oracle_gap: str, runs: list[dict], datasets: dict[str, str],
+                   rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
+                   thresholds, relevance_kind: str, oracle: str | None,
+                   options: BootstrapOptions) -> None:
+    """One cause for every query of Tasks 2a and 2b not localized within a threshold
+    (``failures``), and each descriptor's gap to the oracle split into its retrieval- and
+    downstream-caused parts (``oracle_gap``; no rows without an oracle)."""
+    from ..failures import FAILURE_COLUMNS, GAP_COLUMNS, failure_table, oracle_gap_table
+    from ..predictiveness import write_table
+
+    analysed, query_sets = _runs(runs), _query_sets(datasets, relevance, rankings)
+    labels = [format_threshold(m, d) for m, d in thresholds]
+    write_table(failure_table(analysed, query_sets, labels, relevance=relevance_kind),
+                failures, FAILURE_COLUMNS)
+    gap = (oracle_gap_table(analysed, query_sets, labels, relevance=relevance_kind,
+                            oracle=oracle, n_boot=options.bootstrap, seed=options.seed,
+                            confidence=options.confidence) if oracle else [])
+    write_table(gap, oracle_gap, GAP_COLUMNS)
+    log.info("failure causes of %d runs; %d oracle-gap rows", len(analysed), len(gap))
+
+
+def gallery(*, gallery: str, runs: list[dict], pages: list[dict], dataset: str,
+            rankings: dict[str, str], relevance: dict[str, str], threshold: str,
+            relevance_kind: str, queries: int) -> None:
+    """The worst queries of each page's run (one page per task, method or feature and
+    descriptor): the query, its top k with relevance marks, every task's outcome; the folder
+    appears complete or not at all."""
+    from ..gallery import write_gallery
+    from ..io_utils import replace_directory
+    from ..query_outcomes import load_query_set
+
+    query_set = load_query_set(dataset, relevance, rankings)
+    all_runs, page_runs = _runs(runs), _runs(pages)
+    folder = Path(gallery)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".part", dir=folder.parent))
+    try:
+        written = write_gallery(tmp, query_set, all_runs, page_runs, n=queries,
+                                threshold=threshold, relevance=relevance_kind)
+        replace_directory(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log.info("%d gallery pages of %s", len(written) - 1, query_set.dataset)
