@@ -19,6 +19,8 @@
 # values (Fig. 6: k = 1, 5, 10, 20, 50); Task 2a starts at 3 as in the authors' tables (a local
 # model needs two retrieved images that see the query, k = 1 cannot make one).
 
+run: paper   # its tables, figures and galleries: results/runs/paper/
+
 datasets:
   # 6,697 database images, 824 day + 191 night queries; query poses are not public: poses are
   # computed and written as visuallocalization.net submission files (image basename).

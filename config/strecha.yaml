@@ -1,5 +1,6 @@
 # The small real dataset in ../shared/data/strecha (3 scenes pooled, 35 database and 11 query
-# images with metric ground truth): snakemake --cores 2 --configfile config/strecha.yaml all
+# images with metric ground truth): snakemake all --cores 2 --configfile config/strecha.yaml
+run: strecha   # its tables and figures: results/runs/strecha/
 grid:
   datasets: [strecha]
   k:

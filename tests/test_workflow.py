@@ -12,6 +12,7 @@ import yaml
 
 from conftest import REPO
 
+RUN = Path("runs") / "default"  # the run's tables, figures and galleries (config key `run`)
 TINY = {
     "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 5,
                           "n_mapping": 16, "n_query": 6, "width": 320, "height": 240},
@@ -67,7 +68,7 @@ def finished(tmp_path_factory):
 
 def test_every_output_is_complete(finished):
     results = finished / "results"
-    localization = pd.read_csv(results / "tables" / "localization.csv")
+    localization = pd.read_csv(results / RUN / "tables" / "localization.csv")
     runs = localization.groupby(["descriptor", "task", "method", "k"]).size()
     # Task 1: dvlad, tpr x (ewb, csi) x 2 k + the bounds with EWB only; Tasks 2a, 2b: 4
     # descriptors.
@@ -79,26 +80,26 @@ def test_every_output_is_complete(finished):
         assert len(table) == 6 and table["name"].is_unique, poses
         failed = table[table["status"] == "failed"]
         assert failed["reason"].notna().all() and (failed["reason"] != "").all()
-    retrieval = pd.read_csv(results / "tables" / "retrieval_metrics.csv")
+    retrieval = pd.read_csv(results / RUN / "tables" / "retrieval_metrics.csv")
     oracle = retrieval[(retrieval.descriptor == "oracle") & (retrieval.metric == "R@k")
                        & (retrieval.relevance == "pose") & (retrieval.subset == "all")]
     assert (oracle["value"] == 1.0).all()
-    correlation = pd.read_csv(results / "tables" / "correlation.csv")
+    correlation = pd.read_csv(results / RUN / "tables" / "correlation.csv")
     assert set(correlation["coefficient"]) == {"pearson", "spearman", "kendall"}
     # The bounds are references, never points: only dvlad's and tpr's (descriptor, k) points
     # remain, pooled over the two k and at each k.
     assert set(correlation["scope"]) == {"all k", "k=1", "k=3"}
     assert correlation.loc[correlation.scope == "all k", "n_points"].max() == 4
     assert correlation.loc[correlation.scope != "all k", "n_points"].max() == 2
-    predictiveness = pd.read_csv(results / "tables" / "predictiveness.csv")
+    predictiveness = pd.read_csv(results / RUN / "tables" / "predictiveness.csv")
     under_test = predictiveness[predictiveness.points == "descriptors"]
     assert set(under_test["descriptors"].dropna()) == {"dvlad;tpr"}
     assert {"oracle", "random"} <= set(predictiveness["points"])
-    failures = pd.read_csv(results / "tables" / "failures.csv")
+    failures = pd.read_csv(results / RUN / "tables" / "failures.csv")
     totals = failures.groupby(["task", "descriptor", "k", "subset", "threshold"]).agg(
         share=("share", "sum"), accuracy=("accuracy", "first"))
     assert np.allclose(totals["share"] + totals["accuracy"], 1.0)
-    pages = sorted(p.name for p in (results / "tiny" / "gallery").glob("*.html"))
+    pages = sorted(p.name for p in (results / RUN / "gallery" / "tiny").glob("*.html"))
     assert "index.html" in pages and len(pages) == 1 + 6 + 4 + 4
     # The trained descriptor: its model, its loss per epoch and its curves.
     training = results / "training" / "tpr"
@@ -108,8 +109,8 @@ def test_every_output_is_complete(finished):
     for figure in ("retrieval", "relevance", "task1_pose_approximation", "task2a_local_sfm",
                    "task2b_global_map", "correlation", "predictiveness", "failures",
                    "oracle_gap"):
-        assert (results / "figures" / f"{figure}.pdf").read_bytes()[:4] == b"%PDF"
-    maps = pd.read_csv(results / "tables" / "maps.csv")
+        assert (results / RUN / "figures" / f"{figure}.pdf").read_bytes()[:4] == b"%PDF"
+    maps = pd.read_csv(results / RUN / "tables" / "maps.csv")
     assert maps.loc[0, "num_points"] > 100
     assert (finished / "logs" / "tiny" / "import_dataset.log").is_file()
 
@@ -119,7 +120,7 @@ def test_nothing_to_do_after_a_run(finished):
 
 
 def test_deleting_a_figure_rebuilds_only_that_figure(finished):
-    (finished / "results" / "figures" / "task1_pose_approximation.pdf").unlink()
+    (finished / "results" / RUN / "figures" / "task1_pose_approximation.pdf").unlink()
     jobs = planned_jobs(finished, "fig_task1")
     assert [rule for rule, _ in jobs] == ["figure_task1", "fig_task1"]
     snakemake(finished, "fig_task1")
@@ -197,6 +198,25 @@ def assert_same_results(reference: Path, other: Path) -> None:
     assert compared > 40
     assert {p.relative_to(other) for p in other.rglob("poses.csv")} == \
         {p.relative_to(reference) for p in reference.rglob("poses.csv")}
+
+
+def test_a_run_with_another_name_never_replaces_this_one(finished):
+    """Another config (run `other`) plans its own tables, figures and galleries under
+    results/runs/other/ and reuses every per-dataset result; this run's stay as they are."""
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["run"] = "other"
+    config["correlation"]["bootstrap"] = 40
+    before = {p: p.read_bytes() for p in (finished / "results" / RUN).rglob("*.csv")}
+    jobs = planned_jobs(finished, "all", config=config)
+    assert jobs and {rule for rule, _ in jobs} <= {
+        "localization_table", "retrieval_metrics_table", "correlation_table", "maps_table",
+        "cost_table", "predictiveness_table", "failures_table", "gallery", "all"} | {
+        rule for rule, _ in jobs if rule.startswith(("figure_", "fig_"))}
+    planned = snakemake(finished, "all", "-n", config=config)
+    assert "results/runs/other/tables/correlation.csv" in planned
+    assert "results/runs/other/gallery/tiny" in planned
+    assert "results/runs/default/" not in planned
+    assert {p: p.read_bytes() for p in (finished / "results" / RUN).rglob("*.csv")} == before
 
 
 def test_results_do_not_depend_on_the_number_of_cores(finished, tmp_path):

@@ -2,10 +2,10 @@
 # localization (predictiveness), why each lost query was lost (failures, the oracle gap), and
 # a gallery of the worst queries per dataset.
 
-PREDICTIVENESS_TABLE = f"{RESULTS}/tables/predictiveness.csv"
-PREDICTIVENESS_BEST = f"{RESULTS}/tables/predictiveness_best.csv"
-FAILURES_TABLE = f"{RESULTS}/tables/failures.csv"
-ORACLE_GAP_TABLE = f"{RESULTS}/tables/oracle_gap.csv"
+PREDICTIVENESS_TABLE = f"{TABLES}/predictiveness.csv"
+PREDICTIVENESS_BEST = f"{TABLES}/predictiveness_best.csv"
+FAILURES_TABLE = f"{TABLES}/failures.csv"
+ORACLE_GAP_TABLE = f"{TABLES}/oracle_gap.csv"
 ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
 GALLERY_QUERIES = 12  # worst queries per page
 
@@ -30,7 +30,7 @@ def analysis_inputs(records):
 def analysis_targets():
     if not evaluated_datasets():
         return []
-    galleries = [f"{RESULTS}/{d}/gallery" for d in evaluated_datasets()]
+    galleries = [f"{RUN_DIR}/gallery/{d}" for d in evaluated_datasets()]
     return [PREDICTIVENESS_TABLE, FAILURES_TABLE] + galleries
 
 
@@ -98,7 +98,7 @@ rule gallery:
         rankings=lambda w: list(ranking_files()[w.dataset].values()),
         relevance=lambda w: list(relevance_files()[w.dataset].values()),
     output:
-        gallery=directory(f"{RESULTS}/{{dataset}}/gallery"),
+        gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}"),
     params:
         runs=lambda w: run_records(localization_runs([w.dataset])),
         pages=lambda w: gallery_pages(w.dataset),

@@ -4,6 +4,10 @@ import os
 from locbench.evaluation import TASK2_METHODS
 
 RESULTS = "results"
+# What summarises a run (its tables, figures and galleries) lands in a folder of its own, so
+# that a run with another config never replaces another's; per-dataset results are shared.
+RUN_DIR = f"{RESULTS}/runs/{config['run']}"
+TABLES = f"{RUN_DIR}/tables"
 LOGS = "logs"
 # Run time and memory of each heavy job (Snakemake's benchmark: files), gathered into cost.csv.
 COSTS = "costs"

@@ -1,9 +1,9 @@
 # The run's tables. Each localization job evaluates its own poses (errors.csv, accuracy.csv):
 # a job of its own per pose file would cost a process start for milliseconds of work.
 
-LOCALIZATION_TABLE = f"{RESULTS}/tables/localization.csv"
-CORRELATION_TABLE = f"{RESULTS}/tables/correlation.csv"
-COST_TABLE = f"{RESULTS}/tables/cost.csv"
+LOCALIZATION_TABLE = f"{TABLES}/localization.csv"
+CORRELATION_TABLE = f"{TABLES}/correlation.csv"
+COST_TABLE = f"{TABLES}/cost.csv"
 
 
 def evaluated_runs():

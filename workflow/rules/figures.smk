@@ -1,7 +1,7 @@
 # The paper's figures: one wildcard-free rule each, so that a figure is a target by its rule
 # name (fig_task1) or its file.
 
-FIGURES = f"{RESULTS}/figures"
+FIGURES = f"{RUN_DIR}/figures"
 FIGURE_DESCRIPTORS = sorted({d for dataset in GRID.datasets for d in grid_descriptors(dataset)})
 
 

@@ -2,6 +2,15 @@
 # visibility for synthetic scenes; a known-pose triangulation of database and queries otherwise).
 
 GT_FEATURE = config["relevance"]["covisibility_feature"]
+_REAL = [d for d in evaluated_datasets() if DATASETS[d]["format"] != "synthetic"]
+if _REAL and workflow.is_main_process:
+    # Said once per run: the ground truth of real datasets costs a feature of its own.
+    _extra = "" if GT_FEATURE in GRID.features else (
+        f"; it is not among grid.features {GRID.features}, so it is extracted for the ground "
+        "truth alone")
+    print(f"Covisibility ground truth of {', '.join(_REAL)}: a known-pose triangulation of "
+          f"database and query images with the local feature {GT_FEATURE!r} "
+          f"(relevance.covisibility_feature){_extra}.", file=sys.stderr)
 
 
 def observations_input(wildcards):
@@ -35,6 +44,8 @@ rule covisibility_relevance:
         dataset=dataset_json,
     output:
         relevance=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
+    params:
+        feature=lambda w: None if DATASETS[w.dataset]["format"] == "synthetic" else GT_FEATURE,
     log:
         f"{LOGS}/{{dataset}}/covisibility_relevance.log",
     threads: 1

@@ -1,6 +1,6 @@
 # Task 2b's global map: database images triangulated with their known poses, poses fixed in BA.
 
-MAPS_TABLE = f"{RESULTS}/tables/maps.csv"
+MAPS_TABLE = f"{TABLES}/maps.csv"
 
 
 rule build_global_map:

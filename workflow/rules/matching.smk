@@ -78,6 +78,8 @@ rule match_features:
         matching=config["matching"],
         # The GT model may use query poses; localization shards must never see them.
         verify_queries_with_poses=lambda w: w.shard == "groundtruth",
+        matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
+        kind=lambda w: FEATURES[w.feature]["kind"],
     log:
         f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{shard}}.log",
     benchmark:

@@ -1,6 +1,6 @@
 # Retrieval: every query's ranked top-K database images, and P@k / R@k on the same queries.
 
-RETRIEVAL_METRICS_TABLE = f"{RESULTS}/tables/retrieval_metrics.csv"
+RETRIEVAL_METRICS_TABLE = f"{TABLES}/retrieval_metrics.csv"
 
 
 def retrieval_inputs(wildcards):

@@ -3,4 +3,4 @@ from locbench import logs
 from locbench.stages import covisibility_relevance
 
 logs.setup(snakemake.log[0], snakemake.threads)
-covisibility_relevance(**snakemake.input, **snakemake.output)
+covisibility_relevance(**snakemake.input, **snakemake.output, feature=snakemake.params.feature)

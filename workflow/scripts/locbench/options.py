@@ -104,6 +104,15 @@ class MatchingOptions(_FromConfig):
 
 
 @dataclass(frozen=True)
+class LightGlueOptions(_FromConfig):
+    """LightGlue's options (matching.lightglue)."""
+    SECTION = "matching.lightglue"
+    depth_confidence: float
+    width_confidence: float
+    filter_threshold: float
+
+
+@dataclass(frozen=True)
 class RetrievalOptions(_FromConfig):
     SECTION = "retrieval"
     top_k: int

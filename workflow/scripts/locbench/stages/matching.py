@@ -7,7 +7,7 @@ from ..dataset import Dataset
 from ..features_io import (LocalFeatureReader, canonical_pair, read_pairs, write_matches,
                            write_pairs)
 from ..logs import Progress
-from ..options import FrustumOptions, MatchingOptions
+from ..options import FrustumOptions, LightGlueOptions, MatchingOptions
 from ..retrieval import read_retrieval, retrieval_pairs_needed
 
 log = logging.getLogger("locbench")
@@ -54,12 +54,15 @@ def retrieval_pairs(*, map_pairs: str, rankings: list[str], pairs: str, query_k:
 
 
 def match_features(*, dataset: str, features: str, pairs: str, matches: str, feature: str,
-                   options: MatchingOptions, verify_queries_with_poses: bool,
-                   threads: int = 1) -> None:
+                   options: MatchingOptions, verify_queries_with_poses: bool, threads: int = 1,
+                   lightglue: LightGlueOptions | None = None,
+                   lightglue_weights: str | None = None) -> None:
     """Match the local features of one shard of pairs; verify the pairs of posed images with
     their known relative poses (pairs with a query only when ``verify_queries_with_poses``:
     the ground-truth model may use query poses, localization never); with
-    ``options.verify_query_pairs``, the pairs with a query by two-view RANSAC."""
+    ``options.verify_query_pairs``, the pairs with a query by two-view RANSAC. With
+    ``lightglue`` options, LightGlue matches instead of mutual nearest neighbours, with the
+    weights of ``lightglue_weights`` (the feature's kind, aliked or disk, or a file)."""
     from ..matching import match_pairs
     from ..verification import verify_pairs_with_known_poses, verify_query_pairs_by_ransac
 
@@ -67,8 +70,20 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
     pair_list = read_pairs(pairs)
     with LocalFeatureReader(features) as reader:
         progress = Progress(log, len(pair_list), "pairs matched")
-        matched = match_pairs(reader, pair_list, ratio=options.ratio,
-                              batch_size=options.batch_size, threads=threads, progress=progress)
+        if lightglue is not None:
+            from ..lightglue import match_pairs_lightglue
+
+            sizes = {im.name: (data.camera_of(im).width, data.camera_of(im).height)
+                     for im in data.images}
+            matched = match_pairs_lightglue(reader, pair_list, sizes, lightglue_weights,
+                                            threads=threads, progress=progress,
+                                            depth_confidence=lightglue.depth_confidence,
+                                            width_confidence=lightglue.width_confidence,
+                                            filter_threshold=lightglue.filter_threshold)
+        else:
+            matched = match_pairs(reader, pair_list, ratio=options.ratio,
+                                  batch_size=options.batch_size, threads=threads,
+                                  progress=progress)
         inlier, n_verified = verify_pairs_with_known_poses(
             data, reader, matched, options.max_sampson_error_px,
             include_queries=verify_queries_with_poses)
@@ -79,6 +94,7 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
             log.info("%d query pairs verified by two-view RANSAC", n_ransac)
     matched.inlier = inlier
     write_matches(matches, matched, {"feature": feature,
+                                     "matcher": "nn" if lightglue is None else "lightglue",
                                      "ratio": -1.0 if options.ratio is None else options.ratio})
     log.info("%d pairs, %d matches, %d pairs verified with known poses (%.1f%% inliers)",
              len(pair_list), len(inlier), n_verified,
