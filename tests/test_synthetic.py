@@ -289,6 +289,34 @@ def test_depth_is_exact_on_the_ground_and_infinite_in_the_sky():
             assert np.all(ray_world[..., 2][sky] > 0)              # only rays going upwards
 
 
+def test_every_scene_of_the_default_config_builds():
+    """The default config's scenes, training split included, with their seeds and layouts (the
+    corridor of train-indoor once looped for ever on its wall's last sliver)."""
+    import signal
+
+    import yaml
+
+    from conftest import REPO
+
+    config = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
+    scenes = [e for e in config["datasets"].values() if e["format"] == "synthetic"]
+    assert any(e.get("role") == "training" for e in scenes)
+
+    def too_long(signum, frame):
+        raise TimeoutError("build_scene ran for over 120 s")
+
+    previous = signal.signal(signal.SIGALRM, too_long)
+    try:
+        for entry in scenes:
+            signal.alarm(120)
+            scene = build_scene(entry["scene"], entry["seed"], entry.get("layout"))
+            signal.alarm(0)
+            assert scene.n_quads > 0
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def test_layouts_change_the_place():
     """A training split takes other places than the evaluated scenes: more squares, another
     street length, another corridor with other shop templates."""

@@ -349,7 +349,12 @@ def _build_indoor(seed: int, corridor_length: float = CORRIDOR_LENGTH,
             pillar_w = min(rng.uniform(0.8, 1.6), length - x)
             for w, is_shop in ((pillar_w, False), (shop_w, True)):
                 w = min(w, length - x)
-                if w < 0.2:
+                if w < 0.2 and length - x > 0.01:
+                    # The wall's last sliver (under 0.2 m) closes as a thin pillar: skipped,
+                    # it left x short of the end for ever (corridor lengths that are no sum
+                    # of whole pieces hung here).
+                    is_shop = False
+                elif w < 0.2:
                     continue
                 a, b = np.array([x, side * half_width]), np.array([x + w, side * half_width])
                 if side < 0:
