@@ -4,6 +4,7 @@ from locbench.stages import gallery
 
 p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
-gallery(**snakemake.output, dataset=snakemake.input.dataset, runs=p.runs, pages=p.pages,
+gallery(**snakemake.output, dataset=snakemake.input.dataset, outcomes=snakemake.input.outcomes,
+        runs=p.runs, pages=p.pages,
         rankings=p.rankings, relevance=p.relevance, threshold=p.threshold,
         relevance_kind=p.relevance_kind, queries=p.queries)

@@ -292,3 +292,69 @@ def common_thresholds(runs: Iterable[Run], thresholds=None) -> list[str]:
     for run in runs[1:]:
         common = [t for t in common if t in run.thresholds()]
     return common
+
+
+# -- every run's per-query outcomes in one table ----------------------------------------------
+# The per-query analyses (correlation, predictiveness, failures, comparisons, galleries) each
+# read every run; one gathered table is one input for each of them instead of hundreds of
+# errors files (fewer files for Snakemake to track, one read per analysis).
+
+RUN_LABELS = ("dataset", "task", "descriptor", "variant", "k")
+_READ_OPTIONS = {"keep_default_na": False,
+                 "na_values": {"position_error_m": ["", "nan"],
+                               "rotation_error_deg": ["", "nan"]}}
+
+
+def write_outcomes_table(runs: Sequence[Mapping], path: str | os.PathLike) -> int:
+    """Gather the errors.csv of every run record ({dataset, task, descriptor, variant, k,
+    errors}) into one CSV under the run's labels; returns the number of rows."""
+    from .io_utils import atomic_path
+
+    frames = []
+    for record in runs:
+        run = read_run(record["errors"], record["dataset"], record["task"],
+                       record["descriptor"], record["variant"], record["k"])
+        labels = pd.DataFrame({c: [record[c]] * len(run.errors) for c in RUN_LABELS})
+        frames.append(pd.concat([labels, run.errors], axis=1))
+    table = (pd.concat(frames, ignore_index=True) if frames
+             else pd.DataFrame(columns=[*RUN_LABELS, *ERRORS_COLUMNS]))
+    with atomic_path(path) as tmp:
+        table.to_csv(tmp, index=False)  # full precision: the analyses read the same floats
+    return len(table)
+
+
+class OutcomesTable:
+    """The gathered table, read once; ``run(record)`` is the Run of one record, exactly as
+    ``read_run`` reads that run's own errors.csv."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path}: the gathered per-query outcomes do not exist")
+        dtypes = {c: str for c in ("query", "subsets", "reason", "dataset", "task",
+                                   "descriptor", "variant")}
+        try:
+            table = pd.read_csv(self.path, dtype=dtypes, **_READ_OPTIONS)
+        except pd.errors.EmptyDataError as error:
+            raise PredictivenessError(f"{self.path}: empty outcomes table") from error
+        missing = [c for c in (*RUN_LABELS, *ERRORS_COLUMNS) if c not in table.columns]
+        if missing:
+            raise PredictivenessError(f"{self.path}: missing column(s) {missing}")
+        for column in ("position_error_m", "rotation_error_deg"):
+            if column in table.columns:
+                table[column] = pd.to_numeric(table[column], errors="raise")
+        self.frames = {}
+        for key, frame in table.groupby(list(RUN_LABELS), sort=False):
+            dataset, task, descriptor, variant, k = key
+            self.frames[(dataset, task, descriptor, variant, int(k))] = (
+                frame.drop(columns=list(RUN_LABELS)).reset_index(drop=True))
+
+    def run(self, record: Mapping) -> Run:
+        key = (record["dataset"], record["task"], record["descriptor"], record["variant"],
+               int(record["k"]))
+        if key not in self.frames:
+            raise PredictivenessError(f"{self.path}: no rows of run {dict(zip(RUN_LABELS, key))} "
+                                      "(stale table? rerun query_outcomes_table)")
+        method, feature = run_labels(key[1], key[3])
+        return Run(key[0], key[1], method, feature, key[2], key[4], self.frames[key],
+                   f"{self.path} run {'/'.join(map(str, key))}")

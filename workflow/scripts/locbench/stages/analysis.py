@@ -12,12 +12,14 @@ from ..options import BootstrapOptions
 log = logging.getLogger("locbench")
 
 
-def _runs(runs: list[dict]):
-    """The Runs of the rule's run records ({dataset, task, descriptor, variant, k, errors})."""
-    from ..query_outcomes import read_run
+def _runs(outcomes: str, *record_lists: list[dict]):
+    """The Runs of each list of run records ({dataset, task, descriptor, variant, k}), from the
+    gathered per-query outcomes table (read once)."""
+    from ..query_outcomes import OutcomesTable
 
-    return [read_run(r["errors"], r["dataset"], r["task"], r["descriptor"], r["variant"], r["k"])
-            for r in runs]
+    table = OutcomesTable(outcomes)
+    found = [[table.run(r) for r in records] for records in record_lists]
+    return found[0] if len(found) == 1 else found
 
 
 def _query_sets(datasets: dict, relevance: dict, rankings: dict) -> dict:
@@ -28,7 +30,7 @@ def _query_sets(datasets: dict, relevance: dict, rankings: dict) -> dict:
             for name, path in datasets.items()}
 
 
-def predictiveness_table(*, predictiveness: str, best: str, runs: list[dict],
+def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, runs: list[dict],
                          datasets: dict[str, str], rankings: dict[str, dict[str, str]],
                          relevance: dict[str, dict[str, str]], thresholds, bounds: list[str],
                          options: BootstrapOptions) -> None:
@@ -39,7 +41,7 @@ def predictiveness_table(*, predictiveness: str, best: str, runs: list[dict],
     from ..predictiveness import BEST_COLUMNS, TABLE_COLUMNS, best_measures, write_table
     from ..predictiveness import predictiveness_table as auc_rows
 
-    rows = auc_rows(_runs(runs), _query_sets(datasets, relevance, rankings),
+    rows = auc_rows(_runs(outcomes, runs), _query_sets(datasets, relevance, rankings),
                     [format_threshold(m, d) for m, d in thresholds], bounds=bounds,
                     n_boot=options.bootstrap, seed=options.seed, confidence=options.confidence)
     write_table(rows, predictiveness, TABLE_COLUMNS)
@@ -47,7 +49,38 @@ def predictiveness_table(*, predictiveness: str, best: str, runs: list[dict],
     log.info("%d predictiveness rows from %d runs", len(rows), len(runs))
 
 
-def failures_table(*, failures: str, oracle_gap: str, runs: list[dict], datasets: dict[str, str],
+def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: str,
+                                outcomes: str, runs: list[dict], datasets: dict[str, str],
+                                rankings: dict[str, dict[str, str]],
+                                relevance: dict[str, dict[str, str]], thresholds,
+                                retrieval_ks: list[int], bounds: list[str], order: list[str],
+                                options: BootstrapOptions) -> None:
+    """Each descriptor's accuracy with a bootstrap interval over queries (``accuracy``), the
+    paired difference of every two descriptors under test with its interval (``comparisons``,
+    per task, dataset, subset, k and threshold), and the same for P@k and R@k
+    (``retrieval``)."""
+    from ..descriptor_comparison import (ACCURACY_COLUMNS, COMPARISON_COLUMNS,
+                                         RETRIEVAL_COLUMNS, comparison_tables,
+                                         retrieval_comparison_table)
+    from ..predictiveness import write_table
+
+    query_sets = _query_sets(datasets, relevance, rankings)
+    bootstrap = {"n_boot": options.bootstrap, "seed": options.seed,
+                 "confidence": options.confidence}
+    rows, pairs = comparison_tables(_runs(outcomes, runs), query_sets,
+                                    [format_threshold(m, d) for m, d in thresholds],
+                                    bounds=bounds, order=order, **bootstrap)
+    retrieval_rows = retrieval_comparison_table(query_sets, retrieval_ks, bounds=bounds,
+                                                order=order, **bootstrap)
+    write_table(rows, accuracy, ACCURACY_COLUMNS)
+    write_table(pairs, comparisons, COMPARISON_COLUMNS)
+    write_table(retrieval_rows, retrieval, RETRIEVAL_COLUMNS)
+    log.info("%d accuracy rows, %d paired comparisons of runs, %d of retrieval", len(rows),
+             len(pairs), len(retrieval_rows))
+
+
+def failures_table(*, failures: str, oracle_gap: str, outcomes: str, runs: list[dict],
+                   datasets: dict[str, str],
                    rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
                    thresholds, relevance_kind: str, oracle: str | None,
                    options: BootstrapOptions) -> None:
@@ -57,7 +90,7 @@ def failures_table(*, failures: str, oracle_gap: str, runs: list[dict], datasets
     from ..failures import FAILURE_COLUMNS, GAP_COLUMNS, failure_table, oracle_gap_table
     from ..predictiveness import write_table
 
-    analysed, query_sets = _runs(runs), _query_sets(datasets, relevance, rankings)
+    analysed, query_sets = _runs(outcomes, runs), _query_sets(datasets, relevance, rankings)
     labels = [format_threshold(m, d) for m, d in thresholds]
     write_table(failure_table(analysed, query_sets, labels, relevance=relevance_kind),
                 failures, FAILURE_COLUMNS)
@@ -68,7 +101,7 @@ def failures_table(*, failures: str, oracle_gap: str, runs: list[dict], datasets
     log.info("failure causes of %d runs; %d oracle-gap rows", len(analysed), len(gap))
 
 
-def gallery(*, gallery: str, runs: list[dict], pages: list[dict], dataset: str,
+def gallery(*, gallery: str, outcomes: str, runs: list[dict], pages: list[dict], dataset: str,
             rankings: dict[str, str], relevance: dict[str, str], threshold: str,
             relevance_kind: str, queries: int) -> None:
     """The worst queries of each page's run (one page per task, method or feature and
@@ -79,7 +112,7 @@ def gallery(*, gallery: str, runs: list[dict], pages: list[dict], dataset: str,
     from ..query_outcomes import load_query_set
 
     query_set = load_query_set(dataset, relevance, rankings)
-    all_runs, page_runs = _runs(runs), _runs(pages)
+    all_runs, page_runs = _runs(outcomes, runs, pages)
     folder = Path(gallery)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".part", dir=folder.parent))
