@@ -74,6 +74,10 @@ features:
     max_keypoints: 1024
     min_size: 320   # one scale: the second pyramid level cost 40% of R2D2's time
     max_size: 320
+    # The convolutions in bfloat16 (descriptors and scores in float32): 3-4x the images per
+    # second of float32 on CPUs with AVX512-BF16 / AMX, the same match precision on Strecha
+    # (tools/perf measures both).
+    precision: bfloat16
   aliked:
     kind: aliked
     weights: ../shared/weights/aliked-n16.pth

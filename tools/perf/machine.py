@@ -55,11 +55,11 @@ def machine_info(threads: int) -> dict:
     cpu_model, mhz = "unknown", None
     try:
         text = Path("/proc/cpuinfo").read_text()
-        match = re.search(r"^model name\s*:\s*(.+)$", text, re.M)
+        match = re.search(r"^model name\s*:\s*(.+)$", text, re.MULTILINE)
         cpu_model = match.group(1).strip() if match else cpu_model
-        match = re.search(r"^cpu MHz\s*:\s*([\d.]+)$", text, re.M)
+        match = re.search(r"^cpu MHz\s*:\s*([\d.]+)$", text, re.MULTILINE)
         mhz = float(match.group(1)) if match else None
-        flags = re.search(r"^flags\s*:\s*(.+)$", text, re.M)
+        flags = re.search(r"^flags\s*:\s*(.+)$", text, re.MULTILINE)
         simd = sorted({f for f in (flags.group(1).split() if flags else [])
                        if f in ("avx", "avx2", "fma", "avx512f", "avx512_bf16", "amx_tile")})
     except OSError:
@@ -89,8 +89,8 @@ def machine_info(threads: int) -> dict:
     except (ValueError, OSError):
         memory_gb = None
     try:
-        uptime = subprocess.run(["uptime"], capture_output=True, text=True,
-                                timeout=5).stdout.strip()
+        uptime = subprocess.run(["uptime"], capture_output=True, text=True, timeout=5,
+                                check=False).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         uptime = ""
     import cv2

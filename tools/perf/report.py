@@ -10,13 +10,20 @@ import numpy as np
 from locbench.io_utils import atomic_path
 
 from .measure import Recorder
-from .plan import (CSV_COLUMNS, PANELS, TARGET_MATCHING_RATIO, TARGET_SNAKEMAKE_S,
-                   TARGET_TASK2_RATIO)
+from .plan import (CSV_COLUMNS, PANELS, TARGET_JOB_FIXED_S, TARGET_MATCHING_RATIO,
+                   TARGET_R2D2_PRECISION_DELTA, TARGET_R2D2_SPEEDUP, TARGET_RETRIEVAL_RATIO,
+                   TARGET_SNAKEMAKE_S, TARGET_TASK2_RATIO)
 
 
 def check_targets(rec: Recorder, matching: dict | None, per_query: dict | None,
-                  snakemake_s: float | None, ks) -> list[dict]:
-    """Rows of the three targets (stage 'target'); returns [{target, value, limit, met}]."""
+                  snakemake_s: float | None, ks, features: dict | None = None,
+                  precision: dict | None = None, precision_skipped: str = "",
+                  retrieval: dict | None = None, job_cost: dict | None = None) -> list[dict]:
+    """Rows of the targets (stage 'target'); returns [{target, value, limit, met}].
+
+    ``features``: bench_local_features' result; ``precision``: bench_r2d2_precision's (None:
+    skipped, ``precision_skipped`` says why); ``retrieval``: bench_retrieval's; ``job_cost``:
+    bench_job_fixed_cost's."""
     targets = []
 
     def add(name, variant, size, value, unit, limit, met, note):
@@ -33,9 +40,12 @@ def check_targets(rec: Recorder, matching: dict | None, per_query: dict | None,
         ratio = matching["matching_gflops"] / matching["numpy_pair_gflops"]
         add("a_matching_over_numpy", "match_pairs / numpy-f32", None, ratio, "x",
             TARGET_MATCHING_RATIO, ratio >= TARGET_MATCHING_RATIO,
-            f"matching {matching['matching_gflops']:.1f} GFLOP/s vs numpy float32 "
-            f"{matching['numpy_pair_gflops']:.1f} GFLOP/s at {matching['side']}x"
-            f"{matching['dim']}x{matching['side']} (torch.matmul "
+            f"match_pairs {matching['matching_gflops']:.1f} GFLOP/s on {matching['pairs']} "
+            f"pairs of {matching['mean_n0']:.0f} x {matching['mean_n1']:.0f} keypoints on "
+            f"average, D = {matching['dim']}, batch_size {matching['batch_size']} (products "
+            f"(N0 x D) x (D x N1)) vs numpy float32 {matching['numpy_pair_gflops']:.1f} GFLOP/s "
+            f"at ({matching['side']} x {matching['dim']}) x ({matching['dim']} x "
+            f"{matching['side']}), side^2 = mean N0 N1 (torch.matmul "
             f"{matching['torch_pair_gflops']:.1f}); target >= {TARGET_MATCHING_RATIO}")
         ratio_t = matching["matching_gflops"] / matching["torch_pair_gflops"]
         add("a_matching_over_torch", "match_pairs / torch.matmul", None, ratio_t, "x", None,
@@ -53,6 +63,29 @@ def check_targets(rec: Recorder, matching: dict | None, per_query: dict | None,
             add("b_task2a_over_task2b", "with matching", k, a / b, "x", None, None,
                 f"informational: 2a {a:.4g} vs 2b {b:.4g} s/query including the matching each "
                 "needs (2b's map amortised away)")
+    _r2d2_targets(add, features, precision, precision_skipped)
+    if retrieval:
+        ratio = retrieval["gflops"] / retrieval["numpy_gflops"]
+        shape = f"({retrieval['queries']} x {retrieval['dim']}) x ({retrieval['dim']} x " \
+                f"{retrieval['database']})"
+        add("e_retrieval_over_numpy", "rank_database / numpy-f32", None, ratio, "x",
+            TARGET_RETRIEVAL_RATIO, ratio >= TARGET_RETRIEVAL_RATIO,
+            f"rank_database {retrieval['gflops']:.1f} GFLOP/s (2 Q D N / median time, "
+            f"top_k {retrieval['top_k']}, chunk_size {retrieval['chunk_size']}) vs numpy "
+            f"float32 {retrieval['numpy_gflops']:.1f} GFLOP/s at {shape} (torch.matmul "
+            f"{retrieval['torch_gflops']:.1f}); target >= {TARGET_RETRIEVAL_RATIO}")
+    for task, cost in (job_cost or {}).items():
+        parts = max(cost.read_parts.items(), key=lambda kv: kv[1]) if cost.read_parts \
+            else ("-", 0.0)
+        shown = ", ".join(f"{name} {s:.2f} s" for name, s in cost.top_imports)
+        dominant = "imports" if cost.import_s >= cost.read_s else "input reading"
+        add("f_job_fixed_cost", task, None, cost.fixed_s, "s", TARGET_JOB_FIXED_S,
+            cost.fixed_s <= TARGET_JOB_FIXED_S,
+            f"fresh interpreter + imports {cost.import_s:.3f} s (of which python start "
+            f"{cost.python_s:.3f} s; largest imports {shown}) + inputs {cost.read_s:.3f} s "
+            f"(largest: {parts[0]} {parts[1]:.3f} s; the harness scene) = {cost.fixed_s:.3f} s "
+            f"per job, {cost.per_k_s:.3f} s per (job, k) over k = {cost.ks}; {dominant} "
+            f"dominate; target <= {TARGET_JOB_FIXED_S} s per job")
     if snakemake_s is not None:
         add("c_snakemake_dry_run", "-n all", None, snakemake_s, "s", TARGET_SNAKEMAKE_S,
             snakemake_s < TARGET_SNAKEMAKE_S, f"median {snakemake_s:.2f} s; target < "
@@ -61,6 +94,34 @@ def check_targets(rec: Recorder, matching: dict | None, per_query: dict | None,
         add("c_snakemake_dry_run", "-n all", None, None, "s", TARGET_SNAKEMAKE_S, None,
             "not measured (see the snakemake row)")
     return targets
+
+
+def _r2d2_targets(add, features, precision, precision_skipped) -> None:
+    bf16, f32 = ((features or {}).get(name) for name in ("r2d2", "r2d2-float32"))
+    if bf16 and f32:
+        ratio = bf16["images_per_s"] / f32["images_per_s"]
+        add("d_r2d2_bf16_over_f32", "r2d2 / r2d2-float32", None, ratio, "x",
+            TARGET_R2D2_SPEEDUP, ratio >= TARGET_R2D2_SPEEDUP,
+            f"bfloat16 {bf16['images_per_s']:.3g} images/s vs float32 "
+            f"{f32['images_per_s']:.3g} images/s on the same {bf16['images']} image(s), "
+            f"{bf16['note']} (float32: the same but the precision); target >= "
+            f"{TARGET_R2D2_SPEEDUP}")
+    else:
+        add("d_r2d2_bf16_over_f32", "r2d2 / r2d2-float32", None, None, "x",
+            TARGET_R2D2_SPEEDUP, None, "not measured (see the local_features rows)")
+    if precision:
+        a, b = precision["r2d2"], precision["r2d2-float32"]
+        delta = precision["delta"]
+        add("d_r2d2_precision_delta", "|bf16 - f32| (Strecha)", None, delta, "",
+            TARGET_R2D2_PRECISION_DELTA, delta <= TARGET_R2D2_PRECISION_DELTA,
+            f"match precision bfloat16 {a.precision:.4f} ({a.matches} matches) vs float32 "
+            f"{b.precision:.4f} ({b.matches}) on {precision['pairs']} frustum pairs of "
+            f"{precision['images']} Strecha mapping images; right: Sampson error < "
+            f"{precision['threshold_px']} px under the ground-truth poses; target <= "
+            f"{TARGET_R2D2_PRECISION_DELTA}")
+    else:
+        add("d_r2d2_precision_delta", "|bf16 - f32| (Strecha)", None, None, "",
+            TARGET_R2D2_PRECISION_DELTA, None, precision_skipped or "not measured")
 
 
 # -- output --------------------------------------------------------------------------------------
@@ -169,7 +230,9 @@ def summary_table(rows: list[dict]) -> str:
         return f"{value:.4g}"
 
     keep_metrics = {"images_per_s", "pairs_per_s", "gflops", "queries_per_s", "s_per_100_images",
-                    "s_per_query", "seconds", "fit_seconds", "localized_fraction"}
+                    "s_per_query", "seconds", "fit_seconds", "localized_fraction", "precision",
+                    "import_seconds", "read_seconds", "fixed_seconds", "peak_rss_mb",
+                    "increment_mb"}
     lines = [f"{'stage':15s} {'variant':26s} {'size':>24s} {'metric':20s} {'value':>10s} "
              f"{'unit':12s} {'n':>2s} {'spread':>7s} {'load':>5s}"]
     for r in rows:

@@ -7,19 +7,26 @@ import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
-from locbench.features_io import LocalFeatureReader
+import numpy as np
+
+from locbench.features_io import LocalFeatureReader, read_matches
 from locbench.io_utils import atomic_write_text
 
 from . import REPO
+from .jobs import bench_job_fixed_cost, write_job_inputs
 from .machine import machine_info, set_compute_threads
 from .measure import Recorder
+from .memory import bench_memory
 from .plan import FULL_PLAN, QUICK_PLAN, PerfError, Plan
+from .projection import (Measured, global_map_section, load_paper_config, project_paper_grid,
+                         projection_summary, write_projection)
 from .report import check_targets, plot_performance, read_csv, summary_table, write_csv
+from .strecha import bench_r2d2_precision, strecha_entry
 from .timings import (bench_descriptors, bench_local_features, bench_localization,
                       bench_map_building, bench_matching, bench_retrieval, bench_snakemake,
-                      load_config, make_scene, sift_features)
+                      largest_block_entries, load_config, make_scene, sift_features)
 
 
 def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: int = 1,
@@ -27,11 +34,12 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
                     snakemake: bool = True, log: Callable[[str], None] | None = print,
                     plan: Plan | None = None) -> dict:
     """Run every stage once (each timing: warm-up + median of repeats) and write
-    ``out_dir/performance.csv``, ``performance.png``, ``performance.pdf`` and ``machine.json``.
+    ``out_dir/performance.csv``, ``performance.png``, ``performance.pdf``, ``machine.json`` and
+    the paper grid's projected cost, ``paper_grid_cost.csv`` and ``paper_grid_cost.md``.
 
-    Returns {"csv", "png", "pdf", "machine" (paths), "targets", "summary", "seconds",
-    "machine_info"}. ``seed`` defaults to the config's; the scene has its own
-    (Plan.scene_seed).
+    Returns {"csv", "png", "pdf", "machine", "projection_csv", "projection_md" (paths),
+    "targets", "summary", "projection", "seconds", "machine_info"}. ``seed`` defaults to the
+    config's; the scene has its own (Plan.scene_seed).
     """
     import torch
 
@@ -46,12 +54,17 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config = load_config(repo_root)
+    paper = load_paper_config(repo_root, config)
     seed = int(config["seed"] if seed is None else seed)
     set_compute_threads(threads)
     torch.manual_seed(seed)
     machine = machine_info(threads)
     machine["plan"] = asdict(plan)
     rec = Recorder(log)
+
+    def phase(name):
+        log(f"{name} [{time.perf_counter() - started:.0f} s]")
+
     log(f"machine: {machine['cpu_model']}, {machine['usable_cpus']} CPUs, {threads} thread(s), "
         f"numpy {machine['numpy']} ({machine['numpy_blas'].get('name')}, "
         f"{machine['numpy_blas'].get('threads')} threads), torch {machine['torch']}; "
@@ -72,10 +85,15 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
         rec.add("setup", "generate_scene", "images", plan.n_mapping + plan.n_query, "seconds",
                 time.perf_counter() - t0, "s", note=f"{plan.scene} seed {plan.scene_seed}, one run")
 
-        log("descriptors")
-        bench_descriptors(rec, plan, config, dataset, repo_root, threads, seed)
-        log("local features")
-        bench_local_features(rec, plan, config, dataset, repo_root, threads)
+        phase("descriptors")
+        descriptors = bench_descriptors(rec, plan, config, dataset, repo_root, threads, seed)
+        phase("local features")
+        features_measured = bench_local_features(rec, plan, config, dataset, repo_root, threads)
+        phase("r2d2 precision (strecha)")
+        budget = paper_r2d2_budget(config, paper)
+        precision = bench_r2d2_precision(rec, plan, config, repo_root, threads, tmp / "strecha",
+                                         uncapped_budget=budget)
+        precision_skipped = "" if precision else strecha_entry(config, repo_root)[1]
 
         features_path = str(tmp / "sift.h5")
         t0 = time.perf_counter()
@@ -83,31 +101,74 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
         rec.add("setup", "sift all images", "images", len(dataset.images), "seconds",
                 time.perf_counter() - t0, "s", note="one run: features of the later stages")
         with LocalFeatureReader(features_path) as features:
-            log("matching")
+            phase("matching")
+            from locbench.features_io import canonical_unique_pairs
             from locbench.options import FrustumOptions
             from locbench.stages.matching import frustum_pairs
 
             map_pairs = frustum_pairs(dataset, FrustumOptions.from_config(config["global_map"]),
                                       include_queries=False)
             matching = bench_matching(rec, plan, config, features, map_pairs, threads)
-            log("retrieval")
-            bench_retrieval(rec, plan, config, seed)
-            log("map building")
+            matched = canonical_unique_pairs(map_pairs)[:plan.match_pairs[-1]]
+            block = largest_block_entries(features, matched, matching["batch_size"])
+            phase("retrieval")
+            retrieval = bench_retrieval(rec, plan, config, seed, threads)
+            phase("map building")
             model = bench_map_building(rec, plan, config, dataset, features_path, threads,
                                        tmp / "maps")
-            log("task 2a / 2b")
-            per_query = bench_localization(rec, plan, config, dataset, features, model,
-                                           matching["seconds"] / matching["pairs"], threads,
-                                           tmp / "local")
+            phase("task 2a / 2b")
+            loc = bench_localization(rec, plan, config, dataset, features, model,
+                                     matching["seconds"] / matching["pairs"], threads,
+                                     tmp / "local")
+            sift_kp = float(np.mean([len(features[im.name]) for im in dataset.mapping]))
+        phase("job fixed cost")
+        inputs = write_job_inputs(dataset, dataset_path, features_path, loc,
+                                  str(tmp / "maps" / "map.h5"), str(tmp / "maps" / "model"),
+                                  tmp / "jobs")
+        job_cost = bench_job_fixed_cost(rec, config, inputs, repo_root, plan.job_repeats)
+        phase("peak memory (one child process per stage)")
+        memory = bench_memory(rec, memory_runs(plan, config, dataset, descriptors,
+                                               features_measured, features_path, matched,
+                                               matching, retrieval, inputs, threads, seed,
+                                               tmp))
+        held = [len(read_matches(path).matches) for path in inputs.matches]
+        n_map = plan.map_sizes[-1]
+        # The measured runs' sizes, from which the projection grows each stage's memory.
+        touched = {name for pair in matched for name in pair}
+        drivers = {
+            "matching": {"block": block, "images": len(touched), "kp": sift_kp,
+                         "dim": matching["dim"],
+                         "matches": matching["matches_per_pair"] * len(matched)},
+            "task2a": {"matches": sum(held), "map_keypoints": 0.0,
+                       "images": len(dataset.images), "kp": sift_kp},
+            "task2b": {"matches": sum(held), "map_keypoints": n_map * sift_kp,
+                       "images": len(dataset.images), "kp": sift_kp}}
+        triangulation = rec.find("map_building", "seconds", "triangulation", size=n_map)
+        uncapped = precision["r2d2"].keypoints_uncapped if precision and budget else None
+        measured = Measured(
+            harness_size=(plan.width, plan.height), descriptors=descriptors,
+            features=features_measured, matching=matching, retrieval=retrieval,
+            map={"images": n_map, "triangulation_s": triangulation[-1]["value"],
+                 "matches": held[0], "keypoints": sift_kp},
+            per_query=loc.per_query, job_cost=job_cost, memory=memory, drivers=drivers,
+            pairs_per_image={d: pairs_per_image(dataset, global_map_section(paper, d))
+                             for d in paper["grid"]["datasets"]},
+            r2d2_keypoints=uncapped,
+            retrieval_unique_fraction=unique_query_pairs(dataset, loc, map_pairs))
+        projection = project_paper_grid(paper, measured)
+        phase("projection done")
     snakemake_s = None
     if snakemake:
-        log("snakemake -n all")
+        phase("snakemake -n all")
         snakemake_s = bench_snakemake(rec, repo_root, plan.snakemake_repeats,
                                       plan.snakemake_warmup)
     else:
         rec.add("snakemake", "-n all", "jobs", None, "seconds", None, "s", 0,
                 note="skipped: not asked for")
-    targets = check_targets(rec, matching, per_query, snakemake_s, plan.loc_ks)
+    targets = check_targets(rec, matching, loc.per_query, snakemake_s, plan.loc_ks,
+                            features=features_measured, precision=precision,
+                            precision_skipped=precision_skipped, retrieval=retrieval,
+                            job_cost=job_cost)
     machine["load_average_end"] = list(os.getloadavg())
     machine["seconds"] = round(time.perf_counter() - started, 1)
     rec.add("machine", "load_1min_end", "", None, "load_1min_end", machine["load_average_end"][0],
@@ -119,6 +180,92 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
     write_csv(rec.rows, paths["csv"])
     atomic_write_text(paths["machine"], json.dumps(machine, indent=1, default=str) + "\n")
     plot_performance(paths["csv"], paths["png"], paths["pdf"], machine)
+    paths.update(write_projection(projection, out, machine_line(machine)))
     summary = summary_table(read_csv(paths["csv"]))
     return {**{k: str(v) for k, v in paths.items()}, "targets": targets, "summary": summary,
-            "seconds": machine["seconds"], "machine_info": machine}
+            "projection": projection_summary(projection), "seconds": machine["seconds"],
+            "machine_info": machine}
+
+
+def machine_line(machine: dict) -> str:
+    """The machine in words, with its load: a shared machine's numbers say so."""
+    return (f"{machine['cpu_model']}, {machine['usable_cpus']} CPUs, "
+            f"{machine['harness_threads']} thread(s), load {machine['load_average'][0]:.1f} at "
+            "the start")
+
+
+def paper_r2d2_budget(config: dict, paper: dict) -> int | None:
+    """The paper grid's R2D2 budget when its parameters are otherwise the default's (then the
+    Strecha run counts its keypoints from the same extraction), else None."""
+    ours, theirs = config["features"].get("r2d2"), paper["features"].get("r2d2")
+    if not ours or not theirs or theirs.get("kind") != "r2d2":
+        return None
+    ignore = ("weights", "max_keypoints")
+    same = {k: v for k, v in ours.items() if k not in ignore} == \
+        {k: v for k, v in theirs.items() if k not in ignore}
+    return int(theirs["max_keypoints"]) if same and "max_keypoints" in theirs else None
+
+
+def unique_query_pairs(dataset, loc, map_pairs) -> float:
+    """Share of the pairs the queries' rankings ask for (each query with its top k, and the
+    pairs among its top k, at the harness's largest k) that are new: not asked by an earlier
+    query, not in the map (rule retrieval_pairs lists those only)."""
+    from locbench.features_io import canonical_pair, pairs_among
+
+    seen = {canonical_pair(a, b) for a, b in map_pairs}
+    asked, new = 0, 0
+    for q in dataset.queries:
+        top = loc.retrieved[q.name][:loc.k_max]
+        pairs = {canonical_pair(q.name, d) for d in top} | set(pairs_among(top))
+        asked += len(pairs)
+        new += len(pairs - seen)
+        seen |= pairs
+    return new / max(1, asked)
+
+
+def pairs_per_image(dataset, section: dict) -> float:
+    """Frustum pairs per database image of the harness scene under a global_map section."""
+    from locbench.options import FrustumOptions
+    from locbench.stages.matching import frustum_pairs
+
+    pairs = frustum_pairs(dataset, FrustumOptions.from_config(section), include_queries=False)
+    return 2.0 * len(pairs) / max(1, len(dataset.mapping))
+
+
+def memory_runs(plan, config, dataset, descriptors, features, features_path, matched, matching,
+                retrieval, inputs, threads, seed, tmp: Path) -> list:
+    """(stage, size_name, size, work, kwargs) of each stage's largest measured run."""
+    runs = []
+    pool = [im.path for im in dataset.queries + dataset.mapping]
+    for name in ("netvlad",):  # the CNN: the largest per-image memory of the descriptors
+        if name in descriptors:
+            d = descriptors[name]
+            runs.append(("descriptors", "images", d["images"], "descriptors",
+                         {"kind": d["kind"], "params": d["params"], "fitted": d["fitted"],
+                          "paths": pool[:d["images"]], "threads": threads}))
+    images = dataset.queries + dataset.mapping
+    for name in ("sift", "r2d2"):
+        if name in features:
+            f = features[name]
+            chosen = images[:f["images"]]
+            runs.append((f"local_features:{name}", "images", f["images"], "local_features",
+                         {"kind": f["kind"], "params": f["params"],
+                          "paths": [im.path for im in chosen],
+                          "names": [im.name for im in chosen], "threads": threads}))
+    runs.append(("matching", "pairs", len(matched), "matching",
+                 {"features": features_path, "pairs": matched, "ratio": matching["ratio"],
+                  "batch_size": matching["batch_size"], "threads": threads}))
+    runs.append(("retrieval", "database images", retrieval["database"], "retrieval",
+                 {"queries": retrieval["queries"], "database": retrieval["database"],
+                  "dim": retrieval["dim"], "top_k": retrieval["top_k"],
+                  "chunk_size": retrieval["chunk_size"], "seed": seed}))
+    n = plan.map_sizes[-1]
+    runs.append(("map_building", "database images", n, "map_building",
+                 {"dataset": str(tmp / "maps" / f"dataset-{n}.json"), "features": features_path,
+                  "config": config, "threads": threads, "folder": str(tmp / "memory-map")}))
+    for task in ("task2a", "task2b"):
+        (tmp / f"memory-{task}").mkdir(parents=True, exist_ok=True)
+        runs.append((task, "queries", len(dataset.queries), "task2",
+                     {"task": task, "inputs": inputs, "config": config,
+                      "ks": list(plan.loc_ks), "folder": str(tmp / f"memory-{task}")}))
+    return runs

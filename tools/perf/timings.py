@@ -11,6 +11,7 @@ import statistics
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from locbench.options import (FeatureSpec, FrustumOptions, LocalModelOptions, Ma
 
 from .machine import set_compute_threads
 from .measure import Measurement, Recorder, load_average, measure, measure_kernel
-from .plan import DESCRIPTOR_KINDS, FEATURE_NAMES, PerfError, Plan
+from .plan import DESCRIPTOR_KINDS, FEATURE_NAMES, FEATURE_VARIANTS, PerfError, Plan
 
 
 def load_config(repo_root: Path) -> dict:
@@ -89,9 +90,12 @@ def clear_descriptor_caches() -> int:
 
 
 def bench_descriptors(rec: Recorder, plan: Plan, config: dict, dataset, repo_root: Path,
-                      threads: int, seed: int) -> None:
+                      threads: int, seed: int) -> dict:
+    """Images/s of each descriptor kind; returns, per kind, {kind, params, fitted, s_per_image,
+    images, dim} at its largest size."""
     from locbench.global_descriptors import encode_images, fit_descriptor
 
+    out = {}
     fit_paths = [im.path for im in dataset.mapping[:plan.descriptor_fit_images]]
     pool = [im.path for im in dataset.queries + dataset.mapping]
     for name in DESCRIPTOR_KINDS:
@@ -117,21 +121,37 @@ def bench_descriptors(rec: Recorder, plan: Plan, config: dict, dataset, repo_roo
         rec.add("descriptors", name, "images", plan.descriptor_images[-1], "dim", dim, "",
                 note="output dimension" + (" (PCA capped at fit images - 1)"
                                            if "pca_components" in fitted else ""))
+        out[name] = {"kind": kind, "params": params, "fitted": fitted, "dim": int(dim),
+                     "s_per_image": m.median / n, "images": n}
+    return out
+
+
+def feature_params(config: dict, name: str, repo_root: Path, plan: Plan | None = None
+                   ) -> tuple[str, dict]:
+    """(kind, parameters) of a measured feature: its config entry (a variant's base entry with
+    the variant's parameters over it), then the plan's overrides of that entry."""
+    base, extra = FEATURE_VARIANTS.get(name, (name, {}))
+    entry = _entry(config, "features", base, repo_root)
+    kind = entry.pop("kind")
+    overrides = plan.feature_overrides.get(base, {}) if plan is not None else {}
+    return kind, {**entry, **overrides, **extra}
 
 
 def bench_local_features(rec: Recorder, plan: Plan, config: dict, dataset, repo_root: Path,
-                         threads: int) -> None:
+                         threads: int) -> dict:
+    """Images/s of each feature (and variant) on the same images; returns, per measured
+    feature, {images_per_s, s_per_image, keypoints, dim, images, params} at its largest size."""
     from locbench.local_features import check_weights, extract_features
 
     images = dataset.queries + dataset.mapping
+    out = {}
     for name in FEATURE_NAMES:
-        if name not in config["features"]:
+        base = FEATURE_VARIANTS.get(name, (name,))[0]
+        if base not in config["features"]:
             rec.add("local_features", name, "images", None, "images_per_s", None, "images/s",
                     0, note="skipped: not defined in the default config")
             continue
-        entry = _entry(config, "features", name, repo_root)
-        kind = entry.pop("kind")
-        params = {**entry, **plan.feature_overrides.get(name, {})}
+        kind, params = feature_params(config, name, repo_root, plan)
         try:
             check_weights(kind, params)
         except FileNotFoundError as error:
@@ -149,8 +169,13 @@ def bench_local_features(rec: Recorder, plan: Plan, config: dict, dataset, repo_
                         plan.repeats, 0)
             rec.timing("local_features", name, "images", n, m, note, work=n, work_unit="images")
             counts = [len(f) for f in m.result.values()]
+            dims = [f.descriptors.shape[1] for f in m.result.values()]
         rec.add("local_features", name, "images", n, "keypoints_per_image",
                 float(np.mean(counts)), "keypoints", note=note)
+        out[name] = {"images_per_s": n / m.median, "s_per_image": m.median / n,
+                     "keypoints": float(np.mean(counts)), "dim": int(dims[0]), "images": n,
+                     "kind": kind, "params": params, "note": note}
+    return out
 
 
 def matmul_rates(n0: int, n1: int, d: int, threads: int, repeats: int = 5, seed: int = 0
@@ -170,6 +195,25 @@ def matmul_rates(n0: int, n1: int, d: int, threads: int, repeats: int = 5, seed:
     with torch.inference_mode():
         torch_m = measure_kernel(lambda: torch.matmul(ta, tb.T, out=tout), repeats)
     return {"numpy": numpy_m, "torch": torch_m}
+
+
+def largest_block_entries(features, pairs, batch_size: int) -> int:
+    """Entries of the largest similarity block match_pairs forms on ``pairs``: an owner's
+    keypoints x its stacked partners' (up to batch_size partners and MAX_BLOCK_ENTRIES)."""
+    from locbench.features_io import canonical_unique_pairs
+    from locbench.matching import MAX_BLOCK_ENTRIES, assign_pairs
+
+    largest = 0
+    for owner, partners in assign_pairs(canonical_unique_pairs(pairs)).items():
+        rows = max(1, len(features[owner]))
+        cols = 0
+        for _, partner in partners[:batch_size]:
+            n = len(features[partner])
+            if cols and (cols + n) * rows > MAX_BLOCK_ENTRIES:
+                break
+            cols += n
+        largest = max(largest, rows * cols)
+    return largest
 
 
 def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, threads: int
@@ -202,7 +246,8 @@ def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, thr
         out = {"seconds": m.median, "pairs": n, "flops": flops, "dim": dim,
                "mean_n0": float(sizes[:, 0].mean()), "mean_n1": float(sizes[:, 1].mean()),
                "side": int(round(math.sqrt(np.mean(sizes[:, 0] * sizes[:, 1])))),
-               "matches_per_pair": len(m.result.matches) / n, "repeats": m.repeats}
+               "matches_per_pair": len(m.result.matches) / n, "repeats": m.repeats,
+               "batch_size": options.batch_size, "ratio": options.ratio}
     rec.add("matching", "match_pairs", "pairs", out["pairs"], "keypoints_per_image",
             (out["mean_n0"] + out["mean_n1"]) / 2, "keypoints", note=f"D = {out['dim']}")
     rec.add("matching", "match_pairs", "pairs", out["pairs"], "matches_per_pair",
@@ -222,7 +267,12 @@ def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, thr
     return out
 
 
-def bench_retrieval(rec: Recorder, plan: Plan, config: dict, seed: int) -> None:
+def bench_retrieval(rec: Recorder, plan: Plan, config: dict, seed: int, threads: int = 1
+                    ) -> dict:
+    """rank_database at each database size, and at the largest one the float32 products of
+    the same shapes (queries x dim) x (dim x database) by numpy and torch. Returns {queries,
+    dim, database, seconds, gflops, numpy_gflops, torch_gflops, top_k, chunk_size} of the
+    largest size."""
     from locbench.retrieval import rank_database
 
     top_k, chunk = config["retrieval"]["top_k"], config["retrieval"]["chunk_size"]
@@ -242,6 +292,21 @@ def bench_retrieval(rec: Recorder, plan: Plan, config: dict, seed: int) -> None:
         m = measure(lambda: rank_database(queries, db, top_k, chunk), plan.repeats, 0)
         rec.timing("retrieval", "rank_database", "database images", n, m, note,
                    work=plan.retrieval_queries, work_unit="queries")
+    q, d, n = plan.retrieval_queries, plan.retrieval_dim, plan.retrieval_db_sizes[-1]
+    shape = f"{q}x{d}x{n}"
+    flops = 2.0 * q * d * n
+    out = {"queries": q, "dim": d, "database": n, "seconds": m.median,
+           "gflops": flops / m.median / 1e9, "top_k": top_k, "chunk_size": chunk}
+    rec.add("retrieval", "rank_database", "shape", shape, "gflops", out["gflops"], "GFLOP/s",
+            m.repeats, m.spread, note=f"2*Q*D*N / median time at the largest database; {note}")
+    database = db = None  # freed before the products allocate their own operands
+    for lib, km in matmul_rates(q, n, d, threads, seed=seed).items():
+        rate = flops / km.median / 1e9
+        out[f"{lib}_gflops"] = rate
+        rec.add("retrieval", f"{lib}-f32 product", "shape", shape, "gflops", rate, "GFLOP/s",
+                km.repeats, km.spread, note=f"{lib} float32 (Q x D) x (D x N), {threads} "
+                                            "thread(s): the shapes of rank_database's product")
+    return out
 
 
 def _build_map(dataset_path: str, features: str, config: dict, threads: int, folder: Path,
@@ -315,8 +380,19 @@ def interleaved_queries(dataset) -> list:
     return out + [q for q in dataset.queries if q.name not in seen]
 
 
+@dataclass
+class LocalizationBench:
+    """What the Task 2 timings measured and used: s/query per (task, k) (and per
+    ("<task>+matching", k)); the matches of every query and top-k pair (verified as the
+    workflow's shards are), and the pose-oracle ranking of every query (``k_max`` names)."""
+    per_query: dict
+    matches: object  # PairMatches
+    retrieved: dict
+    k_max: int
+
+
 def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, features, model,
-                       s_per_pair: float, threads: int, work_dir: Path) -> dict:
+                       s_per_pair: float, threads: int, work_dir: Path) -> LocalizationBench:
     from locbench.features_io import canonical_pair, pairs_among
     from locbench.matching import match_pairs
     from locbench.pose_estimation import localize_with_global_map, localize_with_local_model
@@ -331,8 +407,10 @@ def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, feature
     # Retrieval by the pose oracle: the harness times localization, and a fixed, mostly
     # localizable ranking keeps the work per query representative (PnP on real inliers).
     indices, _ = rank_scores(oracle_scores(dataset, "pose"), k_max)
+    # Every query's (not only the timed ones'): the job inputs of later stages are written
+    # from these.
     retrieved = {q.name: [dataset.mapping[j].name for j in indices[qi, :k_max]]
-                 for qi, q in enumerate(queries)}
+                 for qi, q in enumerate(dataset.queries)}
 
     def needed(task, names, k):
         out = set()
@@ -412,7 +490,7 @@ def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, feature
             rec.log(f"  {task:15s} {size_name}={size} ({n} queries, k={k}): "
                     f"{m.median / n:.4g} s/query (spread {m.spread:.0%}, load "
                     f"{load_average():.2f})")
-    return per_query
+    return LocalizationBench(per_query, matches, retrieved, k_max)
 
 
 def bench_snakemake(rec: Recorder, repo_root: Path, repeats: int, warmup: int,
@@ -427,7 +505,7 @@ def bench_snakemake(rec: Recorder, repo_root: Path, repeats: int, warmup: int,
 
     def run():
         done = subprocess.run(command, cwd=repo_root, capture_output=True, text=True,
-                              timeout=timeout_s)
+                              timeout=timeout_s, check=False)
         outcome["rc"], outcome["out"], outcome["err"] = done.returncode, done.stdout, done.stderr
 
     try:
@@ -441,7 +519,7 @@ def bench_snakemake(rec: Recorder, repo_root: Path, repeats: int, warmup: int,
         rec.add("snakemake", "-n all", "jobs", None, "seconds", None, "s", 0,
                 note=f"failed (exit {outcome['rc']}): {last[:200]}")
         return None
-    jobs = re.search(r"^total\s+(\d+)\s*$", outcome["out"] + outcome["err"], re.M)
+    jobs = re.search(r"^total\s+(\d+)\s*$", outcome["out"] + outcome["err"], re.MULTILINE)
     n_jobs = int(jobs.group(1)) if jobs else None
     rec.timing("snakemake", "-n all", "jobs", n_jobs, m,
                note=f"{' '.join(command[1:])} in {repo_root}: parse + DAG of the default config "
@@ -456,7 +534,7 @@ def sift_features(config: dict, dataset_path: str, features: str, threads: int) 
                                                                   config["features"]["sift"]))
 
 
-__all__ = ["bench_descriptors", "bench_local_features", "bench_localization",
-           "bench_map_building", "bench_matching", "bench_retrieval", "bench_snakemake",
-           "interleaved_queries", "load_config", "make_scene", "matmul_rates", "sift_features",
-           "sub_dataset"]
+__all__ = ["LocalizationBench", "bench_descriptors", "bench_local_features",
+           "bench_localization", "bench_map_building", "bench_matching", "bench_retrieval",
+           "bench_snakemake", "feature_params", "interleaved_queries", "largest_block_entries",
+           "load_config", "make_scene", "matmul_rates", "sift_features", "sub_dataset"]

@@ -128,6 +128,55 @@ def _select(row_best, row_index, row_second, col_best, col_second, ratio, min_si
     return matches, scores
 
 
+def _match_one_block(sim: np.ndarray, sizes, offsets, ratio, min_similarity):
+    """Mutual matches of every partner from one similarity block holding all rows.
+
+    The same matches as the row-chunked path in four passes over the block instead of six:
+    column best; row argmax per partner; then, for the ratio test, the mutual candidates'
+    entries are masked in place and one column max and one row max (per partner, by
+    ``np.maximum.reduceat``) give the second bests of exactly the rows and columns the test
+    needs (a candidate's entry is the best of both its row and its column)."""
+    rows = np.arange(sim.shape[0])
+    col_best = sim.max(axis=0)
+    found = []  # per non-empty partner: candidate rows, their columns in the block, values
+    for k, n in enumerate(sizes):
+        if n == 0:
+            continue
+        index = sim[:, offsets[k]:offsets[k] + n].argmax(axis=1) + offsets[k]
+        best = sim[rows, index]
+        keep = best >= col_best[index]  # no row beats this one in its best column
+        if min_similarity is not None:
+            keep &= best >= min_similarity
+        candidates = np.flatnonzero(keep)
+        columns, values = index[candidates], best[candidates]
+        if len(candidates) > 1:
+            # Several rows tied for a column's best: keep one (the lowest index). The others
+            # stay unmasked below, so the tie makes the column's second best its best.
+            _, first = np.unique(columns, return_index=True)
+            if len(first) < len(candidates):
+                first.sort()
+                candidates, columns, values = candidates[first], columns[first], values[first]
+        found.append((k, candidates, columns, values))
+    if ratio is not None and found:
+        all_rows = np.concatenate([c for _, c, _, _ in found])
+        all_columns = np.concatenate([c for _, _, c, _ in found])
+        sim[all_rows, all_columns] = NEG_INF
+        col_second = sim.max(axis=0)
+        starts = np.array([offsets[k] for k, _, _, _ in found])
+        row_second = np.maximum.reduceat(sim, starts, axis=1)  # (rows, non-empty partners)
+        sim[all_rows, all_columns] = np.concatenate([v for _, _, _, v in found])
+        for j, (k, candidates, columns, values) in enumerate(found):
+            # (A partner of one column leaves -inf, no second neighbour: the row test passes.)
+            passes = (_passes_ratio(values, row_second[candidates, j], ratio)
+                      & _passes_ratio(values, col_second[columns], ratio))
+            found[j] = (k, candidates[passes], columns[passes], values[passes])
+    out = [_empty() for _ in sizes]
+    for k, candidates, columns, values in found:
+        out[k] = (np.stack([candidates, columns - offsets[k]], axis=1).astype(np.int64),
+                  values.astype(np.float32))
+    return out
+
+
 def _empty():
     return np.zeros((0, 2), np.int64), np.zeros(0, np.float32)
 
@@ -149,6 +198,9 @@ def _match_block(d0: torch.Tensor, partners: list[torch.Tensor], ratio, min_simi
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     need_second = ratio is not None
     chunk = max(1, MAX_BLOCK_ENTRIES // len(stacked))
+    if mutual and chunk >= len(d0):
+        return _match_one_block(scratch.product(d0, stacked).numpy(), sizes, offsets, ratio,
+                                min_similarity)
     rows = [[] for _ in partners]  # per partner: (best, index, second) of each row chunk
     col_best = col_second = None
     for start in range(0, len(d0), chunk):

@@ -8,9 +8,9 @@ Retrieval file, ``results/{dataset}/retrieval/{descriptor}.h5``::
     scores       float32 (Q, K)        similarity of each retrieved image (higher is better)
     attrs        descriptor, top_k, ... (whatever the caller passes)
 
-Ranking rule (every ranking in the benchmark uses it, so results never depend on chunking or
-on the order numpy's selection happens to return): descending score, ties broken by the lower
-database index.
+Ranking rule (every ranking in the benchmark uses it, so results never depend on the order
+numpy's selection happens to return): descending score, ties broken by the lower database
+index.
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ import numpy as np
 
 from .geometry import viewing_direction
 from .io_utils import atomic_path
-from .relevance import covisibility_relevance
 
 STRING = h5py.string_dtype("utf-8")
 
@@ -95,11 +94,13 @@ def rank_database(query_desc, db_desc, top_k: int, chunk_size: int = 1024
     """Top-K database images of every query by dot-product similarity.
 
     Returns ``indices`` (Q, K) int32 and ``scores`` (Q, K) float32 with K = min(top_k, N),
-    best first, ties broken by the lower database index. Similarities are accumulated in float64
-    for ``chunk_size`` queries at a time (memory O(chunk_size x N)) and rounded to float32, the
-    precision stored in the file, before ranking: so the stored scores are non-increasing with
-    equal scores in increasing index order, and duplicate database descriptors tie exactly even
-    if BLAS rounds their last bit differently for different chunk shapes.
+    best first, ties broken by the lower database index. Similarities are float32 products
+    (the precision of the stored descriptors and scores), ``chunk_size`` queries at a time
+    (memory O(chunk_size x N)), at the rate of the machine's float32 matrix product: with the
+    same descriptors and chunk size the scores are the same bits (the configuration fixes the
+    chunk size); another chunking can change their last bit, since BLAS picks its kernels by
+    shape, and so reorder near-exact ties. Duplicate database descriptors give bit-equal
+    scores and tie exactly.
     """
     query_desc = _check_matrix(query_desc, "query descriptors")
     db_desc = _check_matrix(db_desc, "database descriptors")
@@ -114,12 +115,12 @@ def rank_database(query_desc, db_desc, top_k: int, chunk_size: int = 1024
         raise RetrievalError(f"chunk_size must be >= 1, got {chunk_size}")
     n_queries, n_db = len(query_desc), len(db_desc)
     k = min(int(top_k), n_db)
-    db64 = db_desc.astype(np.float64)
+    db32 = np.ascontiguousarray(db_desc, dtype=np.float32)
     indices = np.empty((n_queries, k), np.int32)
     scores = np.empty((n_queries, k), np.float32)
     for start in range(0, n_queries, int(chunk_size)):
         stop = min(start + int(chunk_size), n_queries)
-        similarity = (query_desc[start:stop].astype(np.float64) @ db64.T).astype(np.float32)
+        similarity = np.ascontiguousarray(query_desc[start:stop], dtype=np.float32) @ db32.T
         idx, val = top_k_rows(similarity, k)
         indices[start:stop] = idx
         scores[start:stop] = val
@@ -208,6 +209,10 @@ def oracle_scores(dataset, relevance_kind: str, relevance=None,
                 raise ValueError(f"dataset {dataset.name!r}: relevance IoU has shape {iou.shape}, "
                                  f"expected {shape}")
         elif observed is not None:
+            # Here, not at the top: the relevance module loads scipy.sparse (0.1 s), which the
+            # many jobs that only read rankings would otherwise pay.
+            from .relevance import covisibility_relevance
+
             empty: set[int] = set()
             _, iou = covisibility_relevance([observed.get(im.name, empty) for im in dataset.queries],
                                             [observed.get(im.name, empty) for im in dataset.mapping])
