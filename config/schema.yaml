@@ -252,7 +252,34 @@ properties:
           description: (apgem, netvlad-vgg16) Path of the checkpoint file.
         path:
           type: string
-          description: (precomputed) Kapture global_features folder or HDF5 file.
+          description: >-
+            (precomputed) Where another tool wrote the descriptors: a kapture global_features
+            folder (or a dataset folder holding one, as the kapture downloader and
+            kapture-localization lay them out), hloc's global-features HDF5 file, this
+            workflow's descriptors.h5, or the folder of VPR-methods-evaluation's
+            --save_descriptors arrays.
+        layout:
+          enum: [auto, kapture, locbench, hloc, vpr-methods-evaluation]
+          description: >-
+            (precomputed) The layout of `path`; auto (when left out) tells them apart by their
+            files. (No schema default: it would be filled into the entries of every kind.)
+        type:
+          type: string
+          description: >-
+            (precomputed) The kapture global feature type, where the folder holds several.
+        query_path:
+          type: string
+          description: >-
+            (precomputed) A second file for the query images (hloc runs that wrote the
+            database and the queries apart).
+        vpr_database_folder:
+          type: string
+          description: >-
+            (precomputed, vpr-methods-evaluation) The --database_folder given to that tool:
+            its arrays hold no names, their rows follow its listing of this folder.
+        vpr_queries_folder:
+          type: string
+          description: (precomputed, vpr-methods-evaluation) Its --queries_folder.
         relevance:
           enum: [pose, covisibility]
           description: (oracle) Which ground truth the oracle ranks by (default pose).

@@ -62,3 +62,35 @@ def test_single_global_features_folder(tmp_path):
     mapping, query = read_precomputed_descriptors(folder, ["db/1.jpg", "db/0.jpg"], ["q/0.jpg"])
     np.testing.assert_allclose(query[0], values[2] / np.linalg.norm(values[2]), rtol=1e-6)
     assert mapping.shape == (2, 6)
+
+
+def test_the_stage_passes_the_layout_keys_of_the_config(tmp_path, strecha):
+    """A descriptors entry {kind: precomputed, path, layout, query_path}, as hloc users write
+    it (database and queries in two files), reaches the reader through the stage."""
+    from locbench.hloc import write_hloc_global_descriptors
+    from locbench.features_io import read_global_descriptors
+    from locbench.options import DescriptorSpec
+    from locbench.stages import import_precomputed_descriptors
+
+    dataset = tmp_path / "dataset.json"
+    strecha.write(dataset)
+    rng = np.random.default_rng(3)
+    db_names = [im.name for im in strecha.mapping]
+    q_names = [im.name for im in strecha.queries]
+    db, q = rng.normal(size=(len(db_names), 16)), rng.normal(size=(len(q_names), 16))
+    write_hloc_global_descriptors(tmp_path / "db.h5", db_names, db)
+    write_hloc_global_descriptors(tmp_path / "q.h5", q_names, q)
+    entry = {"kind": "precomputed", "path": str(tmp_path / "db.h5"), "layout": "hloc",
+             "query_path": str(tmp_path / "q.h5")}
+    out = tmp_path / "descriptors.h5"
+    import_precomputed_descriptors(dataset=str(dataset), descriptors=str(out),
+                                   descriptor=DescriptorSpec.from_config("megaloc", entry, 0))
+    read = read_global_descriptors(out)
+    np.testing.assert_allclose(read["query"][1][0], q[0] / np.linalg.norm(q[0]),
+                               rtol=1e-5)
+    # A layout that does not fit the file is an error naming it, and leaves no output.
+    bad = dict(entry, layout="vpr-methods-evaluation")
+    with pytest.raises(FeatureFileError, match="db.h5"):
+        import_precomputed_descriptors(dataset=str(dataset), descriptors=str(tmp_path / "x.h5"),
+                                       descriptor=DescriptorSpec.from_config("m", bad, 0))
+    assert not (tmp_path / "x.h5").exists()

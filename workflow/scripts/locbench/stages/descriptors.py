@@ -58,15 +58,20 @@ def encode_global_descriptors(*, dataset: str, model: str, descriptors: str,
 
 def import_precomputed_descriptors(*, dataset: str, descriptors: str,
                                    descriptor: DescriptorSpec) -> None:
-    """Read global descriptors another tool wrote (kapture global_features or HDF5)."""
+    """Read global descriptors another tool wrote (kapture global_features, hloc's or this
+    workflow's HDF5, VPR-methods-evaluation's arrays: locbench.precomputed)."""
     from ..precomputed import read_precomputed_descriptors
 
     data = Dataset.read(dataset)
     mapping_names = [im.name for im in data.mapping]
     query_names = [im.name for im in data.queries]
-    source = descriptor.params["path"]
-    mapping, query = read_precomputed_descriptors(source, mapping_names, query_names,
-                                                  descriptor.params.get("type"))
+    params = descriptor.params
+    source = params["path"]
+    mapping, query = read_precomputed_descriptors(
+        source, mapping_names, query_names, params.get("type"), layout=params.get("layout", "auto"),
+        query_path=params.get("query_path"),
+        vpr_database_folder=params.get("vpr_database_folder"),
+        vpr_queries_folder=params.get("vpr_queries_folder"))
     write_global_descriptors(descriptors, mapping_names, mapping, query_names, query,
                              attrs={"descriptor": descriptor.name, "kind": "precomputed",
                                     "source": source})
