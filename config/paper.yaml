@@ -7,7 +7,7 @@
 # Merged over config/config.yaml key by key (the synthetic scenes stay defined, the grid below
 # replaces theirs). Every path is relative to the directory snakemake runs in (the repository
 # root) and lies under two folders that are best symbolic links:
-#   datasets/  the kapture downloader's folder (`kapture_download_dataset.py install ...` was
+#   datasets/  the kapture downloader's folder (`kapture_download_dataset install ...` was
 #              run in it), prepared as the README says: each dataset holds mapping/, query/
 #              and the query subset lists;
 #   models/    the checkpoints of the learned local features (README: where to get each file).
@@ -53,7 +53,7 @@ datasets:
 
 descriptors:
   # The authors' own global features, as the kapture downloader ships them beside each
-  # dataset's kaptures (kapture_download_dataset.py install "<dataset>_global_features_*");
+  # dataset's kaptures (kapture_download_dataset install "<dataset>_global_features_*");
   # {dataset_path} stands for the dataset's `path`. These are the descriptors of the paper.
   apgem:                                  # ResNet-101 AP-GeM trained on Google Landmarks 2018
     kind: precomputed

@@ -70,7 +70,7 @@ def test_profile_is_accepted_and_reaches_the_jobs(profile, tmp_path, tiny_config
     # A dry run parses every profile key (an unknown one stops Snakemake) and prints what each
     # job would get; the executor itself is not started.
     targets = ["results/tiny/features/sift.h5", "results/tiny/ground_truth/pose.h5"] + [
-        f"results/tiny/task1/random/ewb/k{k}/poses.csv" for k in (1, 2, 3)]
+        f"results/tiny/task1/{bound}/ewb/k1/poses.csv" for bound in ("oracle", "random")]
     run = snakemake([*targets, "-n", "--workflow-profile", str(PROFILES / profile),
                      "--directory", str(tmp_path / "work"), "--configfile", str(tiny_config)],
                     cwd=tmp_path)
@@ -81,9 +81,9 @@ def test_profile_is_accepted_and_reaches_the_jobs(profile, tmp_path, tiny_config
             re.finditer(r"rule (\w+):\n(.*?)(?=\n\S|\n\s*\[|\Z)", out, flags=re.S)}
     assert re.search(r"threads: 8\n.*mem_mb=32000,.*runtime=2880", jobs["extract_local_features"])
     assert re.search(r"mem_mb=16000,.*runtime=60", jobs["pose_relevance"])
-    # The three Task 1 jobs are bundled into one group job.
+    # The two Task 1 jobs (each every k of a bound) are bundled into one group job.
     assert out.count("Group job small") == 1
-    assert len(re.findall(r"^\s+rule approximate_poses_of_bound:", out, flags=re.M)) == 3
+    assert len(re.findall(r"^\s+rule approximate_poses_of_bound:", out, flags=re.M)) == 2
 
 
 def fake_commands(tmp_path, commands):

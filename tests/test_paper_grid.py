@@ -115,16 +115,17 @@ def test_paper_grid_dag_builds(workdir, paper):
     n_data, n_desc, n_feat = (len(grid[k]) for k in ("datasets", "descriptors", "features"))
     k = grid["k"]
     # Task 1: one job per dataset x descriptor x k writes every method.
-    assert counts["approximate_poses"] == n_data * n_desc * len(k["task1"])
-    assert counts["localize_local_sfm"] == n_data * n_desc * n_feat * len(k["task2a"])
-    assert counts["localize_global_map"] == n_data * n_desc * n_feat * len(k["task2b"])
+    assert counts["approximate_poses"] == n_data * n_desc  # every method and k in one job
+    # Tasks 2a and 2b: one job per dataset x descriptor x feature serves every k.
+    assert counts["localize_local_sfm"] == n_data * n_desc * n_feat
+    assert counts["localize_global_map"] == n_data * n_desc * n_feat
     assert counts["extract_local_features"] == n_data * n_feat
     assert counts["import_dataset"] == n_data
     # Retrieval metrics and the covisibility model need query poses: Baidu only.
     assert counts["retrieval_metrics"] == n_desc
     assert counts["ground_truth_model"] == 1
     assert counts["import_precomputed_descriptors"] == n_data * n_desc  # the authors' features
-    assert counts["total"] > 700   # 736 jobs: the grid is the paper's, not a toy
+    assert counts["total"] == 222  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"
 

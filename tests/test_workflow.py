@@ -1,6 +1,7 @@
 """The whole workflow on a tiny synthetic scene: every stage runs, outputs are complete, and
 changes rerun exactly the jobs that depend on them (asserted on dry-run job lists)."""
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -99,6 +100,19 @@ def test_every_output_is_complete(finished):
     totals = failures.groupby(["task", "descriptor", "k", "subset", "threshold"]).agg(
         share=("share", "sum"), accuracy=("accuracy", "first"))
     assert np.allclose(totals["share"] + totals["accuracy"], 1.0)
+    # Paired comparisons of the descriptors under test only (never a bound), every run's
+    # accuracy with its interval.
+    pairs = pd.read_csv(results / RUN / "tables" / "comparisons.csv")
+    assert set(zip(pairs["first"], pairs["second"])) == {("dvlad", "tpr")}
+    assert (pairs["ci_low"] <= pairs["difference"] + 1e-12).all()
+    assert (pairs["difference"] <= pairs["ci_high"] + 1e-12).all()
+    retrieval_pairs = pd.read_csv(results / RUN / "tables" / "retrieval_comparisons.csv")
+    assert set(zip(retrieval_pairs["first"], retrieval_pairs["second"])) == {("dvlad", "tpr")}
+    assert set(retrieval_pairs["k"]) == {1, 3} and set(retrieval_pairs["metric"]) == {"P@k",
+                                                                                       "R@k"}
+    accuracy = pd.read_csv(results / RUN / "tables" / "accuracy_ci.csv")
+    assert set(accuracy["descriptor"]) == {"dvlad", "tpr", "oracle", "random"}
+    assert set(accuracy.loc[accuracy.is_bound, "descriptor"]) == {"oracle", "random"}
     pages = sorted(p.name for p in (results / RUN / "gallery" / "tiny").glob("*.html"))
     assert "index.html" in pages and len(pages) == 1 + 6 + 4 + 4
     # The trained descriptor: its model, its loss per epoch and its curves.
@@ -113,6 +127,27 @@ def test_every_output_is_complete(finished):
     maps = pd.read_csv(results / RUN / "tables" / "maps.csv")
     assert maps.loc[0, "num_points"] > 100
     assert (finished / "logs" / "tiny" / "import_dataset.log").is_file()
+
+
+def test_findings_are_written_from_the_run_tables(finished):
+    """python -m tools.findings: every task's accuracy with its interval, the winner and the
+    focus descriptor against the others, taken from the run's own tables."""
+    out = finished / "findings.md"
+    done = subprocess.run([sys.executable, "-m", "tools.findings", "default", "--runs",
+                           str(finished / "results" / "runs"), "--out", str(out),
+                           "--focus", "tpr", "--place-recognition", "tpr", "--untrained",
+                           "dvlad", "--task1-k", "3", "--task2-k", "3"],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    accuracy = pd.read_csv(finished / "results" / RUN / "tables" / "accuracy_ci.csv")
+    row = accuracy[(accuracy.task == "task1") & (accuracy.method == "ewb") & (accuracy.k == 3)
+                   & (accuracy.subset == "all") & (accuracy.threshold == "5m,10deg")
+                   & (accuracy.descriptor == "dvlad")].iloc[0]
+    assert f"{row['accuracy']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]" in text
+    for heading in ("## Task 1", "## Task 2a", "## Task 2b", "## Retrieval"):
+        assert heading in text
+    assert "tpr minus dvlad" in text and "(bound)" in text
 
 
 def test_nothing_to_do_after_a_run(finished):
@@ -134,9 +169,10 @@ def test_adding_a_k_reruns_only_its_jobs(finished):
     # Besides the new runs, only what summarises every run: tables, figures, the gallery.
     compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all", "gallery"))
                and not rule.endswith("_table")]
-    assert compute and all(rule.startswith("approximate_poses") and "k=2" in w
-                           for rule, w in compute)
-    assert len(compute) == 4  # dvlad, tpr (every method), oracle and random (EWB)
+    # One Task 1 job per descriptor writes every k (a k costs it milliseconds): those jobs.
+    assert compute and all(rule.startswith("approximate_poses") for rule, w in compute)
+    assert sorted(w for _, w in compute) == sorted(
+        f"dataset=tiny, descriptor={d}" for d in ("dvlad", "tpr", "oracle", "random"))
 
 
 def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
@@ -153,6 +189,39 @@ def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
     assert {"fit_global_descriptor", "encode_global_descriptors", "retrieve",
             "retrieval_pairs", "match_features", "localize_local_sfm",
             "localize_global_map"} <= rules
+
+
+def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
+    """`fine_tune: true` (config/fine_tune.yaml) continues from the model its twin trained on
+    the training split, on the evaluated dataset's mapping images and poses only, and its
+    results stay apart under its own name."""
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["descriptors"]["tpr-ft"] = dict(TINY["descriptors"]["tpr"], fine_tune=True)
+    config["grid"]["descriptors"].append("tpr-ft")
+    target = "results/tiny/task1/tpr-ft/ewb/k1/poses.csv"
+    jobs = planned_jobs(finished, target, config=config)
+    # Its twin `tpr` (the same entry without fine_tune) already trained the base model; the
+    # backbone maps of the evaluated dataset's mapping images are new.
+    assert {rule for rule, _ in jobs} == {"describe_training_images",
+                                          "fine_tune_global_descriptor",
+                                          "encode_global_descriptors", "retrieve",
+                                          "approximate_poses"}
+    snakemake(finished, target, config=config)
+    results = finished / "results"
+    assert not (results / "training" / "tpr-ft").exists()
+    from locbench.training import load_model
+
+    tuned = load_model(results / "tiny" / "training" / "tpr-ft" / "model.npz")
+    fine = tuned.meta["fine_tuned"]
+    assert fine["from"]["digest"] == load_model(results / "training" / "tpr" / "model.npz")\
+        .digest()
+    # What it learned from: the evaluated dataset's 16 mapping images, none of its 6 queries.
+    assert [(t["name"], t["n_images"]) for t in fine["training"]] == [("tiny", 16)]
+    for folder in (results / "tiny" / "training",
+                   results / "tiny" / "global" / "tpr-ft", results / "tiny" / "task1" / "tpr-ft"):
+        shutil.rmtree(folder, ignore_errors=True)
+    for path in (results / "tiny" / "retrieval").glob("tpr-ft*"):
+        path.unlink()
 
 
 def test_killed_run_resumes_to_identical_results(finished, tmp_path):
@@ -210,13 +279,31 @@ def test_a_run_with_another_name_never_replaces_this_one(finished):
     jobs = planned_jobs(finished, "all", config=config)
     assert jobs and {rule for rule, _ in jobs} <= {
         "localization_table", "retrieval_metrics_table", "correlation_table", "maps_table",
-        "cost_table", "predictiveness_table", "failures_table", "gallery", "all"} | {
+        "cost_table", "predictiveness_table", "failures_table", "descriptor_comparison_table",
+        "query_outcomes_table",
+        "gallery", "all"} | {
         rule for rule, _ in jobs if rule.startswith(("figure_", "fig_"))}
     planned = snakemake(finished, "all", "-n", config=config)
     assert "results/runs/other/tables/correlation.csv" in planned
     assert "results/runs/other/gallery/tiny" in planned
     assert "results/runs/default/" not in planned
     assert {p: p.read_bytes() for p in (finished / "results" / RUN).rglob("*.csv")} == before
+    # Built, the other run's localization table has every row of this one with the same
+    # values (only the bootstrap changed, which no accuracy depends on), as the README's
+    # comparison command shows.
+    snakemake(finished, "results/runs/other/tables/localization.csv", config=config)
+    runs = finished / "results" / "runs"
+    done = subprocess.run([sys.executable, "-m", "tools.compare_runs", "default", "other",
+                           "--runs", str(runs)], cwd=REPO, capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    n_rows = len(pd.read_csv(runs / "default" / "tables" / "localization.csv"))
+    assert f"localization: {n_rows} rows in both runs, 0 only in 'default', 0 only in " \
+           "'other'" in done.stdout
+    assert "0 shared rows differ" in done.stdout
+    shared = pd.read_csv(runs / "compare" / "default-vs-other" / "localization.csv")
+    assert len(shared) == n_rows and not shared["differs"].any()
+    for folder in ("other", "compare"):
+        shutil.rmtree(runs / folder)
 
 
 def test_results_do_not_depend_on_the_number_of_cores(finished, tmp_path):

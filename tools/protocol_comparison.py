@@ -67,7 +67,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
             filters = dataclasses.replace(TriangulationOptions.from_config(run.global_map_section),
                                           **triangulation_changes)
             with tempfile.TemporaryDirectory() as tmp:
-                files = {part: f"{tmp}/{part}.{ext}" for part, ext in
+                files = {f"k{K}_{part}": f"{tmp}/{part}.{ext}" for part, ext in
                          (("poses", "csv"), ("submission", "txt"), ("errors", "csv"),
                           ("accuracy", "csv"))}
                 common = dict(dataset=str(run.dataset_path),
@@ -75,7 +75,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                               ranking=run.retrieval_path(descriptor),
                               matches=[run.matches_path("map", feature),
                                        verified if ransac else shard],
-                              k=K, thresholds=wf.thresholds(), naming=run._naming(),
+                              ks=[K], thresholds=wf.thresholds(), naming=run._naming(),
                               descriptor=descriptor, feature=feature, **files)
                 if task == "task2b":
                     if triangulation_changes:
@@ -92,7 +92,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                     stages.localize_local_sfm(pose=pose,
                                               model=LocalModelOptions.from_config(cfg["task2a"]),
                                               triangulation=filters, **common)
-                accuracy = pd.read_csv(files["accuracy"])
+                accuracy = pd.read_csv(files[f"k{K}_accuracy"])
             for _, row in accuracy[accuracy.subset == "all"].iterrows():
                 rows.append({"dataset": run.name, "descriptor": descriptor, "task": task,
                              "variant": variant, "threshold": row.threshold,

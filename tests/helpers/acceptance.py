@@ -257,7 +257,8 @@ class Run:
                                              "submission_components": None, **self.entry})
 
     def localize(self, task: str, descriptor: str, k: int, feature: str = "sift"):
-        """localize_local_sfm (task2a) or localize_global_map (task2b); the run's outputs."""
+        """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the run's
+        outputs."""
         def compute():
             cfg = config()
             outputs = self._run_outputs(task, descriptor, feature, k)
@@ -265,8 +266,9 @@ class Run:
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
                                    self.retrieval_shard(descriptor, k, feature)],
-                          k=k, thresholds=thresholds(), naming=self._naming(),
-                          descriptor=descriptor, feature=feature, **vars(outputs))
+                          ks=[k], thresholds=thresholds(), naming=self._naming(),
+                          descriptor=descriptor, feature=feature,
+                          **{f"k{k}_{part}": path for part, path in vars(outputs).items()})
             pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
             if task == "task2b":
                 folder, _ = self.model_path("map", feature)
@@ -288,9 +290,10 @@ class Run:
                       else {"descriptors": self.descriptors_path(descriptor)})
             stages.approximate_poses(
                 dataset=str(self.dataset_path), ranking=self.retrieval_path(descriptor),
-                methods=[method], k=k, alpha=config()["task1"]["alpha"],
+                methods=[method], ks=[k], alpha=config()["task1"]["alpha"],
                 thresholds=thresholds(), naming=self._naming(), descriptor=descriptor,
-                **{f"{method}_{part}": path for part, path in vars(outputs).items()}, **inputs)
+                **{f"{method}_k{k}_{part}": path for part, path in vars(outputs).items()},
+                **inputs)
             return outputs
         return self._once(("task1", descriptor, method, k), compute)
 

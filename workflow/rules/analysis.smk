@@ -5,6 +5,9 @@
 PREDICTIVENESS_TABLE = f"{TABLES}/predictiveness.csv"
 PREDICTIVENESS_BEST = f"{TABLES}/predictiveness_best.csv"
 FAILURES_TABLE = f"{TABLES}/failures.csv"
+ACCURACY_CI_TABLE = f"{TABLES}/accuracy_ci.csv"
+COMPARISONS_TABLE = f"{TABLES}/comparisons.csv"
+RETRIEVAL_COMPARISONS_TABLE = f"{TABLES}/retrieval_comparisons.csv"
 ORACLE_GAP_TABLE = f"{TABLES}/oracle_gap.csv"
 ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
 GALLERY_QUERIES = 12  # worst queries per page
@@ -20,8 +23,8 @@ def gallery_pages(dataset):
             if r["k"] == max(GRID.k[r["task"]])]
 
 
-def analysis_inputs(records):
-    return {"errors": [r["errors"] for r in records],
+def analysis_inputs():
+    return {"outcomes": QUERY_OUTCOMES_TABLE,
             "datasets": [f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
             "rankings": [p for files in ranking_files().values() for p in files.values()],
             "relevance": [p for files in relevance_files().values() for p in files.values()]}
@@ -31,13 +34,13 @@ def analysis_targets():
     if not evaluated_datasets():
         return []
     galleries = [f"{RUN_DIR}/gallery/{d}" for d in evaluated_datasets()]
-    return [PREDICTIVENESS_TABLE, FAILURES_TABLE] + galleries
+    return [PREDICTIVENESS_TABLE, FAILURES_TABLE, COMPARISONS_TABLE] + galleries
 
 
 rule predictiveness_table:
     """Ask of each query whether its own retrieval outcome predicts its localization (ROC AUC)."""
     input:
-        **analysis_inputs(run_records()),
+        **analysis_inputs(),
     output:
         predictiveness=report(PREDICTIVENESS_TABLE, category="Tables",
                               caption="../report/predictiveness.rst"),
@@ -63,10 +66,42 @@ rule predictiveness_table:
         "../scripts/predictiveness_table.py"
 
 
+rule descriptor_comparison_table:
+    """Compare every two descriptors: paired differences of accuracy, P@k and R@k with intervals."""
+    input:
+        **analysis_inputs(),
+    output:
+        accuracy=report(ACCURACY_CI_TABLE, category="Tables", caption="../report/accuracy_ci.rst"),
+        comparisons=report(COMPARISONS_TABLE, category="Tables",
+                           caption="../report/comparisons.rst"),
+        retrieval=RETRIEVAL_COMPARISONS_TABLE,
+    params:
+        runs=run_records(),
+        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        rankings=ranking_files(),
+        relevance=relevance_files(),
+        retrieval_ks=GRID.k["retrieval"],
+        bounds=BOUNDS,
+        order=GRID.descriptors,
+        evaluation=config["evaluation"],
+        correlation=config["correlation"],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/tables/descriptor_comparison.log",
+    benchmark:
+        f"{COSTS}/tables/descriptor_comparison.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/descriptor_comparison_table.py"
+
+
 rule failures_table:
     """Give each query of Tasks 2a and 2b not localized one cause, and split each gap to the oracle."""
     input:
-        **analysis_inputs(task2_records()),
+        **analysis_inputs(),
     output:
         failures=report(FAILURES_TABLE, category="Tables", caption="../report/failures.rst"),
         oracle_gap=ORACLE_GAP_TABLE,
@@ -94,7 +129,7 @@ rule gallery:
     """Show the worst queries of each run of a dataset: the query, its top k, every outcome."""
     input:
         dataset=dataset_json,
-        errors=lambda w: [r["errors"] for r in run_records(localization_runs([w.dataset]))],
+        outcomes=QUERY_OUTCOMES_TABLE,
         rankings=lambda w: list(ranking_files()[w.dataset].values()),
         relevance=lambda w: list(relevance_files()[w.dataset].values()),
     output:

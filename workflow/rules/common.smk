@@ -21,6 +21,20 @@ IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
                      if d["kind"] not in ("oracle", "random", "precomputed")]
 TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
 FINE_TUNED = [n for n in TRAINED if DESCRIPTORS[n].get("fine_tune")]
+FINE_TUNE_KEYS = ("fine_tune", "fine_tune_epochs", "fine_tune_learning_rate")
+
+
+def base_model_of(name):
+    """The trained entry whose model a fine-tuned one starts from: its twin (the same entry
+    without the fine-tuning keys) where the config defines one, so that the training split's
+    model is trained once; else itself (trained under its own name)."""
+    def without_fine_tuning(entry):
+        return {k: v for k, v in entry.items() if k not in FINE_TUNE_KEYS}
+
+    base = without_fine_tuning(DESCRIPTORS[name])
+    twins = [n for n in TRAINED
+             if n not in FINE_TUNED and without_fine_tuning(DESCRIPTORS[n]) == base]
+    return twins[0] if twins else name
 TASK2 = [task for task in ("task2a", "task2b") if task in GRID.tasks]
 
 wildcard_constraints:
@@ -101,6 +115,19 @@ def localization_runs(datasets=None):
     return runs
 
 
+# The files of one localization run (one task, descriptor, method or feature, k).
+RUN_FILES = (("poses", "poses.csv"), ("submission", "submission.txt"),
+             ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))
+
+
+def task2_outputs(task):
+    """Every k's run files of one Task 2 job (one job per dataset x descriptor x feature serves
+    every k: its inputs are read once)."""
+    base = f"{RESULTS}/{{dataset}}/{task}/{{descriptor}}/{{feature}}"
+    return {f"k{k}_{part}": f"{base}/k{k}/{name}"
+            for k in GRID.k[task] for part, name in RUN_FILES}
+
+
 def naming_section(wildcards):
     """The keys of a dataset entry that name queries in the submission file."""
     entry = DATASETS[wildcards.dataset]
@@ -117,7 +144,7 @@ def cost_measurements():
                         "stage": stage, "job": job})
 
     learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
-    for d in learners:
+    for d in dict.fromkeys(base_model_of(d) if d in TRAINED else d for d in learners):
         if d in TRAINED:
             add("training", "train_global_descriptor", f"train_global_descriptor_{d}")
         else:
@@ -133,6 +160,8 @@ def cost_measurements():
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
         descriptors = grid_descriptors(dataset)
         for d in descriptors:
+            if d in FINE_TUNED:
+                add(dataset, "fine_tune_global_descriptor", f"fine_tune_global_descriptor_{d}")
             if d in IMAGE_DESCRIPTORS:
                 add(dataset, "encode_global_descriptors", f"encode_global_descriptors_{d}")
             add(dataset, "retrieve", f"retrieve_{d}")
@@ -144,6 +173,5 @@ def cost_measurements():
                 add(dataset, "build_global_map", f"build_global_map_{f}")
             for task in TASK2:
                 for d in descriptors:
-                    for k in GRID.k[task]:
-                        add(dataset, task, f"{task}/{d}_{f}_k{k}")
+                    add(dataset, task, f"{task}/{d}_{f}")
     return records

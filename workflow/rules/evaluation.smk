@@ -3,6 +3,7 @@
 
 LOCALIZATION_TABLE = f"{TABLES}/localization.csv"
 CORRELATION_TABLE = f"{TABLES}/correlation.csv"
+QUERY_OUTCOMES_TABLE = f"{TABLES}/query_outcomes.csv"
 COST_TABLE = f"{TABLES}/cost.csv"
 
 
@@ -31,8 +32,8 @@ def relevance_files():
 
 
 def table_targets():
-    return [LOCALIZATION_TABLE, RETRIEVAL_METRICS_TABLE, CORRELATION_TABLE, MAPS_TABLE,
-            COST_TABLE] + analysis_targets()
+    return [LOCALIZATION_TABLE, QUERY_OUTCOMES_TABLE, RETRIEVAL_METRICS_TABLE,
+            CORRELATION_TABLE, MAPS_TABLE, COST_TABLE] + analysis_targets()
 
 
 rule localization_table:
@@ -51,10 +52,28 @@ rule localization_table:
         "../scripts/localization_table.py"
 
 
+rule query_outcomes_table:
+    """Gather every run's per-query outcomes into one table, the input of the per-query analyses."""
+    input:
+        errors=[run["errors"] for run in run_records()],
+    output:
+        table=QUERY_OUTCOMES_TABLE,
+    params:
+        runs=run_records(),
+    log:
+        f"{LOGS}/tables/query_outcomes.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/query_outcomes_table.py"
+
+
 rule correlation_table:
     """Correlate each retrieval metric with each task's accuracy over descriptors x k."""
     input:
-        errors=[run["errors"] for run in run_records()],
+        outcomes=QUERY_OUTCOMES_TABLE,
         datasets=[f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
         rankings=[path for files in ranking_files().values() for path in files.values()],
         relevance=[path for files in relevance_files().values() for path in files.values()],

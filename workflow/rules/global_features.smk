@@ -68,7 +68,7 @@ rule encode_global_descriptors:
 
 
 rule import_precomputed_descriptors:
-    """Read global descriptors written by another tool (kapture global_features or HDF5)."""
+    """Read global descriptors another tool computed (kapture, hloc, VPR-methods-evaluation)."""
     input:
         dataset=dataset_json,
     output:

@@ -1,15 +1,12 @@
 # Task 1, pose approximation: a weighted combination of the top-k database poses.
-# One job per dataset x descriptor x k writes every method: the methods cost milliseconds,
-# a job costs a process start (about a core-second), and adding a k still adds jobs only.
-
-TASK1_RUN_FILES = (("poses", "poses.csv"), ("submission", "submission.txt"),
-                   ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))
+# One job per dataset x descriptor writes every method and k: each costs milliseconds, a job
+# costs a process start and the reading of its inputs (about half a core-second).
 
 
 def task1_outputs(methods):
     base = f"{RESULTS}/{{dataset}}/task1/{{descriptor}}"
-    return {f"{method}_{part}": f"{base}/{method}/k{{k}}/{name}"
-            for method in methods for part, name in TASK1_RUN_FILES}
+    return {f"{method}_k{k}_{part}": f"{base}/{method}/k{k}/{name}"
+            for method in methods for k in GRID.k["task1"] for part, name in RUN_FILES}
 
 
 def task1_targets():
@@ -17,7 +14,7 @@ def task1_targets():
 
 
 rule approximate_poses:
-    """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI."""
+    """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI, for every k."""
     input:
         dataset=dataset_json,
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
@@ -28,11 +25,12 @@ rule approximate_poses:
         descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
     params:
         methods=GRID.task1_methods,
+        ks=GRID.k["task1"],
         task1=config["task1"],
         evaluation=config["evaluation"],
         naming=naming_section,
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}_k{{k}}.log",
+        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1
     resources:
         mem_mb=2000,
@@ -42,7 +40,7 @@ rule approximate_poses:
 
 
 rule approximate_poses_of_bound:
-    """Approximate each query pose by EWB of the oracle's or the random ranking's top k."""
+    """Approximate each query pose by EWB of the oracle's or the random ranking's top k, for every k."""
     input:
         dataset=dataset_json,
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
@@ -52,11 +50,12 @@ rule approximate_poses_of_bound:
         descriptor=wildcard_pattern(BOUNDS),
     params:
         methods=["ewb"],
+        ks=GRID.k["task1"],
         task1=config["task1"],
         evaluation=config["evaluation"],
         naming=naming_section,
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}_k{{k}}.log",
+        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1
     resources:
         mem_mb=2000,

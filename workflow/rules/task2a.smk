@@ -14,20 +14,18 @@ rule localize_local_sfm:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         matches=lambda w: match_shards(w.dataset, w.feature, w.descriptor),
     output:
-        poses=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/poses.csv",
-        submission=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/submission.txt",
-        errors=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/errors.csv",
-        accuracy=f"{RESULTS}/{{dataset}}/task2a/{{descriptor}}/{{feature}}/k{{k}}/accuracy.csv",
+        **task2_outputs("task2a"),
     params:
+        ks=GRID.k["task2a"],
         task2a=config["task2a"],
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
         evaluation=config["evaluation"],
         naming=naming_section,
     log:
-        f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_k{{k}}.log",
+        f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_k{{k}}.tsv"
+        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,

@@ -15,19 +15,17 @@ rule localize_global_map:
         matches=lambda w: match_shards(w.dataset, w.feature, w.descriptor),
         model=f"{RESULTS}/{{dataset}}/maps/{{feature}}/model",
     output:
-        poses=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/poses.csv",
-        submission=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/submission.txt",
-        errors=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/errors.csv",
-        accuracy=f"{RESULTS}/{{dataset}}/task2b/{{descriptor}}/{{feature}}/k{{k}}/accuracy.csv",
+        **task2_outputs("task2b"),
     params:
+        ks=GRID.k["task2b"],
         task2b=config["task2b"],
         seed=config["seed"],
         evaluation=config["evaluation"],
         naming=naming_section,
     log:
-        f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_k{{k}}.log",
+        f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_k{{k}}.tsv"
+        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,

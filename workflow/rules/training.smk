@@ -26,7 +26,11 @@ def training_inputs(datasets):
 
 
 def training_figures():
-    return [f"{RESULTS}/training/{d}/loss.pdf" for d in GRID.descriptors if d in TRAINED]
+    """The loss curves of every model trained on the training split, and of every fine-tuning."""
+    trained = sorted({base_model_of(d) for d in GRID.descriptors if d in TRAINED})
+    return ([f"{RESULTS}/training/{d}/loss.pdf" for d in trained]
+            + [f"{RESULTS}/{dataset}/training/{d}/loss.pdf" for d in GRID.descriptors
+               if d in FINE_TUNED for dataset in GRID.datasets])
 
 
 rule describe_training_images:
@@ -87,7 +91,7 @@ rule train_global_descriptor:
 rule fine_tune_global_descriptor:
     """Fine-tune a trained descriptor on an evaluated dataset's mapping images and poses."""
     input:
-        base=f"{RESULTS}/training/{{descriptor}}/model.npz",
+        base=lambda w: f"{RESULTS}/training/{base_model_of(w.descriptor)}/model.npz",
         dataset=dataset_json,
         features=f"{RESULTS}/{{dataset}}/training/backbone_{TRAINING_SIDE}.npz",
         observed=lambda w: [o for o in [observations_of(w.dataset)] if o is not None],
@@ -104,6 +108,8 @@ rule fine_tune_global_descriptor:
         seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.tsv"
     threads: 1
     resources:
         mem_mb=6000,

@@ -5,6 +5,6 @@ from locbench.stages import approximate_poses
 
 p, w = snakemake.params, snakemake.wildcards
 logs.setup(snakemake.log[0], snakemake.threads)
-approximate_poses(**snakemake.input, **snakemake.output, methods=p.methods, k=int(w.k),
+approximate_poses(**snakemake.input, **snakemake.output, methods=p.methods, ks=p.ks,
                   alpha=p.task1["alpha"], thresholds=thresholds_from_config(p.evaluation),
                   naming=SubmissionNaming.from_config(p.naming), descriptor=w.descriptor)

@@ -5,7 +5,7 @@ from locbench.stages import localize_global_map
 
 p, w = snakemake.params, snakemake.wildcards
 logs.setup(snakemake.log[0], snakemake.threads)
-localize_global_map(**snakemake.input, **snakemake.output, k=int(w.k),
+localize_global_map(**snakemake.input, **snakemake.output, ks=p.ks,
                     options=PoseEstimationOptions.from_config(p.task2b, seed=p.seed),
                     thresholds=thresholds_from_config(p.evaluation),
                     naming=SubmissionNaming.from_config(p.naming), descriptor=w.descriptor,

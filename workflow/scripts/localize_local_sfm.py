@@ -6,7 +6,7 @@ from locbench.stages import localize_local_sfm
 
 p, w = snakemake.params, snakemake.wildcards
 logs.setup(snakemake.log[0], snakemake.threads)
-localize_local_sfm(**snakemake.input, **snakemake.output, k=int(w.k),
+localize_local_sfm(**snakemake.input, **snakemake.output, ks=p.ks,
                    pose=PoseEstimationOptions.from_config(p.task2a, seed=p.seed),
                    model=LocalModelOptions.from_config(p.task2a),
                    triangulation=TriangulationOptions.from_config(p.global_map),

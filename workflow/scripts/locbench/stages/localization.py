@@ -27,12 +27,13 @@ def _run_files(poses: str, submission: str, errors: str, accuracy: str) -> Simpl
     return SimpleNamespace(poses=poses, submission=submission, errors=errors, accuracy=accuracy)
 
 
-def approximate_poses(*, dataset: str, ranking: str, methods: list[str], k: int, alpha: float,
-                      thresholds, naming: SubmissionNaming, descriptor: str,
+def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: list[int],
+                      alpha: float, thresholds, naming: SubmissionNaming, descriptor: str,
                       descriptors: str | None = None, **outputs: str) -> None:
     """Task 1: each query pose as a combination of its top-k retrieved poses, for each method
-    (EWB, BDI, CSI). ``outputs`` holds ``<method>_<part>`` paths for the parts of RUN_PARTS;
-    without ``descriptors`` (the oracle and random bounds have no vectors) only EWB runs."""
+    (EWB, BDI, CSI) and each k of ``ks``. ``outputs`` holds ``<method>_k<k>_<part>`` paths for
+    the parts of RUN_PARTS; without ``descriptors`` (the oracle and random bounds have no
+    vectors) only EWB runs."""
     from ..features_io import read_global_descriptors
     from ..pose_approximation import approximate_poses as approximate
 
@@ -43,61 +44,72 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], k: int,
     if descriptors is not None:
         desc = read_global_descriptors(descriptors)
         query_desc, db_desc = desc["query"][1], desc["mapping"][1]
-    for method in methods:
-        estimates = approximate(method, ranked.indices, query_desc, db_desc, db_poses, k,
-                                alpha=alpha)
-        results = []
-        for qi, (query, (qvec, tvec, _weights)) in enumerate(zip(data.queries, estimates)):
-            used = ranked.retrieved_names(qi, k)
-            results.append(QueryPose(query.name, query.subsets, tuple(qvec), tuple(tvec),
-                                     n_retrieved=len(used), retrieved=used))
-        files = _run_files(**{part: outputs[f"{method}_{part}"] for part in RUN_PARTS})
-        labels = {"dataset": data.name, "descriptor": descriptor, "feature": "none",
-                  "task": "task1", "method": method, "k": k}
-        write_run(files, data, results, thresholds, labels, naming)
-        log.info("%s k=%d: %d queries approximated", method, k, len(results))
+    for k in ks:
+        for method in methods:
+            estimates = approximate(method, ranked.indices, query_desc, db_desc, db_poses, k,
+                                    alpha=alpha)
+            results = []
+            for qi, (query, (qvec, tvec, _weights)) in enumerate(zip(data.queries, estimates)):
+                used = ranked.retrieved_names(qi, k)
+                results.append(QueryPose(query.name, query.subsets, tuple(qvec), tuple(tvec),
+                                         n_retrieved=len(used), retrieved=used))
+            files = _run_files(**{part: outputs[f"{method}_k{k}_{part}"] for part in RUN_PARTS})
+            labels = {"dataset": data.name, "descriptor": descriptor, "feature": "none",
+                      "task": "task1", "method": method, "k": k}
+            write_run(files, data, results, thresholds, labels, naming)
+            log.info("%s k=%d: %d queries approximated", method, k, len(results))
 
 
 def _write_task2_run(task, data, results, files, thresholds, naming, descriptor, feature, k):
     labels = {"dataset": data.name, "descriptor": descriptor, "feature": feature, "task": task,
               "method": TASK2_METHODS[task], "k": k}
-    write_run(_run_files(*files), data, results, thresholds, labels, naming)
+    write_run(files, data, results, thresholds, labels, naming)
     failures = Counter(r.reason for r in results if not r.localized)
     log.info("%s %s/%s k=%d: %d of %d localized; failures %s", task, descriptor, feature, k,
              sum(r.localized for r in results), len(results), dict(failures))
 
 
+def task2_files(outputs: dict, k: int) -> SimpleNamespace:
+    """The run files of one k among a job's outputs (named ``k<k>_<part>``)."""
+    return _run_files(**{part: outputs[f"k{k}_{part}"] for part in RUN_PARTS})
+
+
 def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: list[str],
-                       poses: str, submission: str, errors: str, accuracy: str, k: int,
-                       pose: PoseEstimationOptions, model: LocalModelOptions,
+                       ks: list[int], pose: PoseEstimationOptions, model: LocalModelOptions,
                        triangulation: TriangulationOptions, thresholds,
-                       naming: SubmissionNaming, descriptor: str, feature: str) -> None:
-    """Task 2a: localize every query against a local model of its top-k retrieved images
-    (``matches``: the shards holding every pair the run needs)."""
+                       naming: SubmissionNaming, descriptor: str, feature: str,
+                       **outputs: str) -> None:
+    """Task 2a: localize every query against a local model of its top-k retrieved images, for
+    each k of ``ks`` (``outputs``: ``k<k>_<part>`` for the parts of RUN_PARTS; ``matches``:
+    the shards holding every pair the runs need). One job serves every k: the inputs are
+    read once."""
     from ..pose_estimation import localize_with_local_model
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
     verified = merge_matches([read_matches(path) for path in matches])
-    results = []
-    progress = Progress(log, len(data.queries), "task2a queries")
     with LocalFeatureReader(features) as reader, tempfile.TemporaryDirectory() as work_dir:
-        for qi, query in enumerate(data.queries):
-            retrieved = ranked.retrieved_names(qi, k)
-            r = localize_with_local_model(query.name, reader[query.name], data.camera_of(query),
-                                          retrieved, reader, data, verified, verified, pose,
-                                          model, triangulation, work_dir=work_dir)
-            results.append(r.to_query_pose(query.subsets, retrieved))
-            progress()
-    _write_task2_run("task2a", data, results, (poses, submission, errors, accuracy), thresholds,
-                     naming, descriptor, feature, k)
+        for k in ks:
+            results = []
+            progress = Progress(log, len(data.queries), f"task2a k={k} queries")
+            for qi, query in enumerate(data.queries):
+                retrieved = ranked.retrieved_names(qi, k)
+                r = localize_with_local_model(query.name, reader[query.name],
+                                              data.camera_of(query), retrieved, reader, data,
+                                              verified, verified, pose, model, triangulation,
+                                              work_dir=work_dir)
+                results.append(r.to_query_pose(query.subsets, retrieved))
+                progress()
+            _write_task2_run("task2a", data, results, task2_files(outputs, k), thresholds,
+                             naming, descriptor, feature, k)
 
 
 def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
-                        model: str, poses: str, submission: str, errors: str, accuracy: str,
-                        k: int, options: PoseEstimationOptions, thresholds,
-                        naming: SubmissionNaming, descriptor: str, feature: str) -> None:
-    """Task 2b: localize every query against the global map through its top-k images."""
+                        model: str, ks: list[int], options: PoseEstimationOptions, thresholds,
+                        naming: SubmissionNaming, descriptor: str, feature: str,
+                        **outputs: str) -> None:
+    """Task 2b: localize every query against the global map through its top-k images, for
+    each k of ``ks`` (``outputs`` as for localize_local_sfm)."""
     from ..pose_estimation import localize_with_global_map
     from ..sfm import MapIndex, read_model
 
@@ -105,14 +117,16 @@ def localize_global_map(*, dataset: str, features: str, ranking: str, matches: l
     ranked = read_retrieval(ranking)
     verified = merge_matches([read_matches(path) for path in matches])
     index = MapIndex.from_reconstruction(read_model(model))
-    results = []
-    progress = Progress(log, len(data.queries), "task2b queries")
     with LocalFeatureReader(features) as reader:
-        for qi, query in enumerate(data.queries):
-            retrieved = ranked.retrieved_names(qi, k)
-            r = localize_with_global_map(query.name, reader[query.name], data.camera_of(query),
-                                         retrieved, index, reader, verified, options)
-            results.append(r.to_query_pose(query.subsets, retrieved))
-            progress()
-    _write_task2_run("task2b", data, results, (poses, submission, errors, accuracy), thresholds,
-                     naming, descriptor, feature, k)
+        for k in ks:
+            results = []
+            progress = Progress(log, len(data.queries), f"task2b k={k} queries")
+            for qi, query in enumerate(data.queries):
+                retrieved = ranked.retrieved_names(qi, k)
+                r = localize_with_global_map(query.name, reader[query.name],
+                                             data.camera_of(query), retrieved, index, reader,
+                                             verified, options)
+                results.append(r.to_query_pose(query.subsets, retrieved))
+                progress()
+            _write_task2_run("task2b", data, results, task2_files(outputs, k), thresholds,
+                             naming, descriptor, feature, k)

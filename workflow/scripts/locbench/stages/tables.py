@@ -58,7 +58,17 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
     log.info("\n%s", totals.to_string(index=False))
 
 
-def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str, str],
+def query_outcomes_table(*, table: str, runs: list[dict]) -> None:
+    """Gather every run's per-query outcomes (its errors.csv) into one table under the run's
+    labels: the one input of the per-query analyses."""
+    from ..query_outcomes import write_outcomes_table
+
+    rows = write_outcomes_table(runs, table)
+    log.info("%d per-query rows of %d runs", rows, len(runs))
+
+
+def correlation_table(*, correlation: str, outcomes: str, runs: list[dict],
+                      datasets: dict[str, str],
                       rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
                       thresholds, bounds: list[str], options: BootstrapOptions) -> None:
     """Correlate each retrieval metric with each task's accuracy, with bootstrap confidence
@@ -66,8 +76,9 @@ def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str,
     paper's scatter plots) and over the descriptors at each k (scope "k=<k>", where k cannot
     stand in for descriptor quality). The ``bounds`` are references, never points.
 
-    ``runs``: one {dataset, task, method, feature, descriptor, k, errors} per localization run
-    (``errors`` its errors.csv); ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
+    ``runs``: one {dataset, task, method, feature, descriptor, variant, k} per localization
+    run, whose per-query outcomes are in ``outcomes`` (query_outcomes_table);
+    ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
     the retrieval files; ``relevance[name][kind]`` the ground-truth relevance files.
     """
     from ..correlation import correlation_table as coefficients
@@ -77,7 +88,10 @@ def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str,
     from ..relevance import read_relevance
     from ..retrieval import read_retrieval
 
+    from ..query_outcomes import OutcomesTable
+
     labels = [format_threshold(m, d) for m, d in thresholds]
+    table = OutcomesTable(outcomes)
     records = []
     loaded: dict = {}
     for run in (r for r in runs if r["descriptor"] not in bounds):
@@ -91,7 +105,7 @@ def correlation_table(*, correlation: str, runs: list[dict], datasets: dict[str,
         if run["descriptor"] not in ranked:
             ranked[run["descriptor"]] = read_retrieval(rankings[name][run["descriptor"]])
         ranking = ranked[run["descriptor"]]
-        errors = pd.read_csv(run["errors"]).set_index("query").loc[[q.name for q in data.queries]]
+        errors = table.run(run).errors.set_index("query").loc[[q.name for q in data.queries]]
         for subset in data.subsets:
             mask = np.array([subset in q.subsets for q in data.queries])
             for kind, relevant in truth.items():
