@@ -69,6 +69,21 @@ def _write_task2_run(task, data, results, files, thresholds, naming, descriptor,
              sum(r.localized for r in results), len(results), dict(failures))
 
 
+def _localize_every_k(task, data, ranked, ks, localize, outputs, thresholds, naming, descriptor,
+                      feature) -> None:
+    """Each k of ``ks``: every query through ``localize(query, its top k)``, then its run's
+    files. A query that fails is a failed row, never dropped."""
+    for k in ks:
+        results = []
+        progress = Progress(log, len(data.queries), f"{task} k={k} queries")
+        for qi, query in enumerate(data.queries):
+            retrieved = ranked.retrieved_names(qi, k)
+            results.append(localize(query, retrieved).to_query_pose(query.subsets, retrieved))
+            progress()
+        _write_task2_run(task, data, results, task2_files(outputs, k), thresholds, naming,
+                         descriptor, feature, k)
+
+
 def task2_files(outputs: dict, k: int) -> SimpleNamespace:
     """The run files of one k among a job's outputs (named ``k<k>_<part>``)."""
     return _run_files(**{part: outputs[f"k{k}_{part}"] for part in RUN_PARTS})
@@ -89,19 +104,14 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
     ranked = read_retrieval(ranking)
     verified = merge_matches([read_matches(path) for path in matches])
     with LocalFeatureReader(features) as reader, tempfile.TemporaryDirectory() as work_dir:
-        for k in ks:
-            results = []
-            progress = Progress(log, len(data.queries), f"task2a k={k} queries")
-            for qi, query in enumerate(data.queries):
-                retrieved = ranked.retrieved_names(qi, k)
-                r = localize_with_local_model(query.name, reader[query.name],
-                                              data.camera_of(query), retrieved, reader, data,
-                                              verified, verified, pose, model, triangulation,
-                                              work_dir=work_dir)
-                results.append(r.to_query_pose(query.subsets, retrieved))
-                progress()
-            _write_task2_run("task2a", data, results, task2_files(outputs, k), thresholds,
-                             naming, descriptor, feature, k)
+        def localize(query, retrieved):
+            return localize_with_local_model(query.name, reader[query.name],
+                                             data.camera_of(query), retrieved, reader, data,
+                                             verified, verified, pose, model, triangulation,
+                                             work_dir=work_dir)
+
+        _localize_every_k("task2a", data, ranked, ks, localize, outputs, thresholds, naming,
+                          descriptor, feature)
 
 
 def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
@@ -118,15 +128,10 @@ def localize_global_map(*, dataset: str, features: str, ranking: str, matches: l
     verified = merge_matches([read_matches(path) for path in matches])
     index = MapIndex.from_reconstruction(read_model(model))
     with LocalFeatureReader(features) as reader:
-        for k in ks:
-            results = []
-            progress = Progress(log, len(data.queries), f"task2b k={k} queries")
-            for qi, query in enumerate(data.queries):
-                retrieved = ranked.retrieved_names(qi, k)
-                r = localize_with_global_map(query.name, reader[query.name],
-                                             data.camera_of(query), retrieved, index, reader,
-                                             verified, options)
-                results.append(r.to_query_pose(query.subsets, retrieved))
-                progress()
-            _write_task2_run("task2b", data, results, task2_files(outputs, k), thresholds,
-                             naming, descriptor, feature, k)
+        def localize(query, retrieved):
+            return localize_with_global_map(query.name, reader[query.name],
+                                            data.camera_of(query), retrieved, index, reader,
+                                            verified, options)
+
+        _localize_every_k("task2b", data, ranked, ks, localize, outputs, thresholds, naming,
+                          descriptor, feature)
