@@ -13,7 +13,8 @@ import pytest
 from helpers.kapture_layouts import HEADER, build_dataset, matches_items, write_feature_folder
 from locbench.dataset import DatasetError
 from locbench.features_io import FeatureFileError
-from locbench.kapture import find_feature_folder, read_kapture_dataset, read_kapture_matches
+from locbench.kapture import read_kapture_dataset
+from locbench.kapture_features import find_feature_folder, read_kapture_matches
 from locbench.local_features.precomputed import PrecomputedFeatures
 from locbench.precomputed import read_precomputed_descriptors
 

@@ -35,7 +35,7 @@ import h5py
 import numpy as np
 
 from .features_io import FeatureFileError
-from .kapture import FeatureFolder, feature_types, find_feature_folder
+from .kapture_features import FeatureFolder, feature_types, find_feature_folder
 
 LAYOUTS = ("auto", "kapture", "locbench", "hloc", "vpr-methods-evaluation")
 VPR_FILES = ("database_descriptors.npy", "queries_descriptors.npy")
