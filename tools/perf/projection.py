@@ -478,6 +478,12 @@ def _fmt_hours(value: float) -> str:
     return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
 
 
+def _fmt_gb(value: float) -> str:
+    if math.isnan(value):
+        return "n/a"
+    return f"{value:,.0f}" if value >= 100 else f"{value:.3g}"
+
+
 def projection_summary(rows: list[Row]) -> str:
     """Per stage: CPU-hours per dataset and in total, jobs, the largest peak memory."""
     datasets, groups = _totals(rows)
@@ -491,11 +497,11 @@ def projection_summary(rows: list[Row]) -> str:
         peak = max(peak, g["peak"])
         lines.append(f"{stage[:28]:28s} {sum(g['jobs'].values()):6d} "
                      + " ".join(f"{_fmt_hours(g['cpu'].get(d, 0.0)):>12s}" for d in datasets)
-                     + f" {_fmt_hours(cpu):>12s} {g['peak']:9.3g}")
+                     + f" {_fmt_hours(cpu):>12s} {_fmt_gb(g['peak']):>9s}")
     lines.append(f"{'total':28s} {'':6s} "
                  + " ".join(f"{_fmt_hours(sum(g['cpu'].get(d, 0.0) for g in groups.values())):>12s}"
                             for d in datasets)
-                 + f" {_fmt_hours(total):>12s} {peak:9.3g}")
+                 + f" {_fmt_hours(total):>12s} {_fmt_gb(peak):>9s}")
     return "\n".join(lines)
 
 
@@ -515,9 +521,9 @@ def projection_markdown(rows: list[Row], machine_line: str) -> str:
         peak = max(peak, g["peak"])
         lines.append(f"| {stage} | {sum(g['jobs'].values())} | "
                      + " | ".join(_fmt_hours(g["cpu"].get(d, 0.0)) for d in datasets)
-                     + f" | {_fmt_hours(sum(g['cpu'].values()))} | {g['peak']:.3g} |")
+                     + f" | {_fmt_hours(sum(g['cpu'].values()))} | {_fmt_gb(g['peak'])} |")
     lines.append("| **total** | | " + " | ".join(_fmt_hours(total[d]) for d in datasets)
-                 + f" | **{_fmt_hours(sum(total.values()))}** | {peak:.3g} |")
+                 + f" | **{_fmt_hours(sum(total.values()))}** | {_fmt_gb(peak)} |")
     lines += ["", ("Retrieval pairs are shared between queries as much as on the harness's scene "
                    "(likely an upper bound); keypoints per image are the features' budgets "
                    "unless measured (R2D2: on Strecha at the grid's parameters); D2-Net's are "
