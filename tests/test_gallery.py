@@ -213,10 +213,9 @@ def require_chromium() -> Path:
     if not CHROMIUM.exists():
         message = (f"{CHROMIUM} is missing: the gallery is checked in a real browser "
                    "(apt-get install -y chromium)")
-        # CI installs it (.ci/run); where that failed, .ci/run says so and why.
-        if os.environ.get("CI") and not os.environ.get("LOCBENCH_NO_BROWSER"):
+        if os.environ.get("CI"):  # .ci/run installs it
             pytest.fail(message)
-        pytest.skip(f"{message}; {os.environ.get('LOCBENCH_NO_BROWSER', '')}")
+        pytest.skip(message)
     return CHROMIUM
 
 

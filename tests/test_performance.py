@@ -2,6 +2,7 @@
 paper grid's projection and --dry-run (no timing assertions)."""
 import csv
 import math
+import os
 import struct
 import subprocess
 import sys
@@ -220,6 +221,8 @@ def test_r2d2_precision_targets(quick_run):
     precision = {r["variant"]: r for r in _rows(rows, "r2d2_precision", "precision")}
     assert set(precision) == {"r2d2", "r2d2-float32"}
     if not (STRECHA.is_dir() and R2D2_WEIGHTS.is_file()):
+        # Outside CI the harness may run without ../shared; in CI it must measure.
+        assert not os.environ.get("CI"), f"{STRECHA} or {R2D2_WEIGHTS} is missing"
         assert delta["note"].startswith("skipped")
         assert all(r["note"].startswith("skipped") for r in precision.values())
         return
