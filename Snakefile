@@ -47,6 +47,7 @@ include: "workflow/rules/maps.smk"
 include: "workflow/rules/task1.smk"
 include: "workflow/rules/task2a.smk"
 include: "workflow/rules/task2b.smk"
+include: "workflow/rules/submissions.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/figures.smk"
@@ -55,9 +56,7 @@ include: "workflow/rules/figures.smk"
 rule all:
     """Every run, table and figure of the grid."""
     input:
-        task1_targets(),
-        task2a_targets(),
-        task2b_targets(),
+        [path for task in GRID.tasks for path in localization_targets(task)],
         table_targets(),
         figure_targets(),
     default_target: True

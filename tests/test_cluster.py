@@ -70,7 +70,7 @@ def test_profile_is_accepted_and_reaches_the_jobs(profile, tmp_path, tiny_config
     # A dry run parses every profile key (an unknown one stops Snakemake) and prints what each
     # job would get; the executor itself is not started.
     targets = ["results/tiny/features/sift.h5", "results/tiny/ground_truth/pose.h5"] + [
-        f"results/tiny/task1/{bound}/ewb/k1/poses.csv" for bound in ("oracle", "random")]
+        f"results/tiny/task1/{bound}/poses.csv" for bound in ("oracle", "random")]
     run = snakemake([*targets, "-n", "--workflow-profile", str(PROFILES / profile),
                      "--directory", str(tmp_path / "work"), "--configfile", str(tiny_config)],
                     cwd=tmp_path)

@@ -2,6 +2,7 @@
 match, a query that fails every way, all written as one row per query with its reason."""
 import cv2
 import numpy as np
+import pytest
 
 from helpers import defaults
 from helpers import strecha_sfm as data
@@ -10,7 +11,7 @@ from locbench.local_features import extract_features
 from locbench.pose_estimation import FEW_CORRESPONDENCES, localize_with_global_map
 from locbench.matching import match_descriptors, match_pairs
 from locbench.options import SubmissionNaming
-from locbench.query_results import QueryPose, read_query_poses, write_run
+from locbench.query_results import QueryPose, read_query_poses, write_job, write_run_submission
 
 
 def test_image_without_keypoints_goes_through_extraction_matching_and_localization(
@@ -46,7 +47,6 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
     """Half the queries fail: they keep their row, their reason, and count in the accuracy."""
     class Outputs:
         poses = tmp_path / "poses.csv"
-        submission = tmp_path / "submission.txt"
         errors = tmp_path / "errors.csv"
         accuracy = tmp_path / "accuracy.csv"
 
@@ -58,12 +58,57 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
             results.append(QueryPose(q.name, q.subsets, tuple(q.qvec), tuple(q.tvec)))
     labels = {"dataset": "strecha", "descriptor": "d", "feature": "f", "task": "task2b",
               "method": "global-sfm", "k": 5}
-    write_run(Outputs, strecha, results, [[0.25, 2.0]], labels, SubmissionNaming("", False, None))
-    rows = read_query_poses(Outputs.poses)
+    write_job(Outputs, strecha, [(labels, results)], [[0.25, 2.0]])
+    rows = read_query_poses(Outputs.poses, "global-sfm", 5)
     assert [r.name for r in rows] == [q.name for q in strecha.queries]
     assert [r.reason for r in rows if not r.localized] == ["too few inliers"] * 5
-    assert len(Outputs.submission.read_text().splitlines()) == 6
+    submission = tmp_path / "submission.txt"
+    assert write_run_submission(Outputs.poses, "global-sfm", 5, SubmissionNaming("", False, None),
+                                submission) == 6
+    assert len(submission.read_text().splitlines()) == 6
     import pandas as pd
     accuracy = pd.read_csv(Outputs.accuracy)
     assert accuracy.loc[0, "n_queries"] == 11
     assert abs(accuracy.loc[0, "accuracy"] - 6 / 11) < 1e-12
+
+
+def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
+    """One job's files hold all its runs; each run reads back alone, in dataset order, through
+    the poses, the errors and the submission; a run the job did not make is an error."""
+    from locbench.query_outcomes import PredictivenessError, read_run
+
+    class Outputs:
+        poses = tmp_path / "poses.csv"
+        errors = tmp_path / "errors.csv"
+        accuracy = tmp_path / "accuracy.csv"
+
+    def run(k, failed_every):
+        results = [QueryPose(q.name, q.subsets, reason="too few inliers") if i % failed_every == 0
+                   else QueryPose(q.name, q.subsets, tuple(q.qvec), tuple(q.tvec))
+                   for i, q in enumerate(strecha.queries)]
+        return ({"dataset": "strecha", "descriptor": "d", "feature": "sift", "task": "task2b",
+                 "method": "global-sfm", "k": k}, results)
+
+    write_job(Outputs, strecha, [run(3, 2), run(10, 3)], [[0.25, 2.0]])
+    names = [q.name for q in strecha.queries]
+    import pandas as pd
+    accuracy = pd.read_csv(Outputs.accuracy)
+    assert list(accuracy["k"].unique()) == [3, 10]
+    for k, n_failed in ((3, 6), (10, 4)):
+        rows = read_query_poses(Outputs.poses, "global-sfm", k)
+        assert [r.name for r in rows] == names
+        assert sum(not r.localized for r in rows) == n_failed
+        errors = read_run(Outputs.errors, "strecha", "task2b", "d", "sift", k).errors
+        assert list(errors["query"]) == names and "k" not in errors.columns
+        assert int((~errors["localized"]).sum()) == n_failed
+        all_rows = accuracy[(accuracy.k == k) & (accuracy.subset == "all")]
+        assert all_rows["n_localized"].item() == 11 - n_failed
+        assert write_run_submission(Outputs.poses, "global-sfm", k,
+                                    SubmissionNaming("", False, None),
+                                    tmp_path / f"k{k}.txt") == 11 - n_failed
+    with pytest.raises(ValueError, match=r"poses\.csv: no rows of run method='global-sfm', k=5"):
+        read_query_poses(Outputs.poses, "global-sfm", 5)
+    with pytest.raises(PredictivenessError, match=r"errors\.csv: no rows of run .*k=5"):
+        read_run(Outputs.errors, "strecha", "task2b", "d", "sift", 5)
+    with pytest.raises(ValueError, match=r"\(global-sfm, k=3\): query results do not cover"):
+        write_job(Outputs, strecha, [(run(3, 2)[0], run(3, 2)[1][1:])], [[0.25, 2.0]])

@@ -76,11 +76,17 @@ def test_every_output_is_complete(finished):
     assert len(runs) == 8 + 2 * 2 + 4 * 2
     assert localization["accuracy"].between(0, 1).all()
     assert set(localization["subset"]) == {"day", "night", "all"}
-    for poses in results.glob("tiny/task*/*/*/k*/poses.csv"):
+    jobs = [*results.glob("tiny/task1/*/poses.csv"), *results.glob("tiny/task2*/*/*/poses.csv")]
+    assert len(jobs) == 4 + 2 * 4  # Task 1: one job per descriptor; Task 2: per feature too
+    n_runs = 0
+    for poses in jobs:
         table = pd.read_csv(poses)
-        assert len(table) == 6 and table["name"].is_unique, poses
+        for (method, k), run in table.groupby(["method", "k"]):  # one row per query and run
+            assert len(run) == 6 and run["name"].is_unique, (poses, method, k)
+            n_runs += 1
         failed = table[table["status"] == "failed"]
         assert failed["reason"].notna().all() and (failed["reason"] != "").all()
+    assert n_runs == len(runs)
     retrieval = pd.read_csv(results / RUN / "tables" / "retrieval_metrics.csv")
     oracle = retrieval[(retrieval.descriptor == "oracle") & (retrieval.metric == "R@k")
                        & (retrieval.relevance == "pose") & (retrieval.subset == "all")]
@@ -198,7 +204,7 @@ def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     config = yaml.safe_load(yaml.safe_dump(TINY))
     config["descriptors"]["tpr-ft"] = dict(TINY["descriptors"]["tpr"], fine_tune=True)
     config["grid"]["descriptors"].append("tpr-ft")
-    target = "results/tiny/task1/tpr-ft/ewb/k1/poses.csv"
+    target = "results/tiny/task1/tpr-ft/poses.csv"
     jobs = planned_jobs(finished, target, config=config)
     # Its twin `tpr` (the same entry without fine_tune) already trained the base model; the
     # backbone maps of the evaluated dataset's mapping images are new.

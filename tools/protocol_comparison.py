@@ -67,16 +67,14 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
             filters = dataclasses.replace(TriangulationOptions.from_config(run.global_map_section),
                                           **triangulation_changes)
             with tempfile.TemporaryDirectory() as tmp:
-                files = {f"k{K}_{part}": f"{tmp}/{part}.{ext}" for part, ext in
-                         (("poses", "csv"), ("submission", "txt"), ("errors", "csv"),
-                          ("accuracy", "csv"))}
+                files = {part: f"{tmp}/{part}.csv" for part in ("poses", "errors", "accuracy")}
                 common = dict(dataset=str(run.dataset_path),
                               features=run.features_path(feature),
                               ranking=run.retrieval_path(descriptor),
                               matches=[run.matches_path("map", feature),
                                        verified if ransac else shard],
-                              ks=[K], thresholds=wf.thresholds(), naming=run._naming(),
-                              descriptor=descriptor, feature=feature, **files)
+                              ks=[K], thresholds=wf.thresholds(), descriptor=descriptor,
+                              feature=feature, **files)
                 if task == "task2b":
                     if triangulation_changes:
                         model = f"{tmp}/model"
@@ -92,7 +90,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                     stages.localize_local_sfm(pose=pose,
                                               model=LocalModelOptions.from_config(cfg["task2a"]),
                                               triangulation=filters, **common)
-                accuracy = pd.read_csv(files[f"k{K}_accuracy"])
+                accuracy = pd.read_csv(files["accuracy"])
             for _, row in accuracy[accuracy.subset == "all"].iterrows():
                 rows.append({"dataset": run.name, "descriptor": descriptor, "task": task,
                              "variant": variant, "threshold": row.threshold,

@@ -28,6 +28,7 @@ import pandas as pd
 
 from locbench import stages
 from locbench.dataset import Dataset
+from locbench.evaluation import TASK2_METHODS
 from locbench.features_io import read_pairs
 from locbench.options import (DescriptorSpec, FeatureSpec, FrustumOptions, LocalModelOptions,
                               MatchingOptions, PoseEstimationOptions, PoseRelevanceOptions,
@@ -246,10 +247,17 @@ class Run:
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
+        """The files of a job serving one run (the workflow's job files), its submission, and
+        the run's method and k (the key of its rows)."""
         folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
-        return SimpleNamespace(**{part: str(folder / f"{part}.{ext}") for part, ext in
-                                  (("poses", "csv"), ("submission", "txt"), ("errors", "csv"),
-                                   ("accuracy", "csv"))})
+        method = variant if task == "task1" else TASK2_METHODS[task]
+        return SimpleNamespace(**{part: str(folder / f"{part}.csv")
+                                  for part in ("poses", "errors", "accuracy")},
+                               submission=str(folder / "submission.txt"), method=method, k=k)
+
+    def _write_submission(self, outputs) -> None:
+        stages.write_submission(poses=outputs.poses, method=outputs.method, k=outputs.k,
+                                naming=self._naming(), submission=outputs.submission)
 
     def _naming(self) -> SubmissionNaming:
         return SubmissionNaming.from_config({"submission_prefix": "",
@@ -266,9 +274,9 @@ class Run:
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
                                    self.retrieval_shard(descriptor, k, feature)],
-                          ks=[k], thresholds=thresholds(), naming=self._naming(),
-                          descriptor=descriptor, feature=feature,
-                          **{f"k{k}_{part}": path for part, path in vars(outputs).items()})
+                          ks=[k], thresholds=thresholds(), descriptor=descriptor,
+                          feature=feature, poses=outputs.poses, errors=outputs.errors,
+                          accuracy=outputs.accuracy)
             pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
             if task == "task2b":
                 folder, _ = self.model_path("map", feature)
@@ -278,6 +286,7 @@ class Run:
                     pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),
                     triangulation=TriangulationOptions.from_config(self.global_map_section),
                     **common)
+            self._write_submission(outputs)
             return outputs
         return self._once(("localize", task, descriptor, k, feature), compute)
 
@@ -291,9 +300,9 @@ class Run:
             stages.approximate_poses(
                 dataset=str(self.dataset_path), ranking=self.retrieval_path(descriptor),
                 methods=[method], ks=[k], alpha=config()["task1"]["alpha"],
-                thresholds=thresholds(), naming=self._naming(), descriptor=descriptor,
-                **{f"{method}_k{k}_{part}": path for part, path in vars(outputs).items()},
-                **inputs)
+                thresholds=thresholds(), descriptor=descriptor, poses=outputs.poses,
+                errors=outputs.errors, accuracy=outputs.accuracy, **inputs)
+            self._write_submission(outputs)
             return outputs
         return self._once(("task1", descriptor, method, k), compute)
 
@@ -302,8 +311,11 @@ def read_outputs(outputs):
     """(per-query poses, errors DataFrame, accuracy DataFrame) of one localization run."""
     import pandas as pd
 
-    return (read_query_poses(outputs.poses), pd.read_csv(outputs.errors),
-            pd.read_csv(outputs.accuracy))
+    def of_run(frame):
+        return frame[(frame.method == outputs.method) & (frame.k == outputs.k)]
+
+    return (read_query_poses(outputs.poses, outputs.method, outputs.k),
+            of_run(pd.read_csv(outputs.errors)), of_run(pd.read_csv(outputs.accuracy)))
 
 
 def accuracy_of(outputs, subset: str, threshold: tuple[float, float]) -> tuple[float, int, int]:

@@ -28,14 +28,13 @@ JOB_IMPORTS = {
     "task2a": ("import snakemake.script",
                "from locbench import logs",
                ("from locbench.options import (LocalModelOptions, PoseEstimationOptions, "
-                "SubmissionNaming, TriangulationOptions, thresholds_from_config)"),
+                "TriangulationOptions, thresholds_from_config)"),
                "from locbench.stages import localize_local_sfm",
                "import locbench.pose_estimation",
                "import pycolmap"),
     "task2b": ("import snakemake.script",
                "from locbench import logs",
-               ("from locbench.options import PoseEstimationOptions, SubmissionNaming, "
-                "thresholds_from_config"),
+               "from locbench.options import PoseEstimationOptions, thresholds_from_config",
                "from locbench.stages import localize_global_map",
                "import locbench.pose_estimation, locbench.sfm",
                "import pycolmap"),

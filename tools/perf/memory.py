@@ -93,17 +93,13 @@ def _map_building(dataset, features, config, threads, folder) -> None:
 
 def _task2(task, inputs, config, ks, folder) -> None:
     from locbench import stages
-    from locbench.options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
+    from locbench.options import (LocalModelOptions, PoseEstimationOptions,
                                   TriangulationOptions, thresholds_from_config)
 
-    outputs = {f"k{k}_{part}": f"{folder}/k{k}/{name}" for k in ks
-               for part, name in (("poses", "poses.csv"), ("submission", "submission.txt"),
-                                  ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))}
+    outputs = {part: f"{folder}/{part}.csv" for part in ("poses", "errors", "accuracy")}
     common = dict(dataset=inputs.dataset, features=inputs.features, ranking=inputs.ranking,
                   matches=inputs.matches, ks=ks,
                   thresholds=thresholds_from_config(config["evaluation"]),
-                  naming=SubmissionNaming(submission_prefix="", submission_basename=False,
-                                          submission_components=None),
                   descriptor="oracle-pose", feature="sift", **outputs)
     seed = config["seed"]
     if task == "task2a":

@@ -96,7 +96,15 @@ def task1_methods(descriptor):
     return ["ewb"] if descriptor in BOUNDS else GRID.task1_methods
 
 
+def job_dir(dataset, task, descriptor, variant):
+    """The folder of the localization job that serves a run: Task 1's one job per descriptor
+    (every method and k), Task 2's one per descriptor and feature (every k)."""
+    base = f"{RESULTS}/{dataset}/{task}/{descriptor}"
+    return base if task == "task1" else f"{base}/{variant}"
+
+
 def run_dir(dataset, task, descriptor, variant, k):
+    """The folder of one run's submission file."""
     return f"{RESULTS}/{dataset}/{task}/{descriptor}/{variant}/k{k}"
 
 
@@ -115,17 +123,25 @@ def localization_runs(datasets=None):
     return runs
 
 
-# The files of one localization run (one task, descriptor, method or feature, k).
-RUN_FILES = (("poses", "poses.csv"), ("submission", "submission.txt"),
-             ("errors", "errors.csv"), ("accuracy", "accuracy.csv"))
+# The files of one localization job, every run's rows keyed by method and k: one file per
+# job, not per run, since Snakemake's planning time grows with the files it tracks.
+JOB_FILES = ("poses", "errors", "accuracy")
 
 
-def task2_outputs(task):
-    """Every k's run files of one Task 2 job (one job per dataset x descriptor x feature serves
-    every k: its inputs are read once)."""
-    base = f"{RESULTS}/{{dataset}}/{task}/{{descriptor}}/{{feature}}"
-    return {f"k{k}_{part}": f"{base}/k{k}/{name}"
-            for k in GRID.k[task] for part, name in RUN_FILES}
+def job_outputs(task):
+    """The files of one localization job, for its rule's output."""
+    base = job_dir("{dataset}", task, "{descriptor}", "{feature}")
+    return {part: f"{base}/{part}.csv" for part in JOB_FILES}
+
+
+def localization_targets(task):
+    """Every job's poses of a task; for a dataset without query ground truth (whose results
+    are the files it submits to visuallocalization.net) also every run's submission."""
+    runs = [run for run in localization_runs() if run[1] == task]
+    jobs = [f"{job_dir(*run[:4])}/poses.csv" for run in runs]
+    submissions = [f"{run_dir(*run)}/submission.txt" for run in runs
+                   if not has_query_ground_truth(run[0])]
+    return list(dict.fromkeys(jobs)) + submissions
 
 
 def naming_section(wildcards):

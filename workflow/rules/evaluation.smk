@@ -16,7 +16,7 @@ def run_records(runs=None):
     return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
              "k": k, "method": variant if task == "task1" else TASK2_METHODS[task],
              "feature": "none" if task == "task1" else variant,
-             "errors": f"{run_dir(dataset, task, descriptor, variant, k)}/errors.csv"}
+             "errors": f"{job_dir(dataset, task, descriptor, variant)}/errors.csv"}
             for dataset, task, descriptor, variant, k in (evaluated_runs() if runs is None
                                                           else runs)]
 
@@ -39,7 +39,7 @@ def table_targets():
 rule localization_table:
     """Gather every run's accuracy into one table."""
     input:
-        parts=[f"{run_dir(*run)}/accuracy.csv" for run in evaluated_runs()],
+        parts=list(dict.fromkeys(f"{job_dir(*run[:4])}/accuracy.csv" for run in evaluated_runs())),
     output:
         table=report(LOCALIZATION_TABLE, category="Tables", caption="../report/localization.rst"),
     log:
@@ -55,7 +55,7 @@ rule localization_table:
 rule query_outcomes_table:
     """Gather every run's per-query outcomes into one table, the input of the per-query analyses."""
     input:
-        errors=[run["errors"] for run in run_records()],
+        errors=list(dict.fromkeys(run["errors"] for run in run_records())),
     output:
         table=QUERY_OUTCOMES_TABLE,
     params:

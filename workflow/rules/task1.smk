@@ -3,16 +3,6 @@
 # costs a process start and the reading of its inputs (about half a core-second).
 
 
-def task1_outputs(methods):
-    base = f"{RESULTS}/{{dataset}}/task1/{{descriptor}}"
-    return {f"{method}_k{k}_{part}": f"{base}/{method}/k{k}/{name}"
-            for method in methods for k in GRID.k["task1"] for part, name in RUN_FILES}
-
-
-def task1_targets():
-    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task1"]
-
-
 rule approximate_poses:
     """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI, for every k."""
     input:
@@ -20,7 +10,7 @@ rule approximate_poses:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     output:
-        **task1_outputs(GRID.task1_methods),
+        **job_outputs("task1"),
     wildcard_constraints:
         descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
     params:
@@ -28,7 +18,6 @@ rule approximate_poses:
         ks=GRID.k["task1"],
         task1=config["task1"],
         evaluation=config["evaluation"],
-        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1
@@ -45,7 +34,7 @@ rule approximate_poses_of_bound:
         dataset=dataset_json,
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
     output:
-        **task1_outputs(["ewb"]),
+        **job_outputs("task1"),
     wildcard_constraints:
         descriptor=wildcard_pattern(BOUNDS),
     params:
@@ -53,7 +42,6 @@ rule approximate_poses_of_bound:
         ks=GRID.k["task1"],
         task1=config["task1"],
         evaluation=config["evaluation"],
-        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1

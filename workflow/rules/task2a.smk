@@ -2,9 +2,6 @@
 # database images with their poses fixed, the query registered in it by PnP.
 
 
-def task2a_targets():
-    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task2a"]
-
 
 rule localize_local_sfm:
     """Localize every query against a local model of its top-k retrieved images."""
@@ -14,14 +11,13 @@ rule localize_local_sfm:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         matches=lambda w: match_shards(w.dataset, w.feature, w.descriptor),
     output:
-        **task2_outputs("task2a"),
+        **job_outputs("task2a"),
     params:
         ks=GRID.k["task2a"],
         task2a=config["task2a"],
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
         evaluation=config["evaluation"],
-        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}.log",
     benchmark:

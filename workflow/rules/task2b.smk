@@ -2,9 +2,6 @@
 # map's tracks, PnP.
 
 
-def task2b_targets():
-    return [f"{run_dir(*run)}/poses.csv" for run in localization_runs() if run[1] == "task2b"]
-
 
 rule localize_global_map:
     """Localize every query against the global map through its top-k retrieved images."""
@@ -15,13 +12,12 @@ rule localize_global_map:
         matches=lambda w: match_shards(w.dataset, w.feature, w.descriptor),
         model=f"{RESULTS}/{{dataset}}/maps/{{feature}}/model",
     output:
-        **task2_outputs("task2b"),
+        **job_outputs("task2b"),
     params:
         ks=GRID.k["task2b"],
         task2b=config["task2b"],
         seed=config["seed"],
         evaluation=config["evaluation"],
-        naming=naming_section,
     log:
         f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}.log",
     benchmark:

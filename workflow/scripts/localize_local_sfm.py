@@ -1,6 +1,6 @@
 """Rule localize_local_sfm: locbench.stages.localize_local_sfm."""
 from locbench import logs
-from locbench.options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
+from locbench.options import (LocalModelOptions, PoseEstimationOptions,
                               TriangulationOptions, thresholds_from_config)
 from locbench.stages import localize_local_sfm
 
@@ -10,6 +10,5 @@ localize_local_sfm(**snakemake.input, **snakemake.output, ks=p.ks,
                    pose=PoseEstimationOptions.from_config(p.task2a, seed=p.seed),
                    model=LocalModelOptions.from_config(p.task2a),
                    triangulation=TriangulationOptions.from_config(p.global_map),
-                   thresholds=thresholds_from_config(p.evaluation),
-                   naming=SubmissionNaming.from_config(p.naming), descriptor=w.descriptor,
+                   thresholds=thresholds_from_config(p.evaluation), descriptor=w.descriptor,
                    feature=w.feature)

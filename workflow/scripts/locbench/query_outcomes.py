@@ -232,8 +232,8 @@ def _bool_column(frame: pd.DataFrame, column: str, where: str) -> np.ndarray:
 
 
 def run_labels(task: str, variant: str) -> tuple[str, str]:
-    """(method, feature) of a run folder's variant: Task 1's variant is its method, Task 2's
-    its local feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` layout)."""
+    """(method, feature) of a run's variant: Task 1's variant is its method, Task 2's its local
+    feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` run names)."""
     if task == "task1":
         return variant, "none"
     if task in TASK2_METHODS:
@@ -241,16 +241,14 @@ def run_labels(task: str, variant: str) -> tuple[str, str]:
     raise PredictivenessError(f"unknown task {task!r} (expected task1, task2a or task2b)")
 
 
-def read_run(path: str | os.PathLike, dataset: str, task: str, descriptor: str, variant: str,
-             k: int) -> Run:
-    """The Run of an ``errors.csv`` with the labels its rule gives it (``variant``: Task 1's
-    method or Task 2's local feature)."""
+def read_errors_file(path: str | os.PathLike) -> pd.DataFrame:
+    """A localization job's ``errors.csv`` as written (every run's rows; see read_run)."""
     path = Path(path)
-    method, feature = run_labels(task, variant)
     if not path.exists():
         raise FileNotFoundError(f"{path}: the run's errors file does not exist")
     try:
-        errors = pd.read_csv(path, dtype={"query": str, "subsets": str, "reason": str},
+        errors = pd.read_csv(path, dtype={"query": str, "subsets": str, "reason": str,
+                                          "method": str},
                              keep_default_na=False, na_values={"position_error_m": ["", "nan"],
                                                                "rotation_error_deg": ["", "nan"]})
     except pd.errors.EmptyDataError as error:
@@ -258,7 +256,29 @@ def read_run(path: str | os.PathLike, dataset: str, task: str, descriptor: str, 
     for column in ("position_error_m", "rotation_error_deg"):
         if column in errors.columns:
             errors[column] = pd.to_numeric(errors[column], errors="raise")
+    return errors
+
+
+def run_of_errors(errors: pd.DataFrame, path, dataset: str, task: str, descriptor: str,
+                  variant: str, k: int) -> Run:
+    """The Run of one (task, variant, k) among the rows of an errors file read by
+    read_errors_file: a job's file keys its runs by its ``method`` and ``k`` columns; a file
+    without them holds one run."""
+    method, feature = run_labels(task, variant)
+    if "method" in errors.columns and "k" in errors.columns:
+        rows = errors[(errors["method"] == method) & (errors["k"] == int(k))]
+        if rows.empty:
+            raise PredictivenessError(f"{path}: no rows of run method={method!r}, k={k} (it has "
+                                      f"{sorted(set(zip(errors['method'], errors['k'])))})")
+        errors = rows.drop(columns=["method", "k"]).reset_index(drop=True)
     return Run(dataset, task, method, feature, descriptor, int(k), errors, str(path))
+
+
+def read_run(path: str | os.PathLike, dataset: str, task: str, descriptor: str, variant: str,
+             k: int) -> Run:
+    """The Run of one (task, variant, k) in an ``errors.csv`` with the labels its rule gives it
+    (``variant``: Task 1's method or Task 2's local feature)."""
+    return run_of_errors(read_errors_file(path), path, dataset, task, descriptor, variant, k)
 
 
 def group_runs(runs: Iterable[Run]) -> dict[tuple, dict[str, Run]]:
@@ -310,10 +330,13 @@ def write_outcomes_table(runs: Sequence[Mapping], path: str | os.PathLike) -> in
     errors}) into one CSV under the run's labels; returns the number of rows."""
     from .io_utils import atomic_path
 
-    frames = []
+    frames, files = [], {}
     for record in runs:
-        run = read_run(record["errors"], record["dataset"], record["task"],
-                       record["descriptor"], record["variant"], record["k"])
+        source = record["errors"]
+        if source not in files:  # a job's file holds several runs: read once
+            files[source] = read_errors_file(source)
+        run = run_of_errors(files[source], source, record["dataset"], record["task"],
+                            record["descriptor"], record["variant"], record["k"])
         labels = pd.DataFrame({c: [record[c]] * len(run.errors) for c in RUN_LABELS})
         frames.append(pd.concat([labels, run.errors], axis=1))
     table = (pd.concat(frames, ignore_index=True) if frames

@@ -1,10 +1,21 @@
-"""Per-query localization output: one row per query of the dataset, localized or not.
+"""Per-query localization output: one row per query of the dataset and run, localized or not.
 
-``poses.csv`` columns: name, subsets (``;``-joined), status (localized | failed), reason (empty
-when localized), qw, qx, qy, qz, tx, ty, tz (world-to-camera; empty when failed),
-n_retrieved, n_matches, n_correspondences, n_inliers, n_model_points, retrieved (``;``-joined
-database image names used). ``submission.txt`` is the visuallocalization.net file:
-``name qw qx qy qz tx ty tz`` for each localized query.
+A localization job serves several runs (Task 1: every method and k; Task 2: every k) and writes
+three files for all of them, each row keyed by the run's ``method`` and ``k``:
+
+- ``poses.csv``: method, k, name, subsets (``;``-joined), status (localized | failed), reason
+  (empty when localized), qw, qx, qy, qz, tx, ty, tz (world-to-camera; empty when failed),
+  n_retrieved, n_matches, n_correspondences, n_inliers, n_model_points, retrieved
+  (``;``-joined database image names used);
+- ``errors.csv``: method, k, then ``evaluation.evaluate_queries``'s per-query columns and the
+  failure reason;
+- ``accuracy.csv``: the accuracy per subset and threshold, under the table's key columns.
+
+One file per job, not per run, because Snakemake's cost in planning grows with the files it
+tracks: 4 files for each of the default's 648 runs made up 91% of them.
+
+``submission.txt`` is the visuallocalization.net file of one run, written from the job's
+``poses.csv`` (``write_run_submission``): ``name qw qx qy qz tx ty tz`` per localized query.
 """
 from __future__ import annotations
 
@@ -17,6 +28,7 @@ from pathlib import PurePosixPath
 from .io_utils import atomic_path
 from .options import SubmissionNaming
 
+RUN_KEY = ["method", "k"]  # the leading columns of a job's poses.csv and errors.csv
 COLUMNS = ["name", "subsets", "status", "reason", "qw", "qx", "qy", "qz", "tx", "ty", "tz",
            "n_retrieved", "n_matches", "n_correspondences", "n_inliers", "n_model_points",
            "retrieved"]
@@ -49,34 +61,54 @@ class QueryPose:
                 self.n_model_points, ";".join(self.retrieved)]
 
 
-def write_query_poses(path: str | os.PathLike, results: list[QueryPose],
-                      expected_names: list[str]) -> None:
-    """Write one row per expected query, in that order; a missing or extra query is a bug."""
-    by_name = {r.name: r for r in results}
+def _check_covers(where, results: list[QueryPose], expected_names: list[str]) -> None:
+    """One row per expected query; a missing or extra query is a bug."""
+    by_name = {r.name for r in results}
     missing = [n for n in expected_names if n not in by_name]
     extra = [n for n in by_name if n not in set(expected_names)]
     if missing or extra or len(by_name) != len(results):
-        raise ValueError(f"{path}: query results do not cover the dataset's queries exactly "
+        raise ValueError(f"{where}: query results do not cover the dataset's queries exactly "
                          f"(missing {missing[:3]}, extra {extra[:3]})")
+
+
+def write_query_poses(path: str | os.PathLike, runs: list[tuple[str, int, list[QueryPose]]],
+                      expected_names: list[str]) -> None:
+    """Write every run's (method, k, results) rows, one per expected query in that order."""
+    for method, k, results in runs:
+        _check_covers(f"{path} ({method}, k={k})", results, expected_names)
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as out:
         writer = csv.writer(out)
-        writer.writerow(COLUMNS)
-        for name in expected_names:
-            writer.writerow(by_name[name].row())
+        writer.writerow(RUN_KEY + COLUMNS)
+        for method, k, results in runs:
+            by_name = {r.name: r for r in results}
+            for name in expected_names:
+                writer.writerow([method, k, *by_name[name].row()])
 
 
-def read_query_poses(path: str | os.PathLike) -> list[QueryPose]:
+def read_query_poses(path: str | os.PathLike, method: str, k: int) -> list[QueryPose]:
+    """The rows of one run (``method``, ``k``) of a job's poses.csv, in file order."""
     out = []
     with open(path, newline="") as f:
-        for row in csv.DictReader(f):
+        reader = csv.DictReader(f)
+        absent = [c for c in RUN_KEY + COLUMNS if c not in (reader.fieldnames or [])]
+        if absent:
+            raise ValueError(f"{path}: missing column(s) {absent}")
+        for line, row in enumerate(reader, start=2):
+            if row["method"] != method or row["k"] != str(int(k)):
+                continue
             localized = row["status"] == "localized"
-            out.append(QueryPose(
-                row["name"], tuple(s for s in row["subsets"].split(";") if s),
-                tuple(float(row[c]) for c in ("qw", "qx", "qy", "qz")) if localized else None,
-                tuple(float(row[c]) for c in ("tx", "ty", "tz")) if localized else None,
-                row["reason"], int(row["n_retrieved"]), int(row["n_matches"]),
-                int(row["n_correspondences"]), int(row["n_inliers"]), int(row["n_model_points"]),
-                [s for s in row["retrieved"].split(";") if s]))
+            try:
+                out.append(QueryPose(
+                    row["name"], tuple(s for s in row["subsets"].split(";") if s),
+                    tuple(float(row[c]) for c in ("qw", "qx", "qy", "qz")) if localized else None,
+                    tuple(float(row[c]) for c in ("tx", "ty", "tz")) if localized else None,
+                    row["reason"], int(row["n_retrieved"]), int(row["n_matches"]),
+                    int(row["n_correspondences"]), int(row["n_inliers"]),
+                    int(row["n_model_points"]), [s for s in row["retrieved"].split(";") if s]))
+            except ValueError as error:
+                raise ValueError(f"{path}, line {line}: {error}") from error
+    if not out:
+        raise ValueError(f"{path}: no rows of run method={method!r}, k={k}")
     return out
 
 
@@ -101,37 +133,54 @@ def write_submission(path: str | os.PathLike, results: list[QueryPose], prefix: 
                 out.write(f"{submission_name(r.name, prefix, basename, components)} {values}\n")
 
 
-def write_run(outputs, dataset, results: list[QueryPose], thresholds, labels: dict,
-              naming: SubmissionNaming) -> None:
-    """Write every output of one localization run: poses, submission, errors and accuracy.
+def write_run_submission(poses: str | os.PathLike, method: str, k: int,
+                         naming: SubmissionNaming, submission: str | os.PathLike) -> int:
+    """One run's submission file from its job's poses.csv; returns the queries it lists."""
+    results = read_query_poses(poses, method, k)
+    write_submission(submission, results, naming.submission_prefix, naming.submission_basename,
+                     naming.submission_components)
+    return sum(r.localized for r in results)
+
+
+def write_job(outputs, dataset, runs: list[tuple[dict, list[QueryPose]]], thresholds) -> None:
+    """Write the files of one localization job (``outputs``: poses, errors, accuracy) for its
+    runs, each a (labels, one QueryPose per query) pair; labels: dataset, descriptor, feature,
+    task, method, k (the accuracy table's key columns).
 
     The evaluation is part of the localization job (not a job of its own) because it costs
     milliseconds while a job costs a process start; a dataset without query ground truth gets
     the per-query errors as NaN and an accuracy table with no rows.
-    ``labels``: dataset, descriptor, feature, task, method, k (the table's key columns).
     """
     import pandas as pd
 
     from .evaluation import evaluate_queries
 
     queries = dataset.queries
-    write_query_poses(outputs.poses, results, [q.name for q in queries])
-    write_submission(outputs.submission, results, naming.submission_prefix,
-                     naming.submission_basename, naming.submission_components)
-    estimated = {r.name: (r.qvec, r.tvec) if r.localized else None for r in results}
+    names = [q.name for q in queries]
+    write_query_poses(outputs.poses, [(labels["method"], labels["k"], results)
+                                      for labels, results in runs], names)
     ground_truth = {q.name: (q.qvec, q.tvec) for q in queries if q.pose is not None}
-    per_query, summary = evaluate_queries([q.name for q in queries],
-                                          {q.name: list(q.subsets) for q in queries},
-                                          estimated, ground_truth,
-                                          [tuple(t) for t in thresholds], subsets=dataset.subsets)
-    errors = pd.DataFrame(per_query)
-    errors["reason"] = [r.reason for r in results]
-    summary = pd.DataFrame(summary)
-    if not dataset.has_query_poses:
-        summary = summary.iloc[0:0]
-    for position, column in enumerate(("dataset", "descriptor", "feature", "task", "method", "k")):
-        summary.insert(position if position == 0 else position + 1, column, labels[column])
+    errors, summaries = [], []
+    for labels, results in runs:
+        estimated = {r.name: (r.qvec, r.tvec) if r.localized else None for r in results}
+        per_query, summary = evaluate_queries(names, {q.name: list(q.subsets) for q in queries},
+                                              estimated, ground_truth,
+                                              [tuple(t) for t in thresholds],
+                                              subsets=dataset.subsets)
+        by_name = {r.name: r for r in results}
+        run_errors = pd.DataFrame(per_query)
+        run_errors["reason"] = [by_name[name].reason for name in names]
+        for position, column in enumerate(RUN_KEY):
+            run_errors.insert(position, column, labels[column])
+        errors.append(run_errors)
+        summary = pd.DataFrame(summary)
+        if not dataset.has_query_poses:
+            summary = summary.iloc[0:0]
+        for position, column in enumerate(("dataset", "descriptor", "feature", "task", "method",
+                                           "k")):
+            summary.insert(position if position == 0 else position + 1, column, labels[column])
+        summaries.append(summary)
     with atomic_path(outputs.errors) as tmp:
-        errors.to_csv(tmp, index=False)
+        pd.concat(errors, ignore_index=True).to_csv(tmp, index=False)
     with atomic_path(outputs.accuracy) as tmp:
-        summary.to_csv(tmp, index=False)
+        pd.concat(summaries, ignore_index=True).to_csv(tmp, index=False)

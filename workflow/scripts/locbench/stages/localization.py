@@ -1,5 +1,6 @@
-"""Stages of workflow/rules/task1.smk, task2a.smk and task2b.smk: one localization run over
-every query of a dataset, evaluated in the same job (its errors and accuracy)."""
+"""Stages of workflow/rules/task1.smk, task2a.smk and task2b.smk: the localization runs of one
+job (Task 1: every method and k; Task 2: every k) over every query of a dataset, evaluated in
+the same job (their errors and accuracy), and one run's submission file."""
 from __future__ import annotations
 
 import logging
@@ -15,25 +16,22 @@ from ..features_io import LocalFeatureReader, merge_matches, read_matches
 from ..logs import Progress
 from ..options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
                        TriangulationOptions)
-from ..query_results import QueryPose, write_run
+from ..query_results import QueryPose, write_job, write_run_submission
 from ..retrieval import read_retrieval
 
 log = logging.getLogger("locbench")
 
-RUN_PARTS = ("poses", "submission", "errors", "accuracy")
 
-
-def _run_files(poses: str, submission: str, errors: str, accuracy: str) -> SimpleNamespace:
-    return SimpleNamespace(poses=poses, submission=submission, errors=errors, accuracy=accuracy)
+def _job_files(poses: str, errors: str, accuracy: str) -> SimpleNamespace:
+    return SimpleNamespace(poses=poses, errors=errors, accuracy=accuracy)
 
 
 def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: list[int],
-                      alpha: float, thresholds, naming: SubmissionNaming, descriptor: str,
-                      descriptors: str | None = None, **outputs: str) -> None:
+                      alpha: float, thresholds, descriptor: str, poses: str, errors: str,
+                      accuracy: str, descriptors: str | None = None) -> None:
     """Task 1: each query pose as a combination of its top-k retrieved poses, for each method
-    (EWB, BDI, CSI) and each k of ``ks``. ``outputs`` holds ``<method>_k<k>_<part>`` paths for
-    the parts of RUN_PARTS; without ``descriptors`` (the oracle and random bounds have no
-    vectors) only EWB runs."""
+    (EWB, BDI, CSI) and each k of ``ks``, into the job's poses, errors and accuracy files;
+    without ``descriptors`` (the oracle and random bounds have no vectors) only EWB runs."""
     from ..features_io import read_global_descriptors
     from ..pose_approximation import approximate_poses as approximate
 
@@ -44,6 +42,7 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
     if descriptors is not None:
         desc = read_global_descriptors(descriptors)
         query_desc, db_desc = desc["query"][1], desc["mapping"][1]
+    runs = {}
     for k in ks:
         for method in methods:
             estimates = approximate(method, ranked.indices, query_desc, db_desc, db_poses, k,
@@ -53,26 +52,20 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
                 used = ranked.retrieved_names(qi, k)
                 results.append(QueryPose(query.name, query.subsets, tuple(qvec), tuple(tvec),
                                          n_retrieved=len(used), retrieved=used))
-            files = _run_files(**{part: outputs[f"{method}_k{k}_{part}"] for part in RUN_PARTS})
             labels = {"dataset": data.name, "descriptor": descriptor, "feature": "none",
                       "task": "task1", "method": method, "k": k}
-            write_run(files, data, results, thresholds, labels, naming)
+            runs[method, k] = (labels, results)
             log.info("%s k=%d: %d queries approximated", method, k, len(results))
+    # Rows in the order of the job's runs as the tables list them: method, then k.
+    write_job(_job_files(poses, errors, accuracy), data,
+              [runs[method, k] for method in methods for k in ks], thresholds)
 
 
-def _write_task2_run(task, data, results, files, thresholds, naming, descriptor, feature, k):
-    labels = {"dataset": data.name, "descriptor": descriptor, "feature": feature, "task": task,
-              "method": TASK2_METHODS[task], "k": k}
-    write_run(files, data, results, thresholds, labels, naming)
-    failures = Counter(r.reason for r in results if not r.localized)
-    log.info("%s %s/%s k=%d: %d of %d localized; failures %s", task, descriptor, feature, k,
-             sum(r.localized for r in results), len(results), dict(failures))
-
-
-def _localize_every_k(task, data, ranked, ks, localize, outputs, thresholds, naming, descriptor,
+def _localize_every_k(task, data, ranked, ks, localize, files, thresholds, descriptor,
                       feature) -> None:
-    """Each k of ``ks``: every query through ``localize(query, its top k)``, then its run's
+    """Each k of ``ks``: every query through ``localize(query, its top k)``; then the job's
     files. A query that fails is a failed row, never dropped."""
+    runs = []
     for k in ks:
         results = []
         progress = Progress(log, len(data.queries), f"{task} k={k} queries")
@@ -80,24 +73,28 @@ def _localize_every_k(task, data, ranked, ks, localize, outputs, thresholds, nam
             retrieved = ranked.retrieved_names(qi, k)
             results.append(localize(query, retrieved).to_query_pose(query.subsets, retrieved))
             progress()
-        _write_task2_run(task, data, results, task2_files(outputs, k), thresholds, naming,
-                         descriptor, feature, k)
+        failures = Counter(r.reason for r in results if not r.localized)
+        log.info("%s %s/%s k=%d: %d of %d localized; failures %s", task, descriptor, feature, k,
+                 sum(r.localized for r in results), len(results), dict(failures))
+        runs.append(({"dataset": data.name, "descriptor": descriptor, "feature": feature,
+                      "task": task, "method": TASK2_METHODS[task], "k": k}, results))
+    write_job(files, data, runs, thresholds)
 
 
-def task2_files(outputs: dict, k: int) -> SimpleNamespace:
-    """The run files of one k among a job's outputs (named ``k<k>_<part>``)."""
-    return _run_files(**{part: outputs[f"k{k}_{part}"] for part in RUN_PARTS})
+def write_submission(*, poses: str, method: str, k: int, naming: SubmissionNaming,
+                     submission: str) -> None:
+    """One run's visuallocalization.net submission file, from its job's poses."""
+    n = write_run_submission(poses, method, k, naming, submission)
+    log.info("%s (%s, k=%d): %d localized queries", submission, method, k, n)
 
 
 def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: list[str],
                        ks: list[int], pose: PoseEstimationOptions, model: LocalModelOptions,
-                       triangulation: TriangulationOptions, thresholds,
-                       naming: SubmissionNaming, descriptor: str, feature: str,
-                       **outputs: str) -> None:
+                       triangulation: TriangulationOptions, thresholds, descriptor: str,
+                       feature: str, poses: str, errors: str, accuracy: str) -> None:
     """Task 2a: localize every query against a local model of its top-k retrieved images, for
-    each k of ``ks`` (``outputs``: ``k<k>_<part>`` for the parts of RUN_PARTS; ``matches``:
-    the shards holding every pair the runs need). One job serves every k: the inputs are
-    read once."""
+    each k of ``ks``, into the job's poses, errors and accuracy files (``matches``: the shards
+    holding every pair the runs need). One job serves every k: the inputs are read once."""
     from ..pose_estimation import localize_with_local_model
 
     data = Dataset.read(dataset)
@@ -110,16 +107,16 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
                                              verified, verified, pose, model, triangulation,
                                              work_dir=work_dir)
 
-        _localize_every_k("task2a", data, ranked, ks, localize, outputs, thresholds, naming,
-                          descriptor, feature)
+        _localize_every_k("task2a", data, ranked, ks, localize,
+                          _job_files(poses, errors, accuracy), thresholds, descriptor, feature)
 
 
 def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
                         model: str, ks: list[int], options: PoseEstimationOptions, thresholds,
-                        naming: SubmissionNaming, descriptor: str, feature: str,
-                        **outputs: str) -> None:
+                        descriptor: str, feature: str, poses: str, errors: str,
+                        accuracy: str) -> None:
     """Task 2b: localize every query against the global map through its top-k images, for
-    each k of ``ks`` (``outputs`` as for localize_local_sfm)."""
+    each k of ``ks``, into the job's poses, errors and accuracy files."""
     from ..pose_estimation import localize_with_global_map
     from ..sfm import MapIndex, read_model
 
@@ -133,5 +130,5 @@ def localize_global_map(*, dataset: str, features: str, ranking: str, matches: l
                                             data.camera_of(query), retrieved, index, reader,
                                             verified, options)
 
-        _localize_every_k("task2b", data, ranked, ks, localize, outputs, thresholds, naming,
-                          descriptor, feature)
+        _localize_every_k("task2b", data, ranked, ks, localize,
+                          _job_files(poses, errors, accuracy), thresholds, descriptor, feature)
