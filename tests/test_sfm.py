@@ -207,6 +207,32 @@ def test_point_observations_and_index_agree(strecha_root):
     np.testing.assert_array_equal(index.coordinates([point_id])[0], some.xyz)
 
 
+def test_map_index_file_reads_back_as_built_from_the_model(strecha_root, tmp_path):
+    """index.npz (written beside the global map) is the index Task 2b would build from the
+    model, read without the model; a wrong file is an error that names it."""
+    root = data.root_of(strecha_root)
+    built = MapIndex.from_reconstruction(data.global_map(root))
+    built.write(tmp_path / "maps" / "index.npz")
+    back = MapIndex.read(tmp_path / "maps" / "index.npz")
+    assert sorted(back.point_of_keypoint) == sorted(built.point_of_keypoint)
+    for name, lookup in built.point_of_keypoint.items():
+        np.testing.assert_array_equal(back.point_of_keypoint[name], lookup)
+    np.testing.assert_array_equal(back.point_ids, built.point_ids)
+    np.testing.assert_array_equal(back.xyz, built.xyz)
+    some = built.observed_points(next(iter(built.point_of_keypoint)))[:5]
+    np.testing.assert_array_equal(back.coordinates(some), built.coordinates(some))
+    (tmp_path / "text.npz").write_text("not an archive")
+    with pytest.raises(ValueError, match=r"text\.npz: not a map index"):
+        MapIndex.read(tmp_path / "text.npz")
+    np.savez(tmp_path / "partial.npz", names=np.array(["a"]), offsets=np.array([0, 1]))
+    with pytest.raises(ValueError, match=r"partial\.npz: .*missing array\(s\) \['point_of_keypoint'"):
+        MapIndex.read(tmp_path / "partial.npz")
+    np.savez(tmp_path / "bad.npz", names=np.array(["a", "b"]), offsets=np.array([0, 1]),
+             point_of_keypoint=np.array([-1]), point_ids=np.array([0]), xyz=np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=r"bad\.npz: inconsistent map index \(2 images, 2 offsets"):
+        MapIndex.read(tmp_path / "bad.npz")
+
+
 def test_write_and_read_model(strecha_root, tmp_path):
     root = data.root_of(strecha_root)
     reconstruction = data.global_map(root)

@@ -77,15 +77,15 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                               feature=feature, **files)
                 if task == "task2b":
                     if triangulation_changes:
-                        model = f"{tmp}/model"
+                        index = f"{tmp}/index.npz"
                         stages.build_global_map(
                             dataset=str(run.dataset_path), features=run.features_path(feature),
                             pairs=run.pairs_path("map"), matches=run.matches_path("map", feature),
-                            model=model, stats=f"{tmp}/stats.json", feature=feature,
-                            options=filters, seed=cfg["seed"])
+                            model=f"{tmp}/model", stats=f"{tmp}/stats.json", index=index,
+                            feature=feature, options=filters, seed=cfg["seed"])
                     else:
-                        model, _ = run.model_path("map", feature)
-                    stages.localize_global_map(model=model, options=pose, **common)
+                        index = run.model_path("map", feature)[0] + "_index.npz"
+                    stages.localize_global_map(index=index, options=pose, **common)
                 else:
                     stages.localize_local_sfm(pose=pose,
                                               model=LocalModelOptions.from_config(cfg["task2a"]),

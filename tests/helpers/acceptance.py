@@ -133,12 +133,13 @@ class Run:
             folder = self._path("maps" if shard == "map" else "ground_truth",
                                 f"{shard}_{feature}_model")
             stats = folder + "_stats.json"
-            stage = stages.build_global_map if shard == "map" else stages.ground_truth_model
+            stage, index = ((stages.build_global_map, {"index": folder + "_index.npz"})
+                            if shard == "map" else (stages.ground_truth_model, {}))
             stage(dataset=str(self.dataset_path), features=self.features_path(feature),
                   pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
                   model=folder, stats=stats, feature=feature,
                   options=TriangulationOptions.from_config(self.global_map_section),
-                  seed=config()["seed"], threads=THREADS)
+                  seed=config()["seed"], threads=THREADS, **index)
             with open(stats) as f:
                 return folder, json.load(f)
         return self._once(("model", shard, feature), compute)
@@ -280,7 +281,7 @@ class Run:
             pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
             if task == "task2b":
                 folder, _ = self.model_path("map", feature)
-                stages.localize_global_map(model=folder, options=pose, **common)
+                stages.localize_global_map(index=folder + "_index.npz", options=pose, **common)
             else:
                 stages.localize_local_sfm(
                     pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),

@@ -48,7 +48,7 @@ class JobInputs:
     features: str
     ranking: str
     matches: list  # the shards: the map's, then the retrieval pairs'
-    model: str
+    index: str  # the global map's index.npz (what a Task 2b job reads of the map)
 
 
 @dataclass
@@ -72,7 +72,7 @@ class JobCost:
 
 
 def write_job_inputs(dataset, dataset_path: str, features_path: str, loc, map_matches: str,
-                     model: str, folder: Path) -> JobInputs:
+                     map_index: str, folder: Path) -> JobInputs:
     """The ranking (the pose oracle's, every query) and the retrieval shard (the query and top-k
     pairs not in the map's shard, as rule retrieval_pairs lists them) beside the map's files."""
     from locbench.features_io import (build_pair_matches, canonical_pair, read_matches,
@@ -98,7 +98,7 @@ def write_job_inputs(dataset, dataset_path: str, features_path: str, loc, map_ma
                                [m.inlier[r] for r in rows] if m.inlier is not None else None)
     retrieval = str(folder / "retrieval.h5")
     write_matches(retrieval, shard)
-    return JobInputs(dataset_path, features_path, ranking, [map_matches, retrieval], model)
+    return JobInputs(dataset_path, features_path, ranking, [map_matches, retrieval], map_index)
 
 
 def read_job_inputs(task: str, inputs: JobInputs, parts: dict | None = None):
@@ -106,7 +106,7 @@ def read_job_inputs(task: str, inputs: JobInputs, parts: dict | None = None):
     localize_global_map), each part timed into ``parts``."""
     from locbench.features_io import LocalFeatureReader, merge_matches, read_matches
     from locbench.retrieval import read_retrieval
-    from locbench.sfm import MapIndex, read_model
+    from locbench.sfm import MapIndex
 
     parts = {} if parts is None else parts
     t0 = time.perf_counter()
@@ -116,7 +116,7 @@ def read_job_inputs(task: str, inputs: JobInputs, parts: dict | None = None):
     t2 = time.perf_counter()
     verified = merge_matches([read_matches(path) for path in inputs.matches])
     t3 = time.perf_counter()
-    index = MapIndex.from_reconstruction(read_model(inputs.model)) if task == "task2b" else None
+    index = MapIndex.read(inputs.index) if task == "task2b" else None
     t4 = time.perf_counter()
     with LocalFeatureReader(inputs.features) as reader:
         reader[data.queries[0].name]  # the first query's features: the file's index is read

@@ -109,7 +109,7 @@ def _task2(task, inputs, config, ks, folder) -> None:
             triangulation=TriangulationOptions.from_config(config["global_map"]), **common)
     else:
         stages.localize_global_map(
-            model=inputs.model,
+            index=inputs.index,
             options=PoseEstimationOptions.from_config(config["task2b"], seed=seed), **common)
 
 

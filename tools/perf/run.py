@@ -123,7 +123,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             sift_kp = float(np.mean([len(features[im.name]) for im in dataset.mapping]))
         phase("job fixed cost")
         inputs = write_job_inputs(dataset, dataset_path, features_path, loc,
-                                  str(tmp / "maps" / "map.h5"), str(tmp / "maps" / "model"),
+                                  str(tmp / "maps" / "map.h5"), str(tmp / "maps" / "index.npz"),
                                   tmp / "jobs")
         job_cost = bench_job_fixed_cost(rec, config, inputs, repo_root, plan.job_repeats)
         phase("peak memory (one child process per stage)")

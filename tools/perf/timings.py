@@ -317,7 +317,7 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
 
     data = Dataset.read(dataset_path)
     pairs, matches = str(folder / "map.txt"), str(folder / "map.h5")
-    model, stats = str(folder / "model"), str(folder / "stats.json")
+    model, stats, index = str(folder / "model"), str(folder / "stats.json"), str(folder / "index.npz")
     t0 = time.perf_counter()
     stages.map_pairs(dataset=dataset_path, pairs=pairs,
                      options=FrustumOptions.from_config(config["global_map"]))
@@ -327,7 +327,8 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
                           verify_queries_with_poses=False, threads=threads)
     t2 = time.perf_counter()
     stages.build_global_map(dataset=dataset_path, features=features, pairs=pairs,
-                            matches=matches, model=model, stats=stats, feature="sift",
+                            matches=matches, model=model, stats=stats, index=index,
+                            feature="sift",
                             options=TriangulationOptions.from_config(config["global_map"]),
                             seed=config["seed"], threads=threads)
     t3 = time.perf_counter()

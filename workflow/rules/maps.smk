@@ -13,6 +13,7 @@ rule build_global_map:
     output:
         model=directory(f"{RESULTS}/{{dataset}}/maps/{{feature}}/model"),
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",
+        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
     params:
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],

@@ -10,7 +10,7 @@ rule localize_global_map:
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         matches=lambda w: match_shards(w.dataset, w.feature, w.descriptor),
-        model=f"{RESULTS}/{{dataset}}/maps/{{feature}}/model",
+        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
     output:
         **job_outputs("task2b"),
     params:

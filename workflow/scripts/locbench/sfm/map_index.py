@@ -1,6 +1,8 @@
 """What localization needs from a model: per image, keypoint -> 3D point, and the points."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pycolmap
 
@@ -38,6 +40,41 @@ class MapIndex:
         xyz = (np.array([reconstruction.points3D[int(i)].xyz for i in ids]) if len(ids)
                else np.zeros((0, 3)))
         return cls(per_image, ids, xyz)
+
+    # The index beside the map's model (index.npz, written with it): a Task 2b job reads it in
+    # milliseconds, where rebuilding it from the model is a Python pass over every observation
+    # (0.1 s on the default's maps, seconds on Aachen's) paid by each of the map's jobs.
+    _ARRAYS = ("names", "offsets", "point_of_keypoint", "point_ids", "xyz")
+
+    def write(self, path: str | os.PathLike) -> None:
+        from ..io_utils import atomic_path
+
+        names = sorted(self.point_of_keypoint)
+        lookups = [np.asarray(self.point_of_keypoint[n], np.int64) for n in names]
+        offsets = np.cumsum([0] + [len(lookup) for lookup in lookups], dtype=np.int64)
+        with atomic_path(path) as tmp, open(tmp, "wb") as out:
+            np.savez(out, names=np.array(names, dtype=str), offsets=offsets,
+                     point_of_keypoint=(np.concatenate(lookups) if lookups
+                                        else np.zeros(0, np.int64)),
+                     point_ids=self.point_ids, xyz=self.xyz)
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> "MapIndex":
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                missing = [a for a in cls._ARRAYS if a not in archive.files]
+                if missing:
+                    raise ValueError(f"missing array(s) {missing}")
+                names, offsets, lookup, point_ids, xyz = (archive[a] for a in cls._ARRAYS)
+        except (OSError, ValueError) as error:
+            raise ValueError(f"{path}: not a map index (index.npz of build_global_map): "
+                             f"{error}") from error
+        if len(offsets) != len(names) + 1 or offsets[-1] != len(lookup) \
+                or len(point_ids) != len(xyz):
+            raise ValueError(f"{path}: inconsistent map index ({len(names)} images, "
+                             f"{len(offsets)} offsets, {len(point_ids)} ids, {len(xyz)} points)")
+        per_image = {str(n): lookup[offsets[i]:offsets[i + 1]] for i, n in enumerate(names)}
+        return cls(per_image, point_ids, xyz)
 
     def __contains__(self, name: str) -> bool:
         return name in self.point_of_keypoint

@@ -112,23 +112,24 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
 
 
 def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
-                        model: str, ks: list[int], options: PoseEstimationOptions, thresholds,
+                        index: str, ks: list[int], options: PoseEstimationOptions, thresholds,
                         descriptor: str, feature: str, poses: str, errors: str,
                         accuracy: str) -> None:
-    """Task 2b: localize every query against the global map through its top-k images, for
-    each k of ``ks``, into the job's poses, errors and accuracy files."""
+    """Task 2b: localize every query against the global map (``index``: its MapIndex file)
+    through its top-k images, for each k of ``ks``, into the job's poses, errors and accuracy
+    files."""
     from ..pose_estimation import localize_with_global_map
-    from ..sfm import MapIndex, read_model
+    from ..sfm import MapIndex
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
     verified = merge_matches([read_matches(path) for path in matches])
-    index = MapIndex.from_reconstruction(read_model(model))
+    global_map = MapIndex.read(index)
     with LocalFeatureReader(features) as reader:
         def localize(query, retrieved):
             return localize_with_global_map(query.name, reader[query.name],
-                                            data.camera_of(query), retrieved, index, reader,
-                                            verified, options)
+                                            data.camera_of(query), retrieved, global_map,
+                                            reader, verified, options)
 
         _localize_every_k("task2b", data, ranked, ks, localize,
                           _job_files(poses, errors, accuracy), thresholds, descriptor, feature)

@@ -14,7 +14,7 @@ log = logging.getLogger("locbench")
 
 
 def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: str, stats: str,
-                 feature: str, options: TriangulationOptions, seed: int, threads: int) -> None:
+                 feature: str, options: TriangulationOptions, seed: int, threads: int):
     from ..sfm import model_statistics, triangulate_known_poses, write_model
 
     data = Dataset.read(dataset)
@@ -29,15 +29,19 @@ def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: s
                **model_statistics(reconstruction)}
     atomic_write_text(stats, json.dumps(summary, indent=1))
     log.info("model: %s", summary)
+    return reconstruction
 
 
 def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, model: str,
-                     stats: str, feature: str, options: TriangulationOptions, seed: int,
-                     threads: int = 1) -> None:
+                     stats: str, index: str, feature: str, options: TriangulationOptions,
+                     seed: int, threads: int = 1) -> None:
     """Triangulate the database images' matches with known poses and bundle-adjust the points
-    (Task 2b's map)."""
-    _triangulate(dataset, features, pairs, matches, model, stats, feature, options, seed,
-                 threads)
+    (Task 2b's map: the COLMAP model, and the index localization reads)."""
+    from ..sfm import MapIndex
+
+    reconstruction = _triangulate(dataset, features, pairs, matches, model, stats, feature,
+                                  options, seed, threads)
+    MapIndex.from_reconstruction(reconstruction).write(index)
 
 
 def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: str, model: str,
