@@ -120,7 +120,9 @@ def dense_rootsift(gray: np.ndarray, widths, step: int, contrast_threshold: floa
         # Bin centres relative to the frame centre: integers because b is even.
         offsets = ((np.arange(SPATIAL_BINS) - (SPATIAL_BINS - 1) / 2) * b).astype(np.int64)
         window = np.exp(-(offsets[:, None] ** 2 + offsets[None, :] ** 2) / (2 * (2.0 * b) ** 2))
-        desc = np.empty((ny, nx, SPATIAL_BINS, SPATIAL_BINS, ORIENTATIONS), np.float32)
+        # Gathered bin-major (each copy contiguous), then laid out position-major in one
+        # transposing copy: a third of the time of scattering into the last axis, same values.
+        gathered = np.empty((ORIENTATIONS, SPATIAL_BINS, SPATIAL_BINS, ny, nx), np.float32)
         for o in range(ORIENTATIONS):
             filtered = cv2.sepFilter2D(channels[o], -1, kernel, kernel,
                                        borderType=cv2.BORDER_CONSTANT)
@@ -128,8 +130,9 @@ def dense_rootsift(gray: np.ndarray, widths, step: int, contrast_threshold: floa
                 y0 = half + dy
                 for j, dx in enumerate(offsets):
                     x0 = half + dx
-                    desc[:, :, i, j, o] = filtered[y0:y0 + (ny - 1) * step + 1:step,
-                                                   x0:x0 + (nx - 1) * step + 1:step]
+                    gathered[o, i, j] = filtered[y0:y0 + (ny - 1) * step + 1:step,
+                                                 x0:x0 + (nx - 1) * step + 1:step]
+        desc = np.ascontiguousarray(gathered.transpose(3, 4, 1, 2, 0))
         desc *= window[None, None, :, :, None].astype(np.float32)
         desc = desc.reshape(-1, SIFT_DIM)
         # Mean gradient magnitude under the region: the bins sum to ~ b^2 * 16 * mean |grad|.
