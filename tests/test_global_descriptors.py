@@ -407,3 +407,46 @@ def test_missing_weights_file_says_where_to_get_it(kind, hint, tmp_path):
         fit_descriptor(kind, {"weights": str(tmp_path / "absent.pt")}, [], seed=0)
     with pytest.raises(FileNotFoundError, match="no weights file given"):
         encode_images(kind, {}, {}, [])
+
+
+def test_backbone_maps_files_serve_netvlad_without_the_network(strecha_small, tmp_path,
+                                                               monkeypatch):
+    """NetVLAD (and the trained heads) read the backbone maps rule describe_images computed
+    once per dataset: the same local descriptors, bit for bit, as a one-thread job computes,
+    so the same fit and the same vectors; a map at another size is computed."""
+    from locbench.global_descriptors import cnn
+    from locbench.training import extract_features, save_features
+
+    mapping, queries = strecha_small
+    pairs = mapping + queries
+    names, paths = [n for n, _ in pairs], [str(p) for _, p in pairs]
+    save_features(tmp_path / "maps.npz", extract_features(names, paths, max_side=480))
+    params = {"clusters": 8}
+    cnn._FEATURE_CACHE.items.clear()
+    cnn._FEATURE_CACHE.bytes = 0
+    with _common.thread_limit(1):
+        computed = [cnn.local_descriptors(p, 480, "blocks") for p in paths]
+        fitted = fit_descriptor("netvlad", params, paths[:6], seed=3, threads=1)
+        encoded = encode_images("netvlad", params, fitted, paths, threads=1)
+    try:
+        assert cnn.use_backbone_maps([tmp_path / "maps.npz"]) == len(paths)
+
+        def no_network(path, max_side, layer):
+            if max_side == 480:
+                raise AssertionError(f"{path}: the network ran though its map is in the file")
+            return original(path, max_side, layer)
+
+        original = cnn.feature_map
+        monkeypatch.setattr(cnn, "feature_map", no_network)
+        for path, expected in zip(paths, computed):
+            served = cnn.local_descriptors(path, 480, "blocks")
+            assert served.flags["C_CONTIGUOUS"] and served.dtype == np.float32
+            np.testing.assert_array_equal(served, expected)
+        again = fit_descriptor("netvlad", params, paths[:6], seed=3, threads=1)
+        for key in fitted:
+            np.testing.assert_array_equal(again[key], fitted[key])
+        np.testing.assert_array_equal(encode_images("netvlad", params, again, paths, threads=1),
+                                      encoded)
+        assert cnn.local_descriptors(paths[0], 320, "blocks").shape[0] == 320  # computed
+    finally:
+        cnn._STORED_LOCALS.clear()

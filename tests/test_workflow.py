@@ -206,10 +206,9 @@ def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     config["grid"]["descriptors"].append("tpr-ft")
     target = "results/tiny/task1/tpr-ft/poses.csv"
     jobs = planned_jobs(finished, target, config=config)
-    # Its twin `tpr` (the same entry without fine_tune) already trained the base model; the
-    # backbone maps of the evaluated dataset's mapping images are new.
-    assert {rule for rule, _ in jobs} == {"describe_training_images",
-                                          "fine_tune_global_descriptor",
+    # Its twin `tpr` (the same entry without fine_tune) already trained the base model, and
+    # the backbone maps of the evaluated dataset's images are there (tpr's encoding read them).
+    assert {rule for rule, _ in jobs} == {"fine_tune_global_descriptor",
                                           "encode_global_descriptors", "retrieve",
                                           "approximate_poses"}
     snakemake(finished, target, config=config)
@@ -223,7 +222,7 @@ def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
         .digest()
     # What it learned from: the evaluated dataset's 16 mapping images, none of its 6 queries.
     assert [(t["name"], t["n_images"]) for t in fine["training"]] == [("tiny", 16)]
-    for folder in (results / "tiny" / "training",
+    for folder in (results / "tiny" / "training" / "tpr-ft",
                    results / "tiny" / "global" / "tpr-ft", results / "tiny" / "task1" / "tpr-ft"):
         shutil.rmtree(folder, ignore_errors=True)
     for path in (results / "tiny" / "retrieval").glob("tpr-ft*"):

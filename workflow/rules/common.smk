@@ -165,16 +165,22 @@ def cost_measurements():
             add("training", "train_global_descriptor", f"train_global_descriptor_{d}")
         else:
             add("training", "fit_global_descriptor", f"fit_global_descriptor_{d}")
-    trains = any(d in TRAINED for d in GRID.descriptors)
+    def describes(dataset, descriptors, split):
+        """Whether a job of these descriptors reads the dataset's backbone maps."""
+        return any(d in TRAINED if split else d in FINE_TUNED for d in descriptors) or any(
+            backbone_maps(d, [dataset]) for d in descriptors if d in IMAGE_DESCRIPTORS)
+
     for dataset in GRID.training if learners else []:
         if DATASETS[dataset]["format"] == "synthetic":
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
-        if trains:
-            add(dataset, "describe_training_images", "describe_training_images_480")
+        if describes(dataset, learners, True):
+            add(dataset, "describe_images", "describe_images_480")
     for dataset in GRID.datasets:
         if DATASETS[dataset]["format"] == "synthetic":
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
         descriptors = grid_descriptors(dataset)
+        if describes(dataset, descriptors, False):
+            add(dataset, "describe_images", "describe_images_480")
         for d in descriptors:
             if d in FINE_TUNED:
                 add(dataset, "fine_tune_global_descriptor", f"fine_tune_global_descriptor_{d}")

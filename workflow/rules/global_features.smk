@@ -24,6 +24,7 @@ rule fit_global_descriptor:
     """Learn a descriptor's vocabulary, clusters and PCA whitening on the training split."""
     input:
         datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
+        backbone=lambda w: backbone_maps(w.descriptor, GRID.training),
     output:
         model=f"{RESULTS}/training/global/{{descriptor}}/model.npz",
     wildcard_constraints:
@@ -48,6 +49,7 @@ rule encode_global_descriptors:
     input:
         dataset=dataset_json,
         model=descriptor_model,
+        backbone=lambda w: backbone_maps(w.descriptor, [w.dataset]),
     output:
         descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
     wildcard_constraints:

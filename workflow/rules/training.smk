@@ -6,6 +6,19 @@
 TRAINING_SIDE = 480
 
 
+def backbone_maps(descriptor, datasets):
+    """The backbone-maps files a fit or an encoding of ``descriptor`` reads instead of running
+    the network: those of the descriptors over EfficientNet-Lite0's 320-channel block output
+    at the shared size (NetVLAD, the trained heads; the defaults of locbench's
+    global_descriptors.cnn and training.params), else none."""
+    entry = DESCRIPTORS[descriptor]
+    reads_them = (entry["kind"] == "trained"
+                  or (entry["kind"] == "netvlad" and entry.get("layer", "blocks") == "blocks"))
+    if not reads_them or entry.get("max_side", TRAINING_SIDE) != TRAINING_SIDE:
+        return []
+    return [f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz" for d in datasets]
+
+
 def observations_of(dataset):
     """Where a dataset keeps what its images see, for the training's shared-surface
     supervision: a synthetic scene's exact visibility, a kapture's observations (when it has
@@ -33,28 +46,24 @@ def training_figures():
                if d in FINE_TUNED for dataset in GRID.datasets])
 
 
-rule describe_training_images:
-    """Compute the frozen backbone's maps of a training dataset (or an evaluated dataset's
-    mapping images, for fine-tuning), once for every descriptor trained on them."""
+rule describe_images:
+    """Compute the frozen backbone's maps of a dataset's images, once for every descriptor that reads them."""
     input:
         dataset=dataset_json,
     output:
         features=f"{RESULTS}/{{dataset}}/training/backbone_{{side}}.npz",
     wildcard_constraints:
         side=r"\d+",
-    params:
-        roles=lambda w: (["mapping", "query"] if DATASETS[w.dataset]["role"] == "training"
-                         else ["mapping"]),
     log:
-        f"{LOGS}/{{dataset}}/describe_training_images_{{side}}.log",
+        f"{LOGS}/{{dataset}}/describe_images_{{side}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/describe_training_images_{{side}}.tsv"
+        f"{COSTS}/{{dataset}}/describe_images_{{side}}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=60,
     script:
-        "../scripts/describe_training_images.py"
+        "../scripts/describe_images.py"
 
 
 rule train_global_descriptor:

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import torch
@@ -68,6 +69,37 @@ def _local(fmap: np.ndarray) -> np.ndarray:
     return l2_normalize(fmap.reshape(fmap.shape[0], -1).T)
 
 
+# Backbone maps computed once per dataset (rule describe_images, training.features files), for
+# every descriptor that reads their layer: NetVLAD's fit and encoding and the trained heads.
+# Without them each of those jobs ran the network over the same images again.
+_STORED_LOCALS: dict[tuple, np.ndarray] = {}
+
+
+def use_backbone_maps(paths) -> int:
+    """Serve ``local_descriptors`` of the images in these backbone-maps files from the files;
+    returns the number of images. The maps were computed on one thread (training.features),
+    as a one-thread job computes them here, so the descriptors come out the same."""
+    from ..training.features import BACKBONE_LAYER, load_features
+
+    n = 0
+    for path in paths:
+        maps = load_features(path)
+        for image_path, locals_ in zip(maps.image_paths, maps.locals):
+            key = (os.path.abspath(image_path), maps.max_side, BACKBONE_LAYER)
+            _STORED_LOCALS[key] = locals_
+            n += 1
+    return n
+
+
+def local_descriptors(path: str, max_side: int, layer: str) -> np.ndarray:
+    """(C, H*W) float32 contiguous L2-normalised local descriptors of an image's map: from the
+    backbone-maps files in use where they hold it, else computed."""
+    stored = _STORED_LOCALS.get((os.path.abspath(path), int(max_side), layer))
+    if stored is not None:
+        return np.ascontiguousarray(stored)
+    return np.ascontiguousarray(_local(feature_map(path, max_side, layer)).T)
+
+
 def _config(kind, p):
     keys = ("max_side", "layer", "clusters") if kind == "netvlad" else ("max_side", "layer")
     return json.dumps({k: p[k] for k in keys}, sort_keys=True)
@@ -119,7 +151,7 @@ def _vlad_layer(fitted) -> NetVLAD:
 def _vlads(layer, paths, p, progress, offset, total):
     out = []
     for i, path in enumerate(paths):
-        x = torch.from_numpy(_local(feature_map(path, p["max_side"], p["layer"])).T.copy())
+        x = torch.from_numpy(local_descriptors(path, p["max_side"], p["layer"]))
         with torch.inference_mode():
             out.append(layer(x[None])[0].numpy())
         report(progress, offset + i + 1, total)
@@ -134,7 +166,7 @@ def fit_netvlad(params, paths, seed, progress=None):
     per_image = max(1, -(-p["max_training_descriptors"] // len(paths)))
     samples = []
     for i, path in enumerate(paths):
-        d = _local(feature_map(path, p["max_side"], p["layer"]))
+        d = local_descriptors(path, p["max_side"], p["layer"]).T
         if len(d) > per_image:
             d = d[np.sort(rng.choice(len(d), per_image, replace=False))]
         samples.append(d)

@@ -30,7 +30,7 @@ _MODULES = {
     "retrieval": ["retrieval_metrics", "retrieve"],
     "tables": ["correlation_table", "cost_table", "localization_table", "maps_table",
                "query_outcomes_table", "retrieval_metrics_table"],
-    "training": ["describe_training_images", "fine_tune_global_descriptor",
+    "training": ["describe_images", "fine_tune_global_descriptor",
                  "train_global_descriptor"],
 }
 _MODULE_OF = {name: module for module, names in _MODULES.items() for name in names}

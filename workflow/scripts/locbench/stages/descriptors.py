@@ -13,14 +13,24 @@ from ..options import DescriptorSpec
 log = logging.getLogger("locbench")
 
 
+def _use_backbone_maps(paths: list[str]) -> None:
+    if paths:
+        from ..global_descriptors.cnn import use_backbone_maps
+
+        log.info("backbone maps of %d images from %s", use_backbone_maps(paths),
+                 ", ".join(paths))
+
+
 def fit_global_descriptor(*, datasets: list[str], model: str, descriptor: DescriptorSpec,
-                          threads: int = 1) -> None:
+                          threads: int = 1, backbone: list[str] = ()) -> None:
     """Learn a descriptor's vocabulary, clusters and PCA whitening on the images of the
     training split (``datasets``), as the methods' authors learned theirs on Pittsburgh or
-    Tokyo: nothing is fitted on a dataset that is evaluated."""
+    Tokyo: nothing is fitted on a dataset that is evaluated. ``backbone``: the split's
+    backbone-maps files, for a descriptor that reads them (NetVLAD)."""
     from ..global_descriptors import fit_descriptor
     from ..io_utils import write_npz
 
+    _use_backbone_maps(list(backbone))
     splits = [Dataset.read(path) for path in datasets]
     paths = [im.path for data in splits for im in data.images if im.pose is not None]
     fitted = fit_descriptor(descriptor.kind, descriptor.params, paths, seed=descriptor.seed,
@@ -32,11 +42,15 @@ def fit_global_descriptor(*, datasets: list[str], model: str, descriptor: Descri
 
 
 def encode_global_descriptors(*, dataset: str, model: str, descriptors: str,
-                              descriptor: DescriptorSpec, threads: int = 1) -> None:
+                              descriptor: DescriptorSpec, threads: int = 1,
+                              backbone: list[str] = ()) -> None:
     """Describe every mapping and query image with one global descriptor: ``model`` is what
-    the fit learned on the training split, or a trained descriptor's model file."""
+    the fit learned on the training split, or a trained descriptor's model file; ``backbone``:
+    the dataset's backbone-maps file, for a descriptor that reads it (NetVLAD, the trained
+    heads)."""
     from ..global_descriptors import TRAINED_KINDS, encode_images, fit_descriptor
 
+    _use_backbone_maps(list(backbone))
     data = Dataset.read(dataset)
     params = dict(descriptor.params)
     if descriptor.kind in TRAINED_KINDS:

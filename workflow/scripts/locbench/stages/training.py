@@ -14,22 +14,22 @@ from ..options import DescriptorSpec
 log = logging.getLogger("locbench")
 
 
-def describe_training_images(*, dataset: str, features: str, roles: list[str], max_side: int,
-                             threads: int = 1) -> None:
-    """The frozen backbone's maps of a dataset's posed images of ``roles`` (a training dataset:
-    every image; an evaluated one that a descriptor fine-tunes on: its mapping images only),
-    computed once for every descriptor trained on them."""
+def describe_images(*, dataset: str, features: str, max_side: int, threads: int = 1) -> None:
+    """The frozen backbone's maps of every image of a dataset, computed once for every
+    descriptor that reads them: the training of the heads (on a training dataset's posed
+    images), a fine-tuning (on an evaluated dataset's mapping images), NetVLAD's fit, and
+    the encodings of NetVLAD and the trained heads."""
     from ..training import extract_features, save_features
 
     data = Dataset.read(dataset)
-    images = [im for im in data.images if im.role in roles and im.pose is not None]
+    images = list(data.images)
     progress = Progress(log, len(images), f"{data.name} backbone maps")
     # One thread whatever the job has: the maps then come out the same bit for bit on any
     # machine (the training is deterministic only if its inputs are).
     extracted = extract_features([im.name for im in images], [im.path for im in images],
                                  max_side=max_side, progress=progress)
     save_features(features, extracted)
-    log.info("%s: backbone maps of %d images (%s)", data.name, len(images), ", ".join(roles))
+    log.info("%s: backbone maps of %d images", data.name, len(images))
 
 
 def _training_sets(datasets, features, observations, params, roles):

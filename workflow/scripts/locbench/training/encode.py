@@ -8,7 +8,7 @@ import torch
 
 from ..global_descriptors import cnn
 from ..global_descriptors._common import finish, report, thread_limit
-from .features import stack, to_locals
+from .features import stack
 from .model import TrainedModel, load_model
 from .params import BACKBONE_LAYER
 
@@ -17,8 +17,9 @@ def encode_images(model: TrainedModel | str | os.PathLike, image_paths, threads:
                   progress=None, chunk: int = 32) -> np.ndarray:
     """Descriptors of ``image_paths`` (in order) with a trained model or a model file.
 
-    The backbone maps come through ``cnn.feature_map`` (its in-process cache is shared with
-    the ``gem`` / ``netvlad`` kinds); the head runs on ``chunk`` images at a time."""
+    The backbone's local descriptors come through ``cnn.local_descriptors`` (from the
+    backbone-maps files in use, else computed and cached in-process, shared with the ``gem`` /
+    ``netvlad`` kinds); the head runs on ``chunk`` images at a time."""
     if isinstance(model, (str, os.PathLike)):
         model = load_model(model)
     if isinstance(image_paths, (str, bytes)):
@@ -32,7 +33,7 @@ def encode_images(model: TrainedModel | str | os.PathLike, image_paths, threads:
             part = paths[start:start + chunk]
             locals_ = []
             for i, path in enumerate(part):
-                locals_.append(to_locals(cnn.feature_map(path, max_side, BACKBONE_LAYER)))
+                locals_.append(cnn.local_descriptors(path, max_side, BACKBONE_LAYER))
                 report(progress, start + i + 1, len(paths))
             x, mask = stack(locals_)
             out.append(head(x, mask).numpy())
