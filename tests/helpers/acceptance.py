@@ -28,7 +28,7 @@ import pandas as pd
 
 from locbench import stages
 from locbench.dataset import Dataset
-from locbench.evaluation import TASK2_METHODS
+from locbench.evaluation import run_labels
 from locbench.features_io import read_pairs
 from locbench.options import (DescriptorSpec, FeatureSpec, FrustumOptions, LocalModelOptions,
                               MatchingOptions, PoseEstimationOptions, PoseRelevanceOptions,
@@ -251,7 +251,7 @@ class Run:
         """The files of a job serving one run (the workflow's job files), its submission, and
         the run's method and k (the key of its rows)."""
         folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
-        method = variant if task == "task1" else TASK2_METHODS[task]
+        method, _ = run_labels(task, variant)
         return SimpleNamespace(**{part: str(folder / f"{part}.csv")
                                   for part in ("poses", "errors", "accuracy")},
                                submission=str(folder / "submission.txt"), method=method, k=k)

@@ -1,7 +1,7 @@
 # Paths, wildcard constraints, and what the grid asks of every stage.
 import os
 
-from locbench.evaluation import TASK2_METHODS
+from locbench.evaluation import run_labels
 
 RESULTS = "results"
 # What summarises a run (its tables, figures and galleries) lands in a folder of its own, so

@@ -14,8 +14,7 @@ def evaluated_runs():
 def run_records(runs=None):
     """What the tables of evaluated runs need of each: its labels and its errors file."""
     return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
-             "k": k, "method": variant if task == "task1" else TASK2_METHODS[task],
-             "feature": "none" if task == "task1" else variant,
+             "k": k, **dict(zip(("method", "feature"), run_labels(task, variant))),
              "errors": f"{job_dir(dataset, task, descriptor, variant)}/errors.csv"}
             for dataset, task, descriptor, variant, k in (evaluated_runs() if runs is None
                                                           else runs)]

@@ -4,7 +4,7 @@
 
 
 def submission_method(wildcards):
-    return wildcards.variant if wildcards.task == "task1" else TASK2_METHODS[wildcards.task]
+    return run_labels(wildcards.task, wildcards.variant)[0]
 
 
 rule write_submission:

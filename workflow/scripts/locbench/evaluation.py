@@ -24,6 +24,17 @@ ALL_SUBSET = "all"
 # The method name that the rows of each Task 2 carry in the tables (Task 1's are its weightings,
 # pose_approximation.METHODS).
 TASK2_METHODS = {"task2a": "local-sfm", "task2b": "global-sfm"}
+
+
+def run_labels(task: str, variant: str) -> tuple[str, str]:
+    """(method, feature) of a run's variant: Task 1's variant is its method, Task 2's its local
+    feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` run names)."""
+    if task == "task1":
+        return variant, "none"
+    if task in TASK2_METHODS:
+        return TASK2_METHODS[task], variant
+    raise ValueError(f"unknown task {task!r} (expected task1, task2a or task2b)")
+
 _THRESHOLD = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*m\s*,\s*"
                         r"([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*deg\s*$")
 

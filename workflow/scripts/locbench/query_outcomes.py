@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .evaluation import ALL_SUBSET, TASK2_METHODS
+from .evaluation import ALL_SUBSET
+from .evaluation import run_labels as evaluation_run_labels
 
 WITHIN_PREFIX = "within_"
 ERRORS_COLUMNS = ("query", "localized", "has_ground_truth", "position_error_m")
@@ -232,13 +233,16 @@ def _bool_column(frame: pd.DataFrame, column: str, where: str) -> np.ndarray:
 
 
 def run_labels(task: str, variant: str) -> tuple[str, str]:
-    """(method, feature) of a run's variant: Task 1's variant is its method, Task 2's its local
-    feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` run names)."""
-    if task == "task1":
-        return variant, "none"
-    if task in TASK2_METHODS:
-        return TASK2_METHODS[task], variant
-    raise PredictivenessError(f"unknown task {task!r} (expected task1, task2a or task2b)")
+    """evaluation.run_labels, its error a PredictivenessError."""
+    try:
+        return evaluation_run_labels(task, variant)
+    except ValueError as error:
+        raise PredictivenessError(str(error)) from None
+
+
+_READ_OPTIONS = {"keep_default_na": False,
+                 "na_values": {"position_error_m": ["", "nan"],
+                               "rotation_error_deg": ["", "nan"]}}
 
 
 def read_errors_file(path: str | os.PathLike) -> pd.DataFrame:
@@ -248,9 +252,7 @@ def read_errors_file(path: str | os.PathLike) -> pd.DataFrame:
         raise FileNotFoundError(f"{path}: the run's errors file does not exist")
     try:
         errors = pd.read_csv(path, dtype={"query": str, "subsets": str, "reason": str,
-                                          "method": str},
-                             keep_default_na=False, na_values={"position_error_m": ["", "nan"],
-                                                               "rotation_error_deg": ["", "nan"]})
+                                          "method": str}, **_READ_OPTIONS)
     except pd.errors.EmptyDataError as error:
         raise PredictivenessError(f"{path}: empty errors file") from error
     for column in ("position_error_m", "rotation_error_deg"):
@@ -320,9 +322,6 @@ def common_thresholds(runs: Iterable[Run], thresholds=None) -> list[str]:
 # errors files (fewer files for Snakemake to track, one read per analysis).
 
 RUN_LABELS = ("dataset", "task", "descriptor", "variant", "k")
-_READ_OPTIONS = {"keep_default_na": False,
-                 "na_values": {"position_error_m": ["", "nan"],
-                               "rotation_error_deg": ["", "nan"]}}
 
 
 def write_outcomes_table(runs: Sequence[Mapping], path: str | os.PathLike) -> int:
