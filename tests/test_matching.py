@@ -9,7 +9,7 @@ from locbench.features_io import LocalFeatures
 from locbench.geometry import look_at
 from locbench import matching
 from locbench.matching import (assign_pairs, canonical_unique_pairs, match_descriptors,
-                               match_pairs)
+                               match_pairs, row_chunks, stack_partners)
 from locbench.verification import (fundamental_from_poses, sampson_error, verify_ransac,
                                    verify_with_poses)
 
@@ -115,7 +115,8 @@ def test_row_chunks_give_the_same_matches(monkeypatch, ratio):
     for row in list(b0) + list(b1):
         row[rng.choice(16, 4, replace=False)] = 1
     whole = [match_descriptors(d0, d1, ratio=ratio), match_descriptors(b0, b1, ratio=ratio)]
-    monkeypatch.setattr(matching, "MAX_BLOCK_ENTRIES", 7 * 250)  # 7 rows per chunk
+    monkeypatch.setattr(matching, "BLOCK_ENTRIES", 7 * 250)  # 7 rows per chunk
+    monkeypatch.setattr(matching, "MIN_CHUNK_ROWS", 1)
     chunked = [match_descriptors(d0, d1, ratio=ratio), match_descriptors(b0, b1, ratio=ratio)]
     for (m, s), (mc, sc) in zip(whole, chunked):
         assert np.array_equal(m, mc) and np.allclose(s, sc, atol=1e-6)
@@ -126,6 +127,55 @@ def test_row_chunks_give_the_same_matches(monkeypatch, ratio):
                 "b": LocalFeatures(np.zeros((250, 2), np.float32), d1, np.ones(250, np.float32))}
     assert np.array_equal(match_pairs(features, [("b", "a")], ratio=ratio).get("a", "b"),
                           whole[0][0])
+
+
+def test_row_chunks_cover_the_rows_in_equal_parts_within_the_budget(monkeypatch):
+    monkeypatch.setattr(matching, "BLOCK_ENTRIES", 1000)
+    monkeypatch.setattr(matching, "MIN_CHUNK_ROWS", 8)
+    assert row_chunks(5, 100) == [(0, 5)]  # within the budget: one block
+    assert row_chunks(0, 100) == [(0, 0)]
+    chunks = row_chunks(95, 100)  # 10 rows per chunk at most: 10 chunks of 9 or 10 rows
+    assert chunks[0][0] == 0 and chunks[-1][1] == 95 and len(chunks) == 10
+    assert all(a[1] == b[0] for a, b in zip(chunks, chunks[1:]))
+    assert {stop - start for start, stop in chunks} == {9, 10}
+    # A block too wide for the budget still takes MIN_CHUNK_ROWS rows at a time.
+    wide = row_chunks(20, 500)
+    assert len(wide) == 3 and all(stop - start >= 4 for start, stop in wide)
+
+
+def test_partners_are_stacked_within_the_batch_size_and_the_budget(monkeypatch):
+    monkeypatch.setattr(matching, "BLOCK_ENTRIES", 1000)
+    assert list(stack_partners(10, [30, 30, 30, 30], batch_size=64)) == [3, 1]
+    assert list(stack_partners(10, [30, 30, 30, 30], batch_size=2)) == [2, 2]
+    assert list(stack_partners(10, [200, 30, 150], batch_size=64)) == [1, 1, 1]  # each alone
+    assert list(stack_partners(0, [500, 400], batch_size=64)) == [2]  # no rows: one block
+    assert list(stack_partners(10, [], batch_size=4)) == []
+    # The sizes are read one past the batch they close, no further.
+    read = []
+
+    def sizes():
+        for n in [40, 40, 40]:
+            read.append(n)
+            yield n
+    counts = stack_partners(10, sizes(), batch_size=64)
+    assert next(counts) == 2 and len(read) == 3
+
+
+def test_row_chunks_of_a_large_pair_give_the_whole_blocks_matches_bit_for_bit(monkeypatch):
+    """With the default chunk sizes, a pair over the block budget is matched in row chunks
+    whose products round as the whole block's (see MIN_CHUNK_ROWS): the same matches and the
+    same scores, bit for bit."""
+    rng = np.random.default_rng(6)
+    base = rng.standard_normal((2000, 128))
+    d0 = (base[:1500] + 0.6 * rng.standard_normal((1500, 128))).astype(np.float32)
+    d1 = (base[700:1900] + 0.6 * rng.standard_normal((1200, 128))).astype(np.float32)
+    assert len(row_chunks(len(d0), len(d1))) == 2
+    chunked = match_descriptors(d0, d1, ratio=0.9)
+    monkeypatch.setattr(matching, "BLOCK_ENTRIES", 1 << 26)
+    assert row_chunks(len(d0), len(d1)) == [(0, 1500)]
+    whole = match_descriptors(d0, d1, ratio=0.9)
+    assert len(whole[0]) > 100
+    assert np.array_equal(chunked[0], whole[0]) and np.array_equal(chunked[1], whole[1])
 
 
 def test_empty_descriptor_sets():

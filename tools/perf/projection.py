@@ -327,7 +327,7 @@ def _local_features(g: _Grid) -> None:
 
 def _matching(g: _Grid) -> None:
     """The map's frustum pairs, then each descriptor's retrieval shard."""
-    from locbench.matching import MAX_BLOCK_ENTRIES
+    from locbench.matching import row_chunks, stack_partners
 
     m = g.measured.matching
     rate = m["matching_gflops"] * 1e9
@@ -345,7 +345,9 @@ def _matching(g: _Grid) -> None:
         for f in g.features:
             kp, dim, kp_why = g.kps[f]
             seconds += per_feature * pairs * 2.0 * kp * kp * dim / rate
-            block = min(MAX_BLOCK_ENTRIES, kp * kp * m["batch_size"])
+            n = max(1, round(kp))
+            cols = n * next(stack_partners(n, [n] * m["batch_size"], m["batch_size"]))
+            block = cols * max(stop - start for start, stop in row_chunks(n, cols))
             paper_bytes = matching_bytes(block, g.n + g.q, kp, dim,
                                          pairs * g.matched_fraction * kp)
             peak = max(peak, _grown(g.measured, "matching", paper_bytes, measured_bytes))
@@ -353,7 +355,7 @@ def _matching(g: _Grid) -> None:
         g.add(stage, per_feature * len(g.features), seconds, peak,
               f"{pairs:.4g} pairs per job; {how}; 2 N^2 D per pair at the matcher's "
               f"{rate / 1e9:.1f} GFLOP/s; " + "; ".join(why)
-              + f"; memory: measured + 4 B x block (<= MAX_BLOCK_ENTRIES) + descriptor cache "
+              + f"; memory: measured + 4 B x block (<= BLOCK_ENTRIES) + descriptor cache "
                 f"(<= 1 GiB) + the shard's matches ({g.matched_fraction:.2f} x keypoints per "
                 f"pair, {MATCH_BYTES} B each); two-view RANSAC of query pairs not included")
 

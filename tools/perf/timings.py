@@ -198,28 +198,28 @@ def matmul_rates(n0: int, n1: int, d: int, threads: int, repeats: int = 5, seed:
 
 
 def largest_block_entries(features, pairs, batch_size: int) -> int:
-    """Entries of the largest similarity block match_pairs forms on ``pairs``: an owner's
-    keypoints x its stacked partners' (up to batch_size partners and MAX_BLOCK_ENTRIES)."""
+    """Entries of the largest similarity block match_pairs forms on ``pairs``: an owner's rows
+    (a row chunk of them when a pair is over the budget) x its stacked partners' keypoints."""
     from locbench.features_io import canonical_unique_pairs
-    from locbench.matching import MAX_BLOCK_ENTRIES, assign_pairs
+    from locbench.matching import assign_pairs, row_chunks, stack_partners
 
     largest = 0
     for owner, partners in assign_pairs(canonical_unique_pairs(pairs)).items():
-        rows = max(1, len(features[owner]))
-        cols = 0
-        for _, partner in partners[:batch_size]:
-            n = len(features[partner])
-            if cols and (cols + n) * rows > MAX_BLOCK_ENTRIES:
-                break
-            cols += n
-        largest = max(largest, rows * cols)
+        rows = len(features[owner])
+        sizes = [len(features[partner]) for _, partner in partners]
+        start = 0
+        for count in stack_partners(rows, sizes, batch_size):
+            cols = sum(sizes[start:start + count])
+            start += count
+            chunk = max(stop - begin for begin, stop in row_chunks(rows, cols))
+            largest = max(largest, chunk * cols)
     return largest
 
 
 def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, threads: int
                    ) -> dict:
     from locbench.features_io import canonical_unique_pairs
-    from locbench.matching import match_pairs
+    from locbench.matching import match_pairs, stack_partners
 
     options = MatchingOptions.from_config(config["matching"])
     pairs = canonical_unique_pairs(pairs)
@@ -253,10 +253,12 @@ def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, thr
     rec.add("matching", "match_pairs", "pairs", out["pairs"], "matches_per_pair",
             out["matches_per_pair"], "matches")
     # The products at the same FLOP count per pair: a square (s, D) x (D, s) with
-    # s^2 = mean(N0 N1); and at the stacked width the matcher multiplies at once.
+    # s^2 = mean(N0 N1); and, where the matcher stacks partners at this size, at its width.
     side, dim = out["side"], out["dim"]
-    shapes = {"pair": (side, side),
-              f"stacked x{options.batch_size}": (side, side * options.batch_size)}
+    stacked = next(stack_partners(side, [side] * options.batch_size, options.batch_size))
+    shapes = {"pair": (side, side)}
+    if stacked > 1:
+        shapes[f"stacked x{stacked}"] = (side, side * stacked)
     for label, (n0, n1) in shapes.items():
         for lib, m in matmul_rates(n0, n1, dim, threads).items():
             rec.add("matching", f"{lib}-f32 {label}", "shape", f"{n0}x{dim}x{n1}", "gflops",

@@ -11,7 +11,7 @@ product's rounding depends on its shape.
 from __future__ import annotations
 
 from collections import OrderedDict, defaultdict
-from typing import Callable, Mapping
+from typing import Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 import torch
@@ -19,8 +19,16 @@ import torch
 from .features_io import (LocalFeatures, PairMatches, build_pair_matches,
                           canonical_unique_pairs)
 
-# Largest similarity block (entries) computed at once: 64M float32 = 256 MB.
-MAX_BLOCK_ENTRIES = 1 << 26
+# Similarity entries computed at once: 1M float32 = 4 MB, about one core's L2 cache. The
+# statistics then make their passes over a block the product has just written, instead of
+# over one that has gone out to L3 or memory. On 1,000-keypoint SIFT pairs, stacking up to 64M
+# entries ran at 54-61 GFLOP/s and 1M at 84-93 (8,192 keypoints: 55 against 91), against
+# 116-140 GFLOP/s for the product alone; one machine, each set in one run.
+BLOCK_ENTRIES = 1 << 20
+# Row chunks are at least half this long: MKL multiplies fewer than 16 rows with another
+# kernel, whose rounding differs from the whole product's; from 16 rows on, a chunk's entries
+# equal the whole block's bit for bit (checked on 60 random shapes, D = 128 to 512).
+MIN_CHUNK_ROWS = 64
 NEG_INF = float("-inf")
 
 
@@ -44,8 +52,8 @@ def _passes_ratio(best: np.ndarray, second: np.ndarray, ratio: float) -> np.ndar
 
 
 class _Similarity:
-    """A reusable similarity buffer: fresh 100 MB allocations cost page faults that take as
-    long as the product itself on small VMs."""
+    """A reusable similarity buffer: a fresh allocation per block would cost page faults, and
+    a reused one stays in cache."""
 
     def __init__(self):
         self.buffer = torch.empty(0)
@@ -181,12 +189,37 @@ def _empty():
     return np.zeros((0, 2), np.int64), np.zeros(0, np.float32)
 
 
+def row_chunks(rows: int, cols: int) -> list[tuple[int, int]]:
+    """(start, stop) of the row chunks of a (rows, cols) similarity block: equal parts that
+    keep each chunk under BLOCK_ENTRIES, none shorter than MIN_CHUNK_ROWS / 2 (see there)."""
+    per_chunk = max(MIN_CHUNK_ROWS, BLOCK_ENTRIES // max(1, cols))
+    count = max(1, -(-rows // per_chunk))
+    bounds = [rows * i // count for i in range(count + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def stack_partners(rows: int, partner_sizes: Iterable[int], batch_size: int) -> Iterator[int]:
+    """How many partners each product stacks, in order: up to ``batch_size`` partners while
+    ``rows`` x their keypoints stays within BLOCK_ENTRIES, and always at least one (a pair
+    larger than that is computed in row chunks). ``partner_sizes`` is read lazily, one past
+    the batch it closes, so that partners are loaded as they are needed."""
+    taken = cols = 0
+    for n in partner_sizes:
+        if taken and (taken == batch_size or (cols + n) * max(1, rows) > BLOCK_ENTRIES):
+            yield taken
+            taken = cols = 0
+        taken += 1
+        cols += n
+    if taken:
+        yield taken
+
+
 def _match_block(d0: torch.Tensor, partners: list[torch.Tensor], ratio, min_similarity,
                  scratch: _Similarity, mutual: bool = True):
     """Matches of d0 with each partner, from one product of d0 with the stacked partners.
 
-    Rows of d0 are taken in chunks that keep the similarity block under MAX_BLOCK_ENTRIES;
-    column statistics are merged across chunks. Returns a list of (matches, scores).
+    Rows of d0 are taken in the chunks of ``row_chunks``; column statistics are merged
+    across chunks. Returns a list of (matches, scores).
     """
     sizes = [len(d) for d in partners]
     if len(d0) == 0 or sum(sizes) == 0:
@@ -197,14 +230,14 @@ def _match_block(d0: torch.Tensor, partners: list[torch.Tensor], ratio, min_simi
     stacked = torch.cat([d for d in partners if len(d)]) if len(partners) > 1 else partners[0]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
     need_second = ratio is not None
-    chunk = max(1, MAX_BLOCK_ENTRIES // len(stacked))
-    if mutual and chunk >= len(d0):
+    chunks = row_chunks(len(d0), len(stacked))
+    if mutual and len(chunks) == 1:
         return _match_one_block(scratch.product(d0, stacked).numpy(), sizes, offsets, ratio,
                                 min_similarity)
     rows = [[] for _ in partners]  # per partner: (best, index, second) of each row chunk
     col_best = col_second = None
-    for start in range(0, len(d0), chunk):
-        sim = scratch.product(d0[start:start + chunk], stacked).numpy()
+    for start, stop in chunks:
+        sim = scratch.product(d0[start:stop], stacked).numpy()
         chunk_best, chunk_column = [], []
         for k, n in enumerate(sizes):
             if n:
@@ -325,9 +358,10 @@ def match_pairs(features: Mapping[str, LocalFeatures], pairs, ratio: float | Non
     ``features``: a LocalFeatureReader (or any mapping name -> LocalFeatures). Pairs are made
     canonical (name0 < name1) and deduplicated; the result lists them in first-seen order and
     equals ``match_descriptors(d[name0], d[name1], ratio)`` on each. Each owner image is
-    multiplied against up to ``batch_size`` partner images stacked into one matrix (one
-    large matmul instead of many small ones). ``progress(done, total)`` is called as pairs
-    complete.
+    multiplied against up to ``batch_size`` partner images stacked into one matrix, as many
+    as fit a cache-sized block (``stack_partners``): fewer, larger products for small
+    images, and a block still in cache for the statistics. ``progress(done, total)`` is
+    called as pairs complete.
     """
     _check_ratio(ratio)
     if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) \
@@ -344,19 +378,11 @@ def match_pairs(features: Mapping[str, LocalFeatures], pairs, ratio: float | Non
         with torch.inference_mode():
             for owner, partners in assign_pairs(pairs).items():
                 d_owner = cache[owner]
-                rows = max(1, len(d_owner))
+                sizes = (len(cache[partner]) for _, partner in partners)
                 start = 0
-                while start < len(partners):
-                    # Stack partners up to batch_size images and the block-size budget.
-                    batch = [partners[start]]
-                    cols = len(cache[partners[start][1]])
-                    while start + len(batch) < len(partners) and len(batch) < batch_size:
-                        n_next = len(cache[partners[start + len(batch)][1]])
-                        if (cols + n_next) * rows > MAX_BLOCK_ENTRIES:
-                            break
-                        batch.append(partners[start + len(batch)])
-                        cols += n_next
-                    start += len(batch)
+                for count in stack_partners(len(d_owner), sizes, batch_size):
+                    batch = partners[start:start + count]
+                    start += count
                     _match_batch(d_owner, owner, batch, cache, pairs, results, ratio,
                                  min_similarity, scratch)
                     done += len(batch)
