@@ -1,5 +1,6 @@
 # Benchmarking image retrieval for visual localization (Pion et al., 3DV 2020), as a workflow.
 # The rules live in workflow/rules/, one file per stage; the library in workflow/scripts/locbench.
+import gc
 import os
 import sys
 from pathlib import Path
@@ -8,6 +9,12 @@ from snakemake.exceptions import WorkflowError
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
+
+# Snakemake's imports leave some 120,000 objects that live as long as the process. Frozen, they
+# are no longer walked by the garbage collector: not by its full passes while the rules are
+# read and the DAG is built, and not at the interpreter's teardown, which took 0.38-0.57 s of a
+# 2.0 s no-op dry run here (0.05-0.09 s frozen). The rules are frozen too, below `rule all`.
+gc.freeze()
 
 # The default is found beside the Snakefile, so that --directory elsewhere (tests, clusters)
 # still reads it; relative paths inside it are relative to the working directory.
@@ -60,3 +67,6 @@ rule all:
         table_targets(),
         figure_targets(),
     default_target: True
+
+
+gc.freeze()  # every rule and target list above lives as long as the process, as the imports do
