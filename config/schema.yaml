@@ -467,7 +467,10 @@ properties:
         type: integer
         minimum: 1
         default: 32
-        description: Partner images whose descriptors are multiplied in one matrix product.
+        description: >-
+          Partner images whose descriptors are multiplied in one matrix product, at most:
+          fewer are stacked where their similarity block would outgrow the cache-sized
+          block of the matcher (locbench.matching.BLOCK_ENTRIES).
       matchers:
         type: object
         additionalProperties: {enum: [nn, lightglue]}
