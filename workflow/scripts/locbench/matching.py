@@ -21,13 +21,15 @@ from .features_io import (LocalFeatures, PairMatches, build_pair_matches,
 
 # Similarity entries computed at once: 1M float32 = 4 MB, about one core's L2 cache. The
 # statistics then make their passes over a block the product has just written, instead of
-# over one that has gone out to L3 or memory. On 1,000-keypoint SIFT pairs, stacking up to 64M
-# entries ran at 54-61 GFLOP/s and 1M at 84-93 (8,192 keypoints: 55 against 91), against
-# 116-140 GFLOP/s for the product alone; one machine, each set in one run.
+# over one that has gone out to L3 or memory. Stacking up to 64M entries, as before, matched
+# pairs of about 1,000 128-d descriptors at 54-61 GFLOP/s; 1M entries at 84-93 (8,192
+# descriptors: 55 against 91), the product alone running at 116-140; one machine, each set of
+# sizes in one run (the harness's SIFT pairs: 55 -> 81-99 GFLOP/s).
 BLOCK_ENTRIES = 1 << 20
-# Row chunks are at least half this long: MKL multiplies fewer than 16 rows with another
-# kernel, whose rounding differs from the whole product's; from 16 rows on, a chunk's entries
-# equal the whole block's bit for bit (checked on 60 random shapes, D = 128 to 512).
+# Row chunks are at least half this long. With torch's MKL (2024.2), products of 1 to 8 rows
+# rounded differently from the whole block's; from 16 rows on, a chunk's entries equalled the
+# whole block's bit for bit (60 random shapes, D = 128 to 512), so matches do not depend on
+# the chunking (tested).
 MIN_CHUNK_ROWS = 64
 NEG_INF = float("-inf")
 
