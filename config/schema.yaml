@@ -468,9 +468,10 @@ properties:
         minimum: 1
         default: 32
         description: >-
-          Partner images whose descriptors are multiplied in one matrix product, at most:
-          fewer are stacked where their similarity block would outgrow the cache-sized
-          block of the matcher (locbench.matching.BLOCK_ENTRIES).
+          Partner images whose descriptors are multiplied in one matrix product, at most.
+          Fewer are stacked where their similarity block would outgrow the matcher's
+          cache-sized block of 1M entries (locbench.matching.BLOCK_ENTRIES): two
+          partners fit only for images of about 720 keypoints or fewer.
       matchers:
         type: object
         additionalProperties: {enum: [nn, lightglue]}

@@ -10,6 +10,7 @@ from locbench.geometry import look_at
 from locbench import matching
 from locbench.matching import (assign_pairs, canonical_unique_pairs, match_descriptors,
                                match_pairs, row_chunks, stack_partners)
+from locbench.matching import MIN_CHUNK_ROWS
 from locbench.verification import (fundamental_from_poses, sampson_error, verify_ransac,
                                    verify_with_poses)
 
@@ -138,9 +139,10 @@ def test_row_chunks_cover_the_rows_in_equal_parts_within_the_budget(monkeypatch)
     assert chunks[0][0] == 0 and chunks[-1][1] == 95 and len(chunks) == 10
     assert all(a[1] == b[0] for a, b in zip(chunks, chunks[1:]))
     assert {stop - start for start, stop in chunks} == {9, 10}
-    # A block too wide for the budget still takes MIN_CHUNK_ROWS rows at a time.
+    # A block too wide for the budget takes chunks of up to MIN_CHUNK_ROWS rows, none
+    # shorter than half that: 20 rows in chunks of 6, 7 and 7.
     wide = row_chunks(20, 500)
-    assert len(wide) == 3 and all(stop - start >= 4 for start, stop in wide)
+    assert [stop - start for start, stop in wide] == [6, 7, 7]
 
 
 def test_partners_are_stacked_within_the_batch_size_and_the_budget(monkeypatch):
@@ -150,21 +152,25 @@ def test_partners_are_stacked_within_the_batch_size_and_the_budget(monkeypatch):
     assert list(stack_partners(10, [200, 30, 150], batch_size=64)) == [1, 1, 1]  # each alone
     assert list(stack_partners(0, [500, 400], batch_size=64)) == [2]  # no rows: one block
     assert list(stack_partners(10, [], batch_size=4)) == []
-    # The sizes are read one past the batch they close, no further.
-    read = []
+    # The sizes are read one past the batch they close, no further, whether the budget or
+    # the batch size closes it: partners are loaded as they are needed.
+    for values, batch_size, batches in (([40, 40, 30, 40, 40, 40], 64, [2, 2, 2]),  # budget
+                                        ([20, 20, 20, 20, 20], 3, [3, 2])):  # batch size
+        read = []
 
-    def sizes():
-        for n in [40, 40, 40]:
-            read.append(n)
-            yield n
-    counts = stack_partners(10, sizes(), batch_size=64)
-    assert next(counts) == 2 and len(read) == 3
+        def sizes():
+            for n in values:
+                read.append(n)
+                yield n
+        counts = stack_partners(10, sizes(), batch_size=batch_size)
+        assert next(counts) == batches[0] and len(read) == batches[0] + 1
+        assert [batches[0], *counts] == batches and len(read) == len(values)
 
 
 def test_row_chunks_of_a_large_pair_give_the_whole_blocks_matches_bit_for_bit(monkeypatch):
-    """With the default chunk sizes, a pair over the block budget is matched in row chunks
-    whose products round as the whole block's (see MIN_CHUNK_ROWS): the same matches and the
-    same scores, bit for bit."""
+    """With the default chunk sizes, a pair over the block budget is matched in two row
+    chunks of 750 rows whose products round as the whole block's: the same matches and the
+    same scores, bit for bit (on MKL's AVX-512 and AVX2 paths both)."""
     rng = np.random.default_rng(6)
     base = rng.standard_normal((2000, 128))
     d0 = (base[:1500] + 0.6 * rng.standard_normal((1500, 128))).astype(np.float32)
@@ -176,6 +182,29 @@ def test_row_chunks_of_a_large_pair_give_the_whole_blocks_matches_bit_for_bit(mo
     whole = match_descriptors(d0, d1, ratio=0.9)
     assert len(whole[0]) > 100
     assert np.array_equal(chunked[0], whole[0]) and np.array_equal(chunked[1], whole[1])
+
+
+def test_a_pair_wider_than_the_budget_is_matched_in_short_row_chunks(monkeypatch):
+    """A partner of 20,000 keypoints leaves room for fewer than MIN_CHUNK_ROWS rows per
+    block: the rows go in chunks of MIN_CHUNK_ROWS / 2 to MIN_CHUNK_ROWS rows, and give the
+    same matches as one block (scores within float32 rounding: on MKL's AVX2 path, chunks
+    this short may round differently)."""
+    rng = np.random.default_rng(7)
+    base = rng.standard_normal((20000, 64))
+    d0 = (base[:300] + 0.5 * rng.standard_normal((300, 64))).astype(np.float32)
+    d1 = (base + 0.5 * rng.standard_normal((20000, 64))).astype(np.float32)
+    chunks = row_chunks(len(d0), len(d1))
+    assert len(chunks) == 5
+    assert all(MIN_CHUNK_ROWS // 2 <= stop - start <= MIN_CHUNK_ROWS for start, stop in chunks)
+    for ratio in (None, 0.9):
+        chunked = match_descriptors(d0, d1, ratio=ratio)
+        with monkeypatch.context() as patch:
+            patch.setattr(matching, "BLOCK_ENTRIES", 1 << 26)
+            whole = match_descriptors(d0, d1, ratio=ratio)
+        assert len(whole[0]) > 50
+        assert np.array_equal(chunked[0], whole[0])
+        assert np.allclose(chunked[1], whole[1], rtol=0, atol=1e-6)
+    assert np.array_equal(chunked[0], brute_force(d0, d1, 0.9))
 
 
 def test_empty_descriptor_sets():

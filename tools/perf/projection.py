@@ -355,7 +355,7 @@ def _matching(g: _Grid) -> None:
         g.add(stage, per_feature * len(g.features), seconds, peak,
               f"{pairs:.4g} pairs per job; {how}; 2 N^2 D per pair at the matcher's "
               f"{rate / 1e9:.1f} GFLOP/s; " + "; ".join(why)
-              + f"; memory: measured + 4 B x block (<= BLOCK_ENTRIES) + descriptor cache "
+              + f"; memory: measured + 4 B x block (BLOCK_ENTRIES, or MIN_CHUNK_ROWS rows of a wider pair) + descriptor cache "
                 f"(<= 1 GiB) + the shard's matches ({g.matched_fraction:.2f} x keypoints per "
                 f"pair, {MATCH_BYTES} B each); two-view RANSAC of query pairs not included")
 

@@ -26,10 +26,13 @@ from .features_io import (LocalFeatures, PairMatches, build_pair_matches,
 # descriptors: 55 against 91), the product alone running at 116-140; one machine, each set of
 # sizes in one run (the harness's SIFT pairs: 55 -> 81-99 GFLOP/s).
 BLOCK_ENTRIES = 1 << 20
-# Row chunks are at least half this long. With torch's MKL (2024.2), products of 1 to 8 rows
-# rounded differently from the whole block's; from 16 rows on, a chunk's entries equalled the
-# whole block's bit for bit (60 random shapes, D = 128 to 512), so matches do not depend on
-# the chunking (tested).
+# Row chunks are at least half this long. With torch's MKL (2024.2) on its AVX-512 path,
+# products of 1 to 8 rows rounded differently from the whole block's, and from 16 rows on a
+# chunk's entries equalled the whole block's bit for bit (60 random shapes, D = 128 to 512);
+# the default's matches and scores came out byte-identical to those of 64M-entry blocks. On
+# MKL's AVX2 path a product's rounding also depends on its width and on chunks of 32-64 rows
+# (a reviewer's check): scores may then move by an ulp with the blocking, as the module
+# docstring says of any change of shape; the matches of the tests do not.
 MIN_CHUNK_ROWS = 64
 NEG_INF = float("-inf")
 
@@ -192,8 +195,10 @@ def _empty():
 
 
 def row_chunks(rows: int, cols: int) -> list[tuple[int, int]]:
-    """(start, stop) of the row chunks of a (rows, cols) similarity block: equal parts that
-    keep each chunk under BLOCK_ENTRIES, none shorter than MIN_CHUNK_ROWS / 2 (see there)."""
+    """(start, stop) of the row chunks of a (rows, cols) similarity block: equal parts of at
+    most BLOCK_ENTRIES entries, except that no chunk is shorter than MIN_CHUNK_ROWS / 2 rows
+    (see there): a block wider than BLOCK_ENTRIES / MIN_CHUNK_ROWS columns takes chunks of
+    up to MIN_CHUNK_ROWS rows."""
     per_chunk = max(MIN_CHUNK_ROWS, BLOCK_ENTRIES // max(1, cols))
     count = max(1, -(-rows // per_chunk))
     bounds = [rows * i // count for i in range(count + 1)]
