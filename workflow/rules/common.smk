@@ -165,22 +165,18 @@ def cost_measurements():
             add("training", "train_global_descriptor", f"train_global_descriptor_{d}")
         else:
             add("training", "fit_global_descriptor", f"fit_global_descriptor_{d}")
-    def describes(dataset, descriptors, split):
-        """Whether a job of these descriptors reads the dataset's backbone maps."""
-        return any(d in TRAINED if split else d in FINE_TUNED for d in descriptors) or any(
-            backbone_maps(d, [dataset]) for d in descriptors if d in IMAGE_DESCRIPTORS)
-
+    described = backbone_files_read()
     for dataset in GRID.training if learners else []:
         if DATASETS[dataset]["format"] == "synthetic":
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
-        if describes(dataset, learners, True):
-            add(dataset, "describe_images", "describe_images_480")
+        if backbone_file(dataset) in described:
+            add(dataset, "describe_images", f"describe_images_{TRAINING_SIDE}")
     for dataset in GRID.datasets:
         if DATASETS[dataset]["format"] == "synthetic":
             add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
         descriptors = grid_descriptors(dataset)
-        if describes(dataset, descriptors, False):
-            add(dataset, "describe_images", "describe_images_480")
+        if backbone_file(dataset) in described:
+            add(dataset, "describe_images", f"describe_images_{TRAINING_SIDE}")
         for d in descriptors:
             if d in FINE_TUNED:
                 add(dataset, "fine_tune_global_descriptor", f"fine_tune_global_descriptor_{d}")

@@ -6,6 +6,11 @@
 TRAINING_SIDE = 480
 
 
+def backbone_file(dataset):
+    """The file of a dataset's backbone maps at the shared size (rule describe_images)."""
+    return f"{RESULTS}/{dataset}/training/backbone_{TRAINING_SIDE}.npz"
+
+
 def backbone_maps(descriptor, datasets):
     """The backbone-maps files a fit or an encoding of ``descriptor`` reads instead of running
     the network: those of the descriptors over EfficientNet-Lite0's 320-channel block output
@@ -16,7 +21,27 @@ def backbone_maps(descriptor, datasets):
                   or (entry["kind"] == "netvlad" and entry.get("layer", "blocks") == "blocks"))
     if not reads_them or entry.get("max_side", TRAINING_SIDE) != TRAINING_SIDE:
         return []
-    return [f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz" for d in datasets]
+    return [backbone_file(d) for d in datasets]
+
+
+def backbone_files_read():
+    """Every backbone-maps file a job of the grid reads, from what each reading rule asks for:
+    the training of the heads (training_inputs), their fine-tuning on an evaluated dataset,
+    and the fits and encodings of backbone_maps. The cost table names a describe_images job
+    where, and only where, one runs."""
+    learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
+    files = set()
+    if any(d in TRAINED for d in learners):
+        files.update(training_inputs(GRID.training)["features"])
+    for d in learners:
+        files.update(backbone_maps(d, GRID.training))
+    for dataset in GRID.datasets:
+        for d in grid_descriptors(dataset):
+            if d in FINE_TUNED:
+                files.add(backbone_file(dataset))
+            if d in IMAGE_DESCRIPTORS:
+                files.update(backbone_maps(d, [dataset]))
+    return files
 
 
 def observations_of(dataset):
@@ -33,8 +58,7 @@ def observations_of(dataset):
 
 def training_inputs(datasets):
     return {"datasets": [f"{RESULTS}/{d}/dataset.json" for d in datasets],
-            "features": [f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz"
-                         for d in datasets],
+            "features": [backbone_file(d) for d in datasets],
             "observed": [o for o in map(observations_of, datasets) if o is not None]}
 
 
@@ -47,7 +71,8 @@ def training_figures():
 
 
 rule describe_images:
-    """Compute the frozen backbone's maps of a dataset's images, once for every descriptor that reads them."""
+    """Compute the frozen backbone's maps of a dataset's images, once for every descriptor
+    that reads them."""
     input:
         dataset=dataset_json,
     output:
@@ -80,7 +105,7 @@ rule train_global_descriptor:
         descriptor=wildcard_pattern(TRAINED),
     params:
         datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
-        features=[f"{RESULTS}/{d}/training/backbone_{TRAINING_SIDE}.npz" for d in GRID.training],
+        features=training_inputs(GRID.training)["features"],
         observations=[observations_of(d) for d in GRID.training],
         entry=lambda w: {k: v for k, v in DESCRIPTORS[w.descriptor].items()
                          if k != "fine_tune"},
@@ -102,7 +127,7 @@ rule fine_tune_global_descriptor:
     input:
         base=lambda w: f"{RESULTS}/training/{base_model_of(w.descriptor)}/model.npz",
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/training/backbone_{TRAINING_SIDE}.npz",
+        features=lambda w: backbone_file(w.dataset),
         observed=lambda w: [o for o in [observations_of(w.dataset)] if o is not None],
     output:
         model=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/model.npz",
