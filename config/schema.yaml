@@ -282,7 +282,19 @@ properties:
           description: (precomputed, vpr-methods-evaluation) Its --queries_folder.
         relevance:
           enum: [pose, covisibility]
-          description: (oracle) Which ground truth the oracle ranks by (default pose).
+          description: >-
+            (oracle) Which ground truth the oracle's ranking puts first (default covisibility):
+            the ranking of its retrieval metrics and of Tasks 2a and 2b, so that it bounds P@k
+            and R@k under that relevance (not under the other) and ranks by what Tasks 2a/2b
+            need, a 3D point in common with the query (IoU of observed points, ties by pose).
+        task1:
+          enum: [within-thresholds, ranking]
+          description: >-
+            (oracle) What Task 1 of the oracle reads. within-thresholds (default): a ranking of
+            its own, retrieval/<oracle>@task1.h5: the database images whose poses are within the
+            most evaluation thresholds of the query's first (tightest first), nearest first, so
+            that the bound ranks by what Task 1 counts as a success. ranking: the same ranking as
+            the other tasks.
         objective:
           enum: [place-recognition, localization]
           description: >-
@@ -439,12 +451,15 @@ properties:
           database) pair of the synthetic scenes (their cameras roll by a degree or two) and
           on 384 of Strecha's 385.
       covisibility_feature:
-        type: string
-        default: sift
+        type: [string, "null"]
+        default: null
         description: >-
           (real datasets with query poses) Local feature of the known-pose triangulation of
-          database and query images that defines covisibility. Synthetic scenes use their
-          exact visibility instead.
+          database and query images that defines covisibility. null (default): what the
+          dataset has, named in the run's log: its own observations where its mapping and query
+          kaptures both ship reconstruction/observations.txt (of the same 3D points), else the
+          grid's first local feature (no extraction of its own), else sift (a grid without
+          local features). Synthetic scenes use their exact visibility.
 
   matching:
     description: Local feature matching and the verification of database pairs.
@@ -656,3 +671,25 @@ properties:
         exclusiveMaximum: 1
         default: 0.95
         description: Level of the bootstrap percentile confidence intervals.
+
+  gallery:
+    description: >-
+      The gallery of the worst queries per dataset, one page per task, method or feature and
+      descriptor (results/runs/<run>/gallery/<dataset>/k<k>/index.html).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      k:
+        type: integer
+        minimum: 1
+        default: 5
+        description: >-
+          The k of the pages `all` makes: the Findings' and the paper's headline k. A task
+          whose grid lacks it shows its nearest k (the smaller on a tie). A gallery at any
+          other k is made on request by its path, results/runs/<run>/gallery/<dataset>/k<k>.
+      queries:
+        type: integer
+        minimum: 1
+        default: 12
+        description: The worst queries shown per page.

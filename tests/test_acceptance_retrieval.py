@@ -1,6 +1,6 @@
 """Acceptance of issue 3 (retrieval and its ground truth), as `snakemake all` computes them.
 
-Strecha (three scenes pooled into one database): the pose oracle is perfect at R@1, DenseVLAD
+Strecha (three scenes pooled into one database): the covisibility oracle is perfect at R@1, DenseVLAD
 finds a pose-relevant image in its top 5 for nearly every query, and the seeded random ranking
 is far below. Run with ``-s`` to see every descriptor's P@k and R@k under both relevance
 definitions. Synthetic scenes: the covisibility that the workflow would derive from a
@@ -26,11 +26,12 @@ def metric(rows, relevance, k, name, subset="all"):
     return row[name]
 
 
-def test_strecha_pose_oracle_is_perfect_at_one(strecha_run):
+def test_strecha_oracle_is_perfect_under_its_relevance(strecha_run):
+    """The default oracle ranks by covisibility: it bounds covisibility P@k and R@k."""
     rows = strecha_run.retrieval_metrics("oracle")
-    assert metric(rows, "pose", 1, "R@k") == 1.0
-    assert metric(rows, "pose", 1, "P@k") == 1.0
-    assert {r["n_queries"] for r in rows} == {11}  # every query has a relevant image
+    assert metric(rows, "covisibility", 1, "R@k") == 1.0
+    assert metric(rows, "covisibility", 1, "P@k") == 1.0
+    assert {r["n_queries"] for r in rows if r["relevance"] == "covisibility"} == {11}
 
 
 def test_strecha_densevlad_recall_at_five(strecha_run):

@@ -118,3 +118,35 @@ def test_retrieval_differences_are_paired_over_the_queries_with_a_relevant_image
              metric="P@k", k=3)
     assert p3["difference"] == pytest.approx(1 / 3) and p3["n_queries"] == 10
     assert all("oracle" not in (r["first"], r["second"]) for r in rows)
+
+
+def test_bound_check_flags_a_descriptor_that_beats_the_oracle():
+    """Each descriptor at its best k against the oracle at its best k, paired over queries."""
+    from locbench.descriptor_comparison import bound_check_table
+
+    scene = line_scene(n_queries=N, n_db=N + 1, subsets=SUBSETS)
+
+    def run(descriptor, k, outcomes):
+        return run_of("line", "task1", descriptor, "ewb", k,
+                      errors_frame(scene["query_names"], scene["query_centers"], outcomes,
+                                   scene["query_subsets"]))
+
+    runs = [run("oracle", 1, [GOOD] * 12 + [FAILED] * 8),   # the oracle's best: 12 / 20 at k=1
+            run("oracle", 3, [GOOD] * 8 + [FAILED] * 12),
+            run("loc", 1, [GOOD] * 10 + [FAILED] * 10),     # below the bound at every k
+            run("loc", 3, [GOOD] * 11 + [FAILED] * 9),
+            run("cheat", 1, [GOOD] * 20),                   # above it: 20 / 20
+            run("cheat", 3, [FAILED] * 20)]
+    rows = bound_check_table(runs, {"line": query_set(scene, {})}, "oracle", [LOW],
+                             bounds=["oracle", "random"], n_boot=500)
+    loc = one(rows, descriptor="loc", subset="all")
+    assert (loc["k"], loc["accuracy"], loc["oracle_k"], loc["oracle_accuracy"]) == \
+        (3, 0.55, 1, 0.6)
+    assert loc["difference"] == pytest.approx(-0.05) and not loc["beats_oracle"]
+    assert loc["ci_low"] < 0 <= loc["ci_high"] or loc["ci_high"] < 0
+    cheat = one(rows, descriptor="cheat", subset="all")
+    assert cheat["k"] == 1 and cheat["difference"] == pytest.approx(0.4)
+    assert cheat["ci_low"] > 0 and cheat["beats_oracle"]
+    # Day queries: the oracle localizes all 10 at k = 1, so nothing beats it there.
+    assert not one(rows, descriptor="cheat", subset="day")["beats_oracle"]
+    assert {r["descriptor"] for r in rows} == {"loc", "cheat"}  # never a bound

@@ -8,8 +8,8 @@ import pytest
 from locbench.relevance import (covisibility_relevance, dataset_pose_relevance, pose_relevance,
                                 read_relevance, write_relevance)
 from locbench.retrieval import (RetrievalError, oracle_scores, random_scores, rank_database,
-                                rank_scores, read_retrieval, top_k_rows, write_pairs_txt,
-                                write_retrieval)
+                                rank_scores, read_retrieval, task1_oracle_scores, top_k_rows,
+                                write_pairs_txt, write_retrieval)
 from locbench.precision_recall import per_query_retrieval, precision_recall_at_k
 
 STRECHA = Path("/work/shared/data/strecha")
@@ -210,6 +210,51 @@ def test_covisibility_oracle_breaks_ties_by_pose(strecha):
     assert scores.max() == 1.0 and scores.min() > 0
 
 
+def _posed_dataset(query, database):
+    """A dataset of one query and database images given as (centre, yaw in degrees), cameras
+    looking along +x rotated about the vertical axis."""
+    from locbench.dataset import Camera, Dataset, Image
+    from locbench.geometry import rotation_to_quaternion
+
+    def image(name, role, centre, yaw):
+        a = np.radians(yaw)
+        # camera-to-world: optical axis (z) along (cos a, sin a, 0), y down
+        z = np.array([np.cos(a), np.sin(a), 0.0])
+        y = np.array([0.0, 0.0, -1.0])
+        R_wc = np.stack([np.cross(y, z), y, z], axis=1)
+        R = R_wc.T
+        t = -R @ np.asarray(centre, float)
+        return Image(name, role, f"/{name}.png", "cam", tuple(rotation_to_quaternion(R)) + tuple(t),
+                     ("all",) if role == "query" else ())
+
+    cameras = {"cam": Camera("PINHOLE", 64, 48, (50.0, 50.0, 32.0, 24.0))}
+    images = [image(f"db{i}", "mapping", c, yaw) for i, (c, yaw) in enumerate(database)]
+    return Dataset("posed", cameras, images + [image("q", "query", *query)], ["all"])
+
+
+def test_task1_oracle_puts_poses_within_the_thresholds_first():
+    # db0 is the nearest camera (1 m) but turned 40 deg away: outside (5 m, 10 deg), and the pose
+    # oracle's first. db1 (3 m, 5 deg) is within (5 m, 10 deg); db2 (0.4 m, 1 deg) within all three
+    # thresholds; db3 (4 m, 8 deg) within the loosest; db4 is far.
+    data = _posed_dataset(((0, 0, 0), 0.0), [((1, 0, 0), 40.0), ((0, 3, 0), 5.0),
+                                              ((0.4, 0, 0), 1.0), ((0, -4, 0), 8.0),
+                                              ((50, 0, 0), 0.0)])
+    thresholds = [(0.25, 2.0), (0.5, 5.0), (5.0, 10.0)]
+    order = np.argsort(-task1_oracle_scores(data, thresholds)[0], kind="stable")
+    # db2: within 2 of the thresholds (0.4 m is beyond 0.25 m); then db1 and db3, nearest first,
+    # within one; then db0 and db4 by the pose cost.
+    assert order.tolist() == [2, 1, 3, 0, 4]
+    assert np.argsort(-oracle_scores(data, "pose")[0], kind="stable")[0] == 2
+    # With the tightest threshold removed nothing changes the tiers' order here ...
+    assert np.argsort(-task1_oracle_scores(data, [(5.0, 10.0)])[0], kind="stable").tolist() \
+        == [2, 1, 3, 0, 4]
+    # ... and a pose-only oracle would rank db0 (1 m away, turned 40 deg) before db1 and db3.
+    pose_order = np.argsort(-oracle_scores(data, "pose")[0], kind="stable").tolist()
+    assert pose_order.index(0) < pose_order.index(1)
+    with pytest.raises(ValueError, match="threshold"):
+        task1_oracle_scores(data, [])
+
+
 def test_oracle_needs_query_poses(strecha):
     from dataclasses import replace
 
@@ -219,6 +264,8 @@ def test_oracle_needs_query_poses(strecha):
     no_gt = Dataset("nogt", strecha.cameras, images, strecha.subsets)
     with pytest.raises(ValueError, match="'nogt'"):
         oracle_scores(no_gt, "pose")
+    with pytest.raises(ValueError, match="'nogt'"):
+        task1_oracle_scores(no_gt, [(5.0, 10.0)])
 
 
 # -- P@k / R@k ------------------------------------------------------------------------------

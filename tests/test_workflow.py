@@ -119,7 +119,12 @@ def test_every_output_is_complete(finished):
     accuracy = pd.read_csv(results / RUN / "tables" / "accuracy_ci.csv")
     assert set(accuracy["descriptor"]) == {"dvlad", "tpr", "oracle", "random"}
     assert set(accuracy.loc[accuracy.is_bound, "descriptor"]) == {"oracle", "random"}
-    pages = sorted(p.name for p in (results / RUN / "gallery" / "tiny").glob("*.html"))
+    # The oracle bounds every descriptor: none beats it beyond its paired interval.
+    bounds = pd.read_csv(results / RUN / "tables" / "bounds.csv")
+    assert set(bounds["descriptor"]) == {"dvlad", "tpr"}
+    assert set(bounds["task"]) == {"task1", "task2a", "task2b"}
+    assert not bounds["beats_oracle"].any(), bounds[bounds.beats_oracle].to_string()
+    pages = sorted(p.name for p in (results / RUN / "gallery" / "tiny" / "k5").glob("*.html"))
     assert "index.html" in pages and len(pages) == 1 + 6 + 4 + 4
     # The trained descriptor: its model, its loss per epoch and its curves.
     training = results / "training" / "tpr"
@@ -290,7 +295,7 @@ def test_a_run_with_another_name_never_replaces_this_one(finished):
         rule for rule, _ in jobs if rule.startswith(("figure_", "fig_"))}
     planned = snakemake(finished, "all", "-n", config=config)
     assert "results/runs/other/tables/correlation.csv" in planned
-    assert "results/runs/other/gallery/tiny" in planned
+    assert "results/runs/other/gallery/tiny/k5" in planned
     assert "results/runs/default/" not in planned
     assert {p: p.read_bytes() for p in (finished / "results" / RUN).rglob("*.csv")} == before
     # Built, the other run's localization table has every row of this one with the same

@@ -36,7 +36,7 @@ from locbench.options import (DescriptorSpec, FeatureSpec, FrustumOptions, Local
                               TriangulationOptions, thresholds_from_config)
 from locbench.query_results import read_query_poses
 from locbench.relevance import read_relevance
-from locbench.retrieval import read_retrieval
+from locbench.retrieval import ORACLE_RELEVANCE, read_retrieval
 from locbench.sfm import read_model
 
 from .defaults import config
@@ -171,8 +171,11 @@ class Run:
                 stages.covisibility_relevance(dataset=str(self.dataset_path), relevance=path,
                                               kapture=str(self.kapture_root))
             else:
-                model, _ = self.model_path("groundtruth",
-                                           config()["relevance"]["covisibility_feature"])
+                # The workflow's choice for a dataset without observations of its own: the
+                # configured feature, else the grid's first (covisibility_source).
+                feature = (config()["relevance"]["covisibility_feature"]
+                           or config()["grid"]["features"][0])
+                model, _ = self.model_path("groundtruth", feature)
                 stages.covisibility_relevance(dataset=str(self.dataset_path), relevance=path,
                                               model=model)
             return path
@@ -203,7 +206,7 @@ class Run:
             spec = self.descriptor(descriptor)
             inputs = {}
             if spec.kind == "oracle":
-                inputs["relevance"] = self.relevance_path(spec.params.get("relevance", "pose"))
+                inputs["relevance"] = self.relevance_path(spec.params.get("relevance", ORACLE_RELEVANCE))
             elif spec.kind != "random":
                 inputs["descriptors"] = self.descriptors_path(descriptor)
             path = self._path("retrieval", f"{descriptor}.h5")
@@ -213,6 +216,22 @@ class Run:
                             options=RetrievalOptions.from_config(config()["retrieval"]), **inputs)
             return path
         return self._once(("retrieval", descriptor), compute)
+
+    def task1_ranking_path(self, descriptor: str) -> str:
+        """retrieve_for_task1 for an oracle that ranks Task 1 by its own success (the rule's
+        retrieval/<oracle>@task1.h5); else the descriptor's one ranking."""
+        spec = self.descriptor(descriptor)
+        if spec.kind != "oracle" or spec.params.get("task1", "within-thresholds") != "within-thresholds":
+            return self.retrieval_path(descriptor)
+
+        def compute():
+            path = self._path("retrieval", f"{descriptor}@task1.h5")
+            stages.retrieve(dataset=str(self.dataset_path), ranking=path,
+                            pairs=self._path("retrieval", f"{descriptor}@task1_pairs.txt"),
+                            descriptor=spec, task1_thresholds=thresholds(),
+                            options=RetrievalOptions.from_config(config()["retrieval"]))
+            return path
+        return self._once(("retrieval@task1", descriptor), compute)
 
     def retrieval(self, descriptor: str):
         return read_retrieval(self.retrieval_path(descriptor))
@@ -299,7 +318,7 @@ class Run:
             inputs = ({} if spec.kind in ("oracle", "random")
                       else {"descriptors": self.descriptors_path(descriptor)})
             stages.approximate_poses(
-                dataset=str(self.dataset_path), ranking=self.retrieval_path(descriptor),
+                dataset=str(self.dataset_path), ranking=self.task1_ranking_path(descriptor),
                 methods=[method], ks=[k], alpha=config()["task1"]["alpha"],
                 thresholds=thresholds(), descriptor=descriptor, poses=outputs.poses,
                 errors=outputs.errors, accuracy=outputs.accuracy, **inputs)

@@ -9,18 +9,24 @@ ACCURACY_CI_TABLE = f"{TABLES}/accuracy_ci.csv"
 COMPARISONS_TABLE = f"{TABLES}/comparisons.csv"
 RETRIEVAL_COMPARISONS_TABLE = f"{TABLES}/retrieval_comparisons.csv"
 ORACLE_GAP_TABLE = f"{TABLES}/oracle_gap.csv"
+# Every descriptor at its best k against each oracle at its best: an upper bound must bound.
+BOUND_CHECK_TABLE = f"{TABLES}/bounds.csv"
 ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
-GALLERY_QUERIES = 12  # worst queries per page
 
 
 def task2_records():
     return [r for r in run_records() if r["task"] in TASK2]
 
 
-def gallery_pages(dataset):
-    """One page per task, method or feature and descriptor, at the task's largest k."""
+def gallery_k(task, k):
+    """The k of a task's gallery pages asked at k: k itself, else the task's nearest grid k."""
+    return min(GRID.k[task], key=lambda grid_k: (abs(grid_k - k), grid_k))
+
+
+def gallery_pages(dataset, k):
+    """One page per task, method or feature and descriptor, at k (or the task's nearest k)."""
     return [r for r in run_records(localization_runs([dataset]))
-            if r["k"] == max(GRID.k[r["task"]])]
+            if r["k"] == gallery_k(r["task"], k)]
 
 
 def analysis_inputs():
@@ -33,7 +39,7 @@ def analysis_inputs():
 def analysis_targets():
     if not evaluated_datasets():
         return []
-    galleries = [f"{RUN_DIR}/gallery/{d}" for d in evaluated_datasets()]
+    galleries = [f"{RUN_DIR}/gallery/{d}/k{config['gallery']['k']}" for d in evaluated_datasets()]
     return [PREDICTIVENESS_TABLE, FAILURES_TABLE, COMPARISONS_TABLE] + galleries
 
 
@@ -75,6 +81,7 @@ rule descriptor_comparison_table:
         comparisons=report(COMPARISONS_TABLE, category="Tables",
                            caption="../report/comparisons.rst"),
         retrieval=RETRIEVAL_COMPARISONS_TABLE,
+        bound_check=BOUND_CHECK_TABLE,
     params:
         runs=run_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
@@ -82,6 +89,7 @@ rule descriptor_comparison_table:
         relevance=relevance_files(),
         retrieval_ks=GRID.k["retrieval"],
         bounds=BOUNDS,
+        oracles=ORACLES,
         order=GRID.descriptors,
         evaluation=config["evaluation"],
         correlation=config["correlation"],
@@ -126,24 +134,24 @@ rule failures_table:
 
 
 rule gallery:
-    """Show the worst queries of each run of a dataset: the query, its top k, every outcome."""
+    """Show the worst queries of each run of a dataset at k: the query, its top k, every outcome."""
     input:
         dataset=dataset_json,
         outcomes=QUERY_OUTCOMES_TABLE,
         rankings=lambda w: list(ranking_files()[w.dataset].values()),
         relevance=lambda w: list(relevance_files()[w.dataset].values()),
     output:
-        gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}"),
+        gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}/k{{k}}"),
     params:
         runs=lambda w: run_records(localization_runs([w.dataset])),
-        pages=lambda w: gallery_pages(w.dataset),
+        pages=lambda w: gallery_pages(w.dataset, int(w.k)),
         rankings=lambda w: ranking_files()[w.dataset],
         relevance=lambda w: relevance_files()[w.dataset],
         threshold="5m,10deg",
         relevance_kind="covisibility",
-        queries=GALLERY_QUERIES,
+        queries=config["gallery"]["queries"],
     log:
-        f"{LOGS}/{{dataset}}/gallery.log",
+        f"{LOGS}/{{dataset}}/gallery_k{{k}}.log",
     threads: 1
     resources:
         mem_mb=2000,

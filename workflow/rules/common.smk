@@ -20,6 +20,11 @@ BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in ("oracle", "random")
 IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
                      if d["kind"] not in ("oracle", "random", "precomputed")]
 TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
+# Oracles whose Task 1 reads a ranking of its own (retrieval/<oracle>@task1.h5): database poses
+# within the accuracy thresholds first, nearest first, so that the bound ranks by what Task 1
+# counts as a success (its other tasks and the retrieval metrics read its `relevance` ranking).
+TASK1_ORACLES = [n for n, d in DESCRIPTORS.items()
+                 if d["kind"] == "oracle" and d.get("task1", "within-thresholds") == "within-thresholds"]
 FINE_TUNED = [n for n in TRAINED if DESCRIPTORS[n].get("fine_tune")]
 FINE_TUNE_KEYS = ("fine_tune", "fine_tune_epochs", "fine_tune_learning_rate")
 
@@ -46,6 +51,12 @@ wildcard_constraints:
 
 def dataset_json(wildcards):
     return f"{RESULTS}/{wildcards.dataset}/dataset.json"
+
+
+def ranking_file(dataset, descriptor, task=None):
+    """The ranking a task reads of a descriptor (task None: the retrieval metrics' ranking)."""
+    suffix = "@task1" if task == "task1" and descriptor in TASK1_ORACLES else ""
+    return f"{RESULTS}/{dataset}/retrieval/{descriptor}{suffix}.h5"
 
 
 def has_query_ground_truth(dataset):
@@ -183,6 +194,8 @@ def cost_measurements():
             if d in IMAGE_DESCRIPTORS:
                 add(dataset, "encode_global_descriptors", f"encode_global_descriptors_{d}")
             add(dataset, "retrieve", f"retrieve_{d}")
+            if d in TASK1_ORACLES and "task1" in GRID.tasks:
+                add(dataset, "retrieve", f"retrieve_{d}@task1")
         for f in GRID.features if TASK2 else []:
             add(dataset, "extract_local_features", f"extract_local_features_{f}")
             for shard in ["map"] + [f"retrieval-{d}" for d in descriptors]:

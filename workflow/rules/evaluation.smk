@@ -21,8 +21,15 @@ def run_records(runs=None):
 
 
 def ranking_files():
-    return {dataset: {d: f"{RESULTS}/{dataset}/retrieval/{d}.h5"
-                      for d in grid_descriptors(dataset)} for dataset in evaluated_datasets()}
+    """dataset -> descriptor -> its ranking, and `<oracle>@task1` -> the oracle's ranking for
+    Task 1 where it has one (QuerySet.ranking picks it for Task 1's runs)."""
+    files = {}
+    for dataset in evaluated_datasets():
+        files[dataset] = {d: ranking_file(dataset, d) for d in grid_descriptors(dataset)}
+        if "task1" in GRID.tasks:
+            files[dataset].update({f"{d}@task1": ranking_file(dataset, d, "task1")
+                                   for d in grid_descriptors(dataset) if d in TASK1_ORACLES})
+    return files
 
 
 def relevance_files():

@@ -1,22 +1,54 @@
-# Ground-truth relevance of database images to queries: by pose, and by covisibility (exact
-# visibility for synthetic scenes; a known-pose triangulation of database and queries otherwise).
+# Ground-truth relevance of database images to queries: by pose, and by covisibility, made from
+# what each dataset has (covisibility_source): a synthetic scene's exact visibility, a kapture
+# dataset's own observations, else a known-pose triangulation of database and query images with
+# a local feature the grid extracts anyway, so that a dataset with features of its own (the
+# kapture-localization tutorial's R2D2) pays for no other.
 
-GT_FEATURE = config["relevance"]["covisibility_feature"]
-_REAL = [d for d in evaluated_datasets() if DATASETS[d]["format"] != "synthetic"]
-if _REAL and workflow.is_main_process:
-    # Said once per run: the ground truth of real datasets costs a feature of its own.
-    _extra = "" if GT_FEATURE in GRID.features else (
-        f"; it is not among grid.features {GRID.features}, so it is extracted for the ground "
-        "truth alone")
-    print(f"Covisibility ground truth of {', '.join(_REAL)}: a known-pose triangulation of "
-          f"database and query images with the local feature {GT_FEATURE!r} "
-          f"(relevance.covisibility_feature){_extra}.", file=sys.stderr)
+SHIPPED_OBSERVATIONS = "reconstruction/observations.txt"
+
+
+def ships_observations(dataset):
+    """A kapture dataset whose mapping and query kaptures both ship observations (the input
+    data, which exists before any job runs)."""
+    entry = DATASETS[dataset]
+    return entry["format"] == "kapture" and all(
+        os.path.isfile(os.path.join(entry["path"], part, SHIPPED_OBSERVATIONS))
+        for part in ("mapping", "query"))
+
+
+def covisibility_source(dataset):
+    """(source, local feature or None) of a dataset's covisibility ground truth."""
+    if DATASETS[dataset]["format"] == "synthetic":
+        return "exact visibility", None
+    chosen = config["relevance"]["covisibility_feature"]
+    if chosen is None and ships_observations(dataset):
+        return "the dataset's own observations", None
+    feature = chosen or (GRID.features[0] if GRID.features else "sift")
+    return f"a known-pose triangulation of {feature} features", feature
+
+
+if workflow.is_main_process:
+    # Said once per run, for each evaluated dataset that is not synthetic: which ground truth
+    # defines covisibility, and whether it costs a feature extraction of its own.
+    for _dataset in evaluated_datasets():
+        if DATASETS[_dataset]["format"] == "synthetic":
+            continue
+        _source, _feature = covisibility_source(_dataset)
+        _extra = ("" if _feature is None or _feature in GRID.features else
+                  f"; {_feature!r} is not among grid.features {GRID.features}, so it is "
+                  "extracted for the ground truth alone")
+        print(f"Covisibility ground truth of {_dataset}: {_source} (relevance."
+              f"covisibility_feature){_extra}.", file=sys.stderr)
 
 
 def observations_input(wildcards):
-    if DATASETS[wildcards.dataset]["format"] == "synthetic":
-        return {"kapture": f"{RESULTS}/{wildcards.dataset}/kapture"}
-    return {"model": f"{RESULTS}/{wildcards.dataset}/ground_truth/model_{GT_FEATURE}"}
+    source, feature = covisibility_source(wildcards.dataset)
+    if feature is None:
+        kapture = (f"{RESULTS}/{wildcards.dataset}/kapture"
+                   if DATASETS[wildcards.dataset]["format"] == "synthetic"
+                   else DATASETS[wildcards.dataset]["path"])
+        return {"kapture": kapture}
+    return {"model": f"{RESULTS}/{wildcards.dataset}/ground_truth/model_{feature}"}
 
 
 rule pose_relevance:
@@ -45,7 +77,8 @@ rule covisibility_relevance:
     output:
         relevance=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
     params:
-        feature=lambda w: None if DATASETS[w.dataset]["format"] == "synthetic" else GT_FEATURE,
+        source=lambda w: covisibility_source(w.dataset)[0],
+        feature=lambda w: covisibility_source(w.dataset)[1],
     log:
         f"{LOGS}/{{dataset}}/covisibility_relevance.log",
     threads: 1

@@ -1,5 +1,7 @@
 # Retrieval: every query's ranked top-K database images, and P@k / R@k on the same queries.
 
+from locbench.retrieval import ORACLE_RELEVANCE
+
 RETRIEVAL_METRICS_TABLE = f"{TABLES}/retrieval_metrics.csv"
 
 
@@ -7,7 +9,7 @@ def retrieval_inputs(wildcards):
     kind = descriptor_kind(wildcards.descriptor)
     inputs = {"dataset": dataset_json(wildcards)}
     if kind == "oracle":
-        relevance = DESCRIPTORS[wildcards.descriptor].get("relevance", "pose")
+        relevance = DESCRIPTORS[wildcards.descriptor].get("relevance", ORACLE_RELEVANCE)
         inputs["relevance"] = f"{RESULTS}/{wildcards.dataset}/ground_truth/{relevance}.h5"
     elif kind != "random":
         inputs["descriptors"] = (f"{RESULTS}/{wildcards.dataset}/global/"
@@ -30,6 +32,32 @@ rule retrieve:
         f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}.log",
     benchmark:
         f"{COSTS}/{{dataset}}/retrieve_{{descriptor}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/retrieve.py"
+
+
+rule retrieve_for_task1:
+    """Rank the database images of every query as Task 1's oracle: poses within the thresholds first."""
+    input:
+        dataset=dataset_json,
+    output:
+        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}@task1.h5",
+        pairs=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}@task1_pairs.txt",
+    wildcard_constraints:
+        descriptor=wildcard_pattern(TASK1_ORACLES),
+    params:
+        entry=lambda w: DESCRIPTORS[w.descriptor],
+        seed=config["seed"],
+        retrieval=config["retrieval"],
+        thresholds=config["evaluation"]["thresholds"],
+    log:
+        f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}@task1.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/retrieve_{{descriptor}}@task1.tsv"
     threads: 1
     resources:
         mem_mb=4000,

@@ -32,7 +32,7 @@ rule approximate_poses_of_bound:
     """Approximate each query pose by EWB of the oracle's or the random ranking's top k, for every k."""
     input:
         dataset=dataset_json,
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        ranking=lambda w: ranking_file(w.dataset, w.descriptor, "task1"),
     output:
         **job_outputs("task1"),
     wildcard_constraints:

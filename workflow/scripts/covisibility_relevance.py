@@ -3,4 +3,5 @@ from locbench import logs
 from locbench.stages import covisibility_relevance
 
 logs.setup(snakemake.log[0], snakemake.threads)
-covisibility_relevance(**snakemake.input, **snakemake.output, feature=snakemake.params.feature)
+covisibility_relevance(**snakemake.input, **snakemake.output, source=snakemake.params.source,
+                       feature=snakemake.params.feature)

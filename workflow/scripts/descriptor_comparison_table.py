@@ -10,4 +10,5 @@ descriptor_comparison_table(**snakemake.output, outcomes=snakemake.input.outcome
                             relevance=p.relevance,
                             thresholds=thresholds_from_config(p.evaluation),
                             retrieval_ks=p.retrieval_ks, bounds=p.bounds, order=p.order,
+                            oracles=p.oracles,
                             options=BootstrapOptions.from_config(p.correlation, seed=p.seed))

@@ -20,6 +20,7 @@ a row depends on neither the order of the runs nor which other rows are computed
 """
 from __future__ import annotations
 
+import math
 import zlib
 from collections.abc import Mapping, Sequence
 
@@ -103,6 +104,79 @@ def comparison_tables(runs: Sequence[Run], query_sets: Mapping[str, QuerySet],
     return accuracy_rows, comparison_rows
 
 
+BOUND_COLUMNS = ("dataset", "subset", "task", "method", "feature", "threshold", "descriptor", "k",
+                 "accuracy", "oracle", "oracle_k", "oracle_accuracy", "difference", "ci_low",
+                 "ci_high", "confidence", "beats_oracle", "n_queries", "n_boot")
+
+
+def _best_k(runs_by_k: Mapping[int, Run], names, mask, threshold) -> tuple[int, float]:
+    """(k, accuracy) of the k with the highest accuracy (the smallest such k)."""
+    best = None
+    for k in sorted(runs_by_k):
+        within = runs_by_k[k].within(names, threshold)[mask]
+        truth = ~np.isnan(within)
+        accuracy = float(within[truth].mean()) if truth.any() else math.nan
+        if best is None or (not math.isnan(accuracy) and (math.isnan(best[1]) or accuracy > best[1])):
+            best = (k, accuracy)
+    return best
+
+
+def bound_check_table(runs: Sequence[Run], query_sets: Mapping[str, QuerySet], oracle: str,
+                      thresholds: Sequence[str] | None = None, bounds: Sequence[str] = (),
+                      n_boot: int = 1000, seed: int = 0, confidence: float = 0.95) -> list[dict]:
+    """Rows of ``bounds.csv`` (columns :data:`BOUND_COLUMNS`): does any descriptor beat the
+    oracle? Per dataset, subset, task, local feature and threshold, each descriptor under test
+    (and Task 1 method) at its best k against the oracle at its best k (EWB, its only Task 1
+    method), the paired bootstrap interval of the difference (descriptor - oracle) over the
+    queries with ground truth. ``beats_oracle``: the interval lies above 0, which for an upper
+    bound is a bug to fix (or a bound that is not one, to call what it is). The best k of each
+    side is chosen on the point estimates, as a reader of the accuracy table would."""
+    bounds = set(bounds) | {oracle}
+    grouped: dict[tuple, dict[tuple, dict[int, Run]]] = {}
+    for run in runs:
+        key = (run.dataset, run.task, run.feature)
+        grouped.setdefault(key, {}).setdefault((run.descriptor, run.method), {})[run.k] = run
+    rows = []
+    for (dataset, task, feature), by_side in sorted(grouped.items()):
+        oracle_runs = {k: r for (d, _), by_k in by_side.items() if d == oracle
+                       for k, r in by_k.items()}
+        if not oracle_runs:
+            continue
+        queries = query_sets[dataset]
+        names = queries.query_names
+        labels = common_thresholds([r for by_k in by_side.values() for r in by_k.values()],
+                                   thresholds)
+        for subset in queries.analysis_subsets():
+            mask = queries.subset_mask(subset)
+            for threshold in labels:
+                oracle_k, oracle_accuracy = _best_k(oracle_runs, names, mask, threshold)
+                oracle_within = oracle_runs[oracle_k].within(names, threshold)[mask]
+                for (descriptor, method), by_k in sorted(by_side.items()):
+                    if descriptor in bounds:
+                        continue
+                    k, accuracy = _best_k(by_k, names, mask, threshold)
+                    within = by_k[k].within(names, threshold)[mask]
+                    truth = ~(np.isnan(within) | np.isnan(oracle_within))
+                    n = int(truth.sum())
+                    if n:
+                        draws = _rng(seed, (dataset, task, feature, method, descriptor, subset,
+                                            threshold)).integers(0, n, (n_boot, n))
+                        difference = within[truth] - oracle_within[truth]
+                        low, high = _interval(difference[draws].mean(axis=1), confidence)
+                    else:
+                        low = high = math.nan
+                    rows.append({"dataset": dataset, "subset": subset, "task": task,
+                                 "method": method, "feature": feature, "threshold": threshold,
+                                 "descriptor": descriptor, "k": k, "accuracy": accuracy,
+                                 "oracle": oracle, "oracle_k": oracle_k,
+                                 "oracle_accuracy": oracle_accuracy,
+                                 "difference": accuracy - oracle_accuracy, "ci_low": float(low),
+                                 "ci_high": float(high), "confidence": confidence,
+                                 "beats_oracle": bool(n and low > 0), "n_queries": n,
+                                 "n_boot": n_boot})
+    return rows
+
+
 RETRIEVAL_COLUMNS = ("dataset", "subset", "relevance", "metric", "k", "first", "second",
                      "value_first", "value_second", "difference", "ci_low", "ci_high",
                      "confidence", "decided", "n_queries", "n_boot")
@@ -122,7 +196,7 @@ def retrieval_comparison_table(query_sets: Mapping[str, QuerySet], ks: Sequence[
     bounds, rows = set(bounds), []
     rank = {d: i for i, d in enumerate(order or [])}
     for dataset, queries in sorted(query_sets.items()):
-        names = sorted((d for d in queries.rankings if d not in bounds),
+        names = sorted((d for d in queries.descriptors() if d not in bounds),
                        key=lambda d: (rank.get(d, len(rank)), d))
         for subset in queries.analysis_subsets():
             mask = queries.subset_mask(subset)

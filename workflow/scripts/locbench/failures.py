@@ -90,7 +90,7 @@ def attribute_causes(run: Run, query_set: QuerySet, threshold: str,
     has_gt = np.isfinite(within)
     localized = _bool_column(frame, "localized", run.where)
     try:
-        hits = relevant_in_top_k(query_set.ranking(run.descriptor), query_set.relevant(relevance),
+        hits = relevant_in_top_k(query_set.ranking(run.descriptor, run.task), query_set.relevant(relevance),
                                  run.k)
     except ValueError as error:
         raise PredictivenessError(f"{run.where}: {error}") from error

@@ -94,7 +94,16 @@ class QuerySet:
             subsets.append(ALL_SUBSET)
         return subsets
 
-    def ranking(self, descriptor: str) -> np.ndarray:
+    def descriptors(self) -> list[str]:
+        """The descriptors ranked (not the task-specific rankings ``<descriptor>@<task>``)."""
+        return [name for name in self.rankings if "@" not in name]
+
+    def ranking(self, descriptor: str, task: str | None = None) -> np.ndarray:
+        """The ranking a task read of a descriptor: ``<descriptor>@<task>`` where the descriptor
+        has one of its own for that task (the oracle's Task 1, retrieve_for_task1), else the
+        descriptor's one ranking."""
+        if task is not None and f"{descriptor}@{task}" in self.rankings:
+            return self.rankings[f"{descriptor}@{task}"]
         if descriptor not in self.rankings:
             raise PredictivenessError(f"dataset {self.dataset!r}: no ranking of descriptor "
                                       f"{descriptor!r} (have {sorted(self.rankings)})")

@@ -230,6 +230,52 @@ def oracle_scores(dataset, relevance_kind: str, relevance=None,
     raise ValueError(f"relevance_kind must be 'pose' or 'covisibility', got {relevance_kind!r}")
 
 
+# What an oracle entry ranks by when it names no `relevance`: covisibility, what Tasks 2a and 2b
+# need of a retrieved image (a 3D point in common with the query), and the relevance of the
+# retrieval figure, so that the oracle bounds covisibility P@k and R@k.
+ORACLE_RELEVANCE = "covisibility"
+
+
+def _rotation_angles_deg(query_qvecs: np.ndarray, db_qvecs: np.ndarray) -> np.ndarray:
+    """(Q, N) angles of the rotations between query and database orientations, in degrees: the
+    evaluation's rotation error, 2 acos |q_a . q_b| for unit quaternions."""
+    q = query_qvecs / np.linalg.norm(query_qvecs, axis=1, keepdims=True)
+    d = db_qvecs / np.linalg.norm(db_qvecs, axis=1, keepdims=True)
+    return np.degrees(2.0 * np.arccos(np.clip(np.abs(q @ d.T), 0.0, 1.0)))
+
+
+def task1_oracle_scores(dataset, thresholds) -> np.ndarray:
+    """Scores (Q, N) of the oracle of Task 1 (pose approximation): the database images whose
+    poses are within the most accuracy thresholds of the query's first (the tightest first,
+    since the thresholds are nested), then nearest first by the pose cost of :func:`oracle_scores`,
+    then by database index. The top 1 is thus within a threshold whenever any database pose is,
+    and the top k whenever k are, which is when EWB of the top k succeeds too: a pose oracle by
+    distance alone may rank a near image that is turned away before a farther one that counts.
+
+    ``thresholds``: (metres, degrees) pairs, the evaluation's. Scores are ordinal, ``1 - rank / N``.
+    Raises ValueError naming the dataset when its queries have no ground-truth poses.
+    """
+    if not dataset.has_query_poses:
+        raise ValueError(f"dataset {dataset.name!r}: the oracle needs ground-truth poses for every "
+                         "query, and this dataset has queries without one")
+    thresholds = [(float(m), float(d)) for m, d in thresholds]
+    if not thresholds:
+        raise ValueError("task1_oracle_scores needs at least one (metres, degrees) threshold")
+    cost = _pose_cost(dataset)
+    distance = np.linalg.norm(dataset.centers(dataset.queries)[:, None, :]
+                              - dataset.centers(dataset.mapping)[None, :, :], axis=2)
+    angle = _rotation_angles_deg(np.array([im.qvec for im in dataset.queries], np.float64),
+                                 np.array([im.qvec for im in dataset.mapping], np.float64))
+    tiers = sum(((distance <= m) & (angle <= d)).astype(np.int64) for m, d in thresholds)
+    n = cost.shape[1]
+    columns = np.arange(n)
+    scores = np.empty(cost.shape)
+    for q in range(cost.shape[0]):
+        order = np.lexsort((columns, cost[q], -tiers[q]))
+        scores[q, order] = 1.0 - np.arange(n) / n
+    return scores
+
+
 def random_scores(n_queries: int, n_db: int, seed: int) -> np.ndarray:
     """Uniform random scores (Q, N) from ``seed``: the lower bound of every metric."""
     if n_queries < 0 or n_db < 1:

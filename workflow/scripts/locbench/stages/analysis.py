@@ -50,31 +50,43 @@ def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, runs:
 
 
 def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: str,
-                                outcomes: str, runs: list[dict], datasets: dict[str, str],
-                                rankings: dict[str, dict[str, str]],
+                                bound_check: str, outcomes: str, runs: list[dict],
+                                datasets: dict[str, str], rankings: dict[str, dict[str, str]],
                                 relevance: dict[str, dict[str, str]], thresholds,
                                 retrieval_ks: list[int], bounds: list[str], order: list[str],
-                                options: BootstrapOptions) -> None:
+                                oracles: list[str], options: BootstrapOptions) -> None:
     """Each descriptor's accuracy with a bootstrap interval over queries (``accuracy``), the
     paired difference of every two descriptors under test with its interval (``comparisons``,
-    per task, dataset, subset, k and threshold), and the same for P@k and R@k
-    (``retrieval``)."""
-    from ..descriptor_comparison import (ACCURACY_COLUMNS, COMPARISON_COLUMNS,
-                                         RETRIEVAL_COLUMNS, comparison_tables,
-                                         retrieval_comparison_table)
+    per task, dataset, subset, k and threshold), the same for P@k and R@k (``retrieval``), and
+    each descriptor's best accuracy against each oracle's (``bound_check``: a descriptor that
+    beats an upper bound is logged as an error)."""
+    from ..descriptor_comparison import (ACCURACY_COLUMNS, BOUND_COLUMNS, COMPARISON_COLUMNS,
+                                         RETRIEVAL_COLUMNS, bound_check_table,
+                                         comparison_tables, retrieval_comparison_table)
     from ..predictiveness import write_table
 
     query_sets = _query_sets(datasets, relevance, rankings)
     bootstrap = {"n_boot": options.bootstrap, "seed": options.seed,
                  "confidence": options.confidence}
-    rows, pairs = comparison_tables(_runs(outcomes, runs), query_sets,
+    rows, pairs = comparison_tables(analysed := _runs(outcomes, runs), query_sets,
                                     [format_threshold(m, d) for m, d in thresholds],
                                     bounds=bounds, order=order, **bootstrap)
     retrieval_rows = retrieval_comparison_table(query_sets, retrieval_ks, bounds=bounds,
                                                 order=order, **bootstrap)
+    labels = [format_threshold(m, d) for m, d in thresholds]
+    checked = [row for oracle in oracles
+               for row in bound_check_table(analysed, query_sets, oracle, labels, bounds=bounds,
+                                            **bootstrap)]
+    for row in (r for r in checked if r["beats_oracle"]):
+        log.error("%s beats the oracle %s: %s %s %s %s %s, k=%d %.3f against k=%d %.3f "
+                  "(difference in [%.3f, %.3f])", row["descriptor"], row["oracle"],
+                  row["dataset"], row["subset"], row["task"], row["method"], row["threshold"],
+                  row["k"], row["accuracy"], row["oracle_k"], row["oracle_accuracy"],
+                  row["ci_low"], row["ci_high"])
     write_table(rows, accuracy, ACCURACY_COLUMNS)
     write_table(pairs, comparisons, COMPARISON_COLUMNS)
     write_table(retrieval_rows, retrieval, RETRIEVAL_COLUMNS)
+    write_table(checked, bound_check, BOUND_COLUMNS)
     log.info("%d accuracy rows, %d paired comparisons of runs, %d of retrieval", len(rows),
              len(pairs), len(retrieval_rows))
 

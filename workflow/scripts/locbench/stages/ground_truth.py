@@ -24,29 +24,32 @@ def pose_relevance(*, dataset: str, relevance: str, options: PoseRelevanceOption
 
 
 def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None = None,
-                           model: str | None = None, feature: str | None = None) -> None:
+                           model: str | None = None, feature: str | None = None,
+                           source: str | None = None) -> None:
     """Mark database images that observe a 3D point in common with each query as relevant:
-    by the exact visibility of a synthetic scene (``kapture``), or by a known-pose
-    triangulation of database and query images (``model``, triangulated from the local
-    ``feature``, which the relevance file and the log name)."""
+    by the observations a kapture ships (``kapture``: a synthetic scene's exact visibility, or
+    a real dataset's own ``reconstruction/observations.txt`` in its mapping and query kaptures,
+    of the same 3D points), or by a known-pose triangulation of database and query images
+    (``model``, triangulated from the local ``feature``). ``source`` says which, for the
+    relevance file and the log."""
     data = Dataset.read(dataset)
     if kapture is not None:
         from ..kapture import read_observed_points
 
         observed = read_observed_points(f"{kapture}/mapping")
         observed.update(read_observed_points(f"{kapture}/query"))
-        source = "exact visibility"
+        source = source or "exact visibility"
     else:
         from ..sfm import point_observations, read_model
 
         observed = point_observations(read_model(model))
-        source = f"known-pose triangulation of {feature} features"
+        source = source or f"a known-pose triangulation of {feature} features"
     db, queries = data.mapping, data.queries
     relevant, iou = relevance_by_covisibility([observed.get(q.name, set()) for q in queries],
                                               [observed.get(d.name, set()) for d in db])
     write_relevance(relevance, [q.name for q in queries], [d.name for d in db], relevant,
                     {"kind": "covisibility", "source": source, "iou": iou,
-                     "feature": feature or "none (exact visibility)"})
+                     "feature": feature or f"none ({source})"})
     log.info("covisibility (%s): %.2f relevant database images per query; %d queries observe "
              "no point", source, relevant.sum(1).mean(),
              sum(not observed.get(q.name) for q in queries))

@@ -17,12 +17,14 @@ log = logging.getLogger("locbench")
 
 def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSpec,
              options: RetrievalOptions, descriptors: str | None = None,
-             relevance: str | None = None) -> None:
+             relevance: str | None = None,
+             task1_thresholds: list[tuple[float, float]] | None = None) -> None:
     """Rank the database images of every query by descriptor similarity (top K); the oracle
-    ranks by the ``relevance`` file, the random bound by its seed."""
+    ranks by the ``relevance`` file, or, given ``task1_thresholds``, by what Task 1 counts as a
+    success (its own ranking, ``retrieval/<oracle>@task1.h5``); the random bound by its seed."""
     from ..features_io import read_global_descriptors
     from ..retrieval import (oracle_scores, random_scores, rank_database, rank_scores,
-                             write_pairs_txt, write_retrieval)
+                             task1_oracle_scores, write_pairs_txt, write_retrieval)
 
     data = Dataset.read(dataset)
     db_names = [im.name for im in data.mapping]
@@ -30,6 +32,8 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     if descriptor.kind == "random":
         indices, scores = rank_scores(random_scores(len(query_names), len(db_names),
                                                     descriptor.seed), options.top_k)
+    elif descriptor.kind == "oracle" and task1_thresholds is not None:
+        indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds), options.top_k)
     elif descriptor.kind == "oracle":
         truth = read_relevance(relevance)
         indices, scores = rank_scores(oracle_scores(data, truth.extra.get("kind", "pose"), truth),
@@ -42,6 +46,8 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
         indices, scores = rank_database(desc["query"][1], desc["mapping"][1], options.top_k,
                                         options.chunk_size)
     attrs = {"descriptor": descriptor.name, "kind": descriptor.kind, "seed": descriptor.seed}
+    if task1_thresholds is not None:
+        attrs["ranked_for"] = "task1"
     write_retrieval(ranking, query_names, db_names, indices, scores, attrs)
     write_pairs_txt(pairs, read_retrieval(ranking), options.top_k)
     log.info("%d queries ranked against %d database images (top %d)", len(query_names),
