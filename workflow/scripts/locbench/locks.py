@@ -306,7 +306,7 @@ def clear_killed_run(workdir: str | os.PathLike = ".", results: str = "results")
 
 # -- the hook in the Snakefile -----------------------------------------------------------------
 
-def guard_runs(workflow, results: str = "results") -> None:
+def guard_runs(workflow, results: str = "results", on_start=None) -> None:
     """Make every real run of ``workflow`` hold its working folder (call at the Snakefile's top).
 
     The Snakefile is read before Snakemake decides what to do with it: ``--unlock``,
@@ -322,6 +322,10 @@ def guard_runs(workflow, results: str = "results") -> None:
     - a dry run and a run with ``--nolock`` go through untouched;
     - a real run (``--touch`` too: it changes files) takes the run lock or is refused, clears a
       killed run's lock and temporary files, runs, and gives the lock back.
+
+    ``on_start(dryrun)``, if given, is called as a run, dry or real, starts: before anything
+    is built, and for a real run holding the lock, before a killed run's files are cleared.
+    What it raises stops the run (and gives the lock back).
     """
     if not workflow.is_main_process:
         return
@@ -336,6 +340,8 @@ def guard_runs(workflow, results: str = "results") -> None:
         dryrun = getattr(getattr(plugin, "common_settings", None), "dryrun_exec", False)
         settings = workflow.execution_settings
         if dryrun or (settings is not None and not settings.lock):
+            if on_start is not None:
+                on_start(dryrun)
             return execute(*args, **kwargs)
         try:
             fd = claim_folder(".")
@@ -349,8 +355,12 @@ def guard_runs(workflow, results: str = "results") -> None:
             logger.warning(f"WARNING: {Path('.snakemake', RUN_LOCK).resolve()} cannot be "
                            f"locked on this file system ({error.strerror}): concurrent runs "
                            "are not detected and a killed run's lock is not removed.")
+            if on_start is not None:
+                on_start(False)
             return execute(*args, **kwargs)
         try:
+            if on_start is not None:
+                on_start(False)
             message = clear_killed_run(".", results)
             if message:
                 logger.warning(message)
