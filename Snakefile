@@ -18,19 +18,48 @@ gc.freeze()
 
 # The default is found beside the Snakefile, so that --directory elsewhere (tests, clusters)
 # still reads it; relative paths inside it are relative to the working directory.
-configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+DEFAULT_CONFIGFILE = os.path.join(workflow.basedir, "config", "config.yaml")
+configfile: DEFAULT_CONFIGFILE
 
+sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
+from locbench import run_record  # noqa: E402
+
+# A config without `run` gets a run folder named after its config files (`my` for
+# --configfile my.yaml, `default` with none), not the schema's `default`: it would silently
+# replace the default run's tables. Decided before validate() fills the schema's default in;
+# job processes read this file again with the same config files and get the same name.
+RUN_NAMED = "run" in config
+if not RUN_NAMED:
+    try:
+        config["run"] = run_record.derived_name(workflow.configfiles, DEFAULT_CONFIGFILE)
+    except ValueError as error:
+        raise WorkflowError(f"Invalid configuration: {error}")
+    if workflow.is_main_process and run_record.extra_configfiles(workflow.configfiles,
+                                                                 DEFAULT_CONFIGFILE):
+        print(f"Run folder: results/runs/{config['run']}/ (named after the config files; "
+              "set `run` in one to choose another name)", file=sys.stderr)
 
 validate(config, os.path.join(workflow.basedir, "config", "schema.yaml"))
 
-sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
 from locbench.config import ConfigError, resolve_grid, wildcard_pattern  # noqa: E402
 from locbench.locks import guard_runs  # noqa: E402
 
+
+def record_the_run(dryrun):
+    """When a run starts: refuse it if its run folder records other config files (it would
+    replace another configuration's tables); record this run's there unless it is a dry run."""
+    try:
+        run_record.claim("results", config, RUN_NAMED, workflow.configfiles, DEFAULT_CONFIGFILE,
+                         workflow.config_settings.config, write_record=not dryrun)
+    except run_record.RunFolderTaken as taken:
+        raise WorkflowError(str(taken)) from None
+
+
 # One real run at a time per working folder: a second one is refused, naming the live run; a
 # killed run's lock and temporary files are removed by the next run, which resumes. Acts when a
-# run starts (not here: dry runs, --unlock, --rulegraph, --report and cluster jobs are exempt).
-guard_runs(workflow, results="results")
+# run starts (not here: dry runs, --unlock, --rulegraph, --report and cluster jobs are exempt),
+# which is also when the run folder is checked (dry runs too) and recorded (real runs).
+guard_runs(workflow, results="results", on_start=record_the_run)
 
 try:
     GRID = resolve_grid(config)

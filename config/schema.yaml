@@ -96,10 +96,15 @@ properties:
     pattern: "^[A-Za-z0-9][A-Za-z0-9_.+-]*$"
     default: default
     description: >-
-      The run's name: its tables, figures and galleries land in results/runs/<run>/, so that
-      a run with another config (another run name) never replaces them. Per-dataset results
-      (features, matches, rankings, poses) are shared between runs and rebuilt when a
-      parameter they depend on changes.
+      The run's name: its tables, figures and galleries land in results/runs/<run>/, with
+      run.json recording the config files that made them. Default: derived from the config
+      files, before this schema is applied: `default` with none beyond config/config.yaml,
+      else the stems of the --configfile files joined with + (`my` for --configfile
+      my.yaml), other characters replaced by _ (the `default` here is that of
+      config/config.yaml alone). A run whose folder records other config files stops before
+      any job runs, naming both lists: set another `run`. Per-dataset results (features,
+      matches, rankings, poses) are shared between runs and rebuilt when a parameter they
+      depend on changes.
   seed:
     type: integer
     default: 0

@@ -15,6 +15,9 @@ from conftest import REPO
 
 RUN = Path("runs") / "default"  # the run's tables, figures and galleries (config key `run`)
 TINY = {
+    # The tiny scene stands in for the default run: without `run`, this config's folder would
+    # be named after its file (runs/tiny).
+    "run": "default",
     "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 5,
                           "n_mapping": 16, "n_query": 6, "width": 320, "height": 240},
                  # The training split: another seed and another place (two squares).
@@ -36,8 +39,8 @@ TINY = {
 }
 
 
-def snakemake(workdir, *args, config=None, timeout=900, cores=2):
-    configfile = workdir / "tiny.yaml"
+def snakemake(workdir, *args, config=None, timeout=900, cores=2, configname="tiny.yaml"):
+    configfile = workdir / configname
     configfile.write_text(yaml.safe_dump(config or TINY))
     run = subprocess.run([sys.executable, "-m", "snakemake", *args, "--snakefile",
                           str(REPO / "Snakefile"), "--directory", str(workdir),
@@ -309,6 +312,62 @@ def test_a_run_with_another_name_never_replaces_this_one(finished):
     assert len(shared) == n_rows and not shared["differs"].any()
     for folder in ("other", "compare"):
         shutil.rmtree(runs / folder)
+
+
+@pytest.mark.slow
+def test_a_config_without_run_never_replaces_another_run(finished):
+    """Issue 25: a config file without `run` gets a folder named after it and leaves the
+    default run's tables as they were; a config that names a folder recorded by other config
+    files is refused before any job runs."""
+    import json
+
+    runs = finished / "results" / "runs"
+
+    def tables(run):
+        return {p.relative_to(runs): p.read_bytes()
+                for p in sorted((runs / run / "tables").rglob("*")) if p.is_file()}
+
+    before = tables("default")
+    assert len(before) >= 10
+    record = json.loads((runs / "default" / "run.json").read_text())
+    assert record["configfiles"] == [str(REPO / "config" / "config.yaml"), "tiny.yaml"]
+    assert record["name"] == "set by the `run` key"
+
+    fewer = yaml.safe_load(yaml.safe_dump(TINY))
+    del fewer["run"]
+    fewer["grid"]["descriptors"] = ["dvlad", "tpr", "oracle"]  # no random bound
+    out = snakemake(finished, "all", config=fewer, configname="fewer.yaml")
+    assert "Run folder: results/runs/fewer/ (named after the config files; set `run` in one " \
+           "to choose another name)" in out
+    assert tables("default") == before
+    localization = pd.read_csv(runs / "fewer" / "tables" / "localization.csv")
+    assert set(localization["descriptor"]) == {"dvlad", "tpr", "oracle"}
+    assert json.loads((runs / "fewer" / "run.json").read_text())["configfiles"] == [
+        str(REPO / "config" / "config.yaml"), "fewer.yaml"]
+    assert (runs / "fewer" / "figures" / "task2b_global_map.pdf").is_file()
+
+    # Another file that sets `run: default` explicitly: refused, even as a dry run, and
+    # nothing changes.
+    clash = finished / "clash.yaml"
+    clash.write_text(yaml.safe_dump(dict(fewer, run="default")))
+    done = subprocess.run([sys.executable, "-m", "snakemake", "all", "-n", "--snakefile",
+                           str(REPO / "Snakefile"), "--directory", str(finished), "--cores", "1",
+                           "--configfile", str(clash)], capture_output=True, text=True,
+                          timeout=300)
+    out = done.stdout + done.stderr
+    assert done.returncode != 0, out[-3000:]
+    assert "The run folder results/runs/default/ belongs to another configuration" in out
+    assert f"recorded in results/runs/default/run.json: config files " \
+           f"{REPO / 'config' / 'config.yaml'} tiny.yaml\n" in out
+    assert f"this run (run `default`, set in clash.yaml): config files " \
+           f"{REPO / 'config' / 'config.yaml'} clash.yaml\n" in out
+    assert "set `run: clash` in clash.yaml or pass --config run=clash" in out
+    assert "Building DAG of jobs" not in out
+    assert tables("default") == before
+    assert not (runs / "clash").exists()
+    shutil.rmtree(runs / "fewer")
+    for name in ("fewer.yaml", "clash.yaml"):
+        (finished / name).unlink()
 
 
 def test_results_do_not_depend_on_the_number_of_cores(finished, tmp_path):
