@@ -104,7 +104,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             phase("matching")
             from locbench.features_io import canonical_unique_pairs
             from locbench.options import FrustumOptions
-            from locbench.stages.matching import frustum_pairs
+            from locbench.frustum import frustum_pairs
 
             map_pairs = frustum_pairs(dataset, FrustumOptions.from_config(config["global_map"]),
                                       include_queries=False)
@@ -226,7 +226,7 @@ def unique_query_pairs(dataset, loc, map_pairs) -> float:
 def pairs_per_image(dataset, section: dict) -> float:
     """Frustum pairs per database image of the harness scene under a global_map section."""
     from locbench.options import FrustumOptions
-    from locbench.stages.matching import frustum_pairs
+    from locbench.frustum import frustum_pairs
 
     pairs = frustum_pairs(dataset, FrustumOptions.from_config(section), include_queries=False)
     return 2.0 * len(pairs) / max(1, len(dataset.mapping))

@@ -74,7 +74,7 @@ def bench_r2d2_precision(rec: Recorder, plan: Plan, config: dict, repo_root: Pat
     budget) from the same extraction, whose first max_keypoints are then the default's."""
     from locbench.local_features import check_weights, extract_features
     from locbench.matching import match_pairs
-    from locbench.stages.matching import frustum_pairs
+    from locbench.frustum import frustum_pairs
     from locbench.verification import verify_pairs_with_known_poses
 
     from .timings import feature_params

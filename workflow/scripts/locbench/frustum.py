@@ -17,10 +17,14 @@ pinhole part K is used): the measure only ranks pairs.
 """
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 from scipy.spatial import cKDTree
+
+log = logging.getLogger("locbench")
 
 DEFAULT_NEAR = 0.1
 RADIUS_TOLERANCE = 1e-6  # world units; smaller radii count as no overlap
@@ -207,3 +211,17 @@ def select_pairs_by_frustum(images, far: float, min_radius: float | None = None,
         radius = {pair: radius[pair] for pair in keep}
     return sorted(((names[a], names[b], r) for (a, b), r in radius.items()),
                   key=lambda item: (item[0], item[1]))
+
+
+def frustum_pairs(dataset, options, include_queries: bool) -> list[tuple[str, str]]:
+    """Pairs of a Dataset's mapping images (and its queries too) whose viewing frusta overlap,
+    selected as FrustumOptions say (the rules map_pairs and ground_truth_pairs)."""
+    images = dataset.mapping + (dataset.queries if include_queries else [])
+    cameras = [(im.name, dataset.camera_of(im).calibration_matrix(), im.rotation, im.tvec,
+                (dataset.camera_of(im).width, dataset.camera_of(im).height)) for im in images]
+    selected = select_pairs_by_frustum(cameras, far=options.far_m,
+                                       min_radius=options.min_radius_m,
+                                       top_n_per_image=options.top_n_per_image)
+    log.info("%d pairs among %d images (%.1f per image)", len(selected), len(images),
+             2 * len(selected) / max(1, len(images)))
+    return [(a, b) for a, b, _ in selected]

@@ -13,29 +13,17 @@ from ..retrieval import read_retrieval, retrieval_pairs_needed
 log = logging.getLogger("locbench")
 
 
-def frustum_pairs(dataset: Dataset, options: FrustumOptions, include_queries: bool
-                  ) -> list[tuple[str, str]]:
-    """Pairs of the mapping images (and the queries too) whose viewing frusta overlap."""
-    from ..frustum import select_pairs_by_frustum
-
-    images = dataset.mapping + (dataset.queries if include_queries else [])
-    cameras = [(im.name, dataset.camera_of(im).calibration_matrix(), im.rotation, im.tvec,
-                (dataset.camera_of(im).width, dataset.camera_of(im).height)) for im in images]
-    selected = select_pairs_by_frustum(cameras, far=options.far_m,
-                                       min_radius=options.min_radius_m,
-                                       top_n_per_image=options.top_n_per_image)
-    log.info("%d pairs among %d images (%.1f per image)", len(selected), len(images),
-             2 * len(selected) / max(1, len(images)))
-    return [(a, b) for a, b, _ in selected]
-
-
 def map_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
     """Select database pairs whose viewing frusta overlap (the global map's pairs)."""
+    from ..frustum import frustum_pairs
+
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=False))
 
 
 def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
     """Pairs of all images, database and queries, whose frusta overlap (for the GT model)."""
+    from ..frustum import frustum_pairs
+
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
 
 

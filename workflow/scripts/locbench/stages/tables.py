@@ -14,7 +14,7 @@ from ..options import BootstrapOptions
 log = logging.getLogger("locbench")
 
 
-def concat_tables(*, parts: list[str], table: str) -> None:
+def _concat_tables(*, parts: list[str], table: str) -> None:
     """Concatenate per-job CSV tables (or JSON statistics, one row each) into one CSV."""
     frames = []
     for path in parts:
@@ -30,7 +30,7 @@ def concat_tables(*, parts: list[str], table: str) -> None:
 
 
 # The rules localization_table, retrieval_metrics_table and maps_table concatenate.
-localization_table = retrieval_metrics_table = maps_table = concat_tables
+localization_table = retrieval_metrics_table = maps_table = _concat_tables
 
 
 def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None:
