@@ -296,10 +296,12 @@ properties:
           enum: [within-thresholds, ranking]
           description: >-
             (oracle) What Task 1 of the oracle reads. within-thresholds (default): a ranking of
-            its own, retrieval/<oracle>@task1.h5: the database images whose poses are within the
-            most evaluation thresholds of the query's first (tightest first), nearest first, so
-            that the bound ranks by what Task 1 counts as a success. ranking: the same ranking as
-            the other tasks.
+            its own, retrieval/<oracle>@task1.h5, ranked by what Task 1 counts as a success:
+            each position adds the database image whose pose, averaged (EWB) with the images
+            ranked before it, meets the most evaluation thresholds, then comes nearest to the
+            next; so its top 1 is within a threshold whenever any database pose is, and its top
+            k surround a query no database pose is near. ranking: the same ranking as the other
+            tasks.
         objective:
           enum: [place-recognition, localization]
           description: >-

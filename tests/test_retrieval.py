@@ -233,26 +233,38 @@ def _posed_dataset(query, database):
 
 
 def test_task1_oracle_puts_poses_within_the_thresholds_first():
-    # db0 is the nearest camera (1 m) but turned 40 deg away: outside (5 m, 10 deg), and the pose
-    # oracle's first. db1 (3 m, 5 deg) is within (5 m, 10 deg); db2 (0.4 m, 1 deg) within all three
-    # thresholds; db3 (4 m, 8 deg) within the loosest; db4 is far.
+    # db0 is the nearest camera (1 m) but turned 40 deg away: outside (5 m, 10 deg), and the
+    # nearest-first pose oracle's first. db2 (0.4 m, 1 deg) is within two of the thresholds,
+    # db1 (3 m, 5 deg) and db3 (4 m, 8 deg) within the loosest; db4 is far.
     data = _posed_dataset(((0, 0, 0), 0.0), [((1, 0, 0), 40.0), ((0, 3, 0), 5.0),
                                               ((0.4, 0, 0), 1.0), ((0, -4, 0), 8.0),
                                               ((50, 0, 0), 0.0)])
     thresholds = [(0.25, 2.0), (0.5, 5.0), (5.0, 10.0)]
-    order = np.argsort(-task1_oracle_scores(data, thresholds)[0], kind="stable")
-    # db2: within 2 of the thresholds (0.4 m is beyond 0.25 m); then db1 and db3, nearest first,
-    # within one; then db0 and db4 by the pose cost.
-    assert order.tolist() == [2, 1, 3, 0, 4]
-    assert np.argsort(-oracle_scores(data, "pose")[0], kind="stable")[0] == 2
-    # With the tightest threshold removed nothing changes the tiers' order here ...
-    assert np.argsort(-task1_oracle_scores(data, [(5.0, 10.0)])[0], kind="stable").tolist() \
-        == [2, 1, 3, 0, 4]
-    # ... and a pose-only oracle would rank db0 (1 m away, turned 40 deg) before db1 and db3.
+    order = np.argsort(-task1_oracle_scores(data, thresholds, depth=5)[0], kind="stable")
+    assert order[0] == 2
+    # db1 and db3 lie on either side of the query: with db2 they keep the mean within (5 m,
+    # 10 deg), where db0 (turned away) would not; db4 comes last.
+    assert set(order[1:3].tolist()) == {1, 3} and order[-1] == 4
     pose_order = np.argsort(-oracle_scores(data, "pose")[0], kind="stable").tolist()
     assert pose_order.index(0) < pose_order.index(1)
     with pytest.raises(ValueError, match="threshold"):
-        task1_oracle_scores(data, [])
+        task1_oracle_scores(data, [], depth=5)
+
+
+def test_task1_oracle_surrounds_a_query_no_database_pose_is_near():
+    # A street: database cameras every 2 m, the query halfway between two of them. No single
+    # image is within 0.5 m, the mean of the two neighbours is the query's pose exactly.
+    data = _posed_dataset(((3, 0, 0), 0.0), [((x, 0, 0), 0.0) for x in (0, 2, 4, 6, 8)])
+    thresholds = [(0.25, 2.0), (0.5, 5.0), (5.0, 10.0)]
+    scores = task1_oracle_scores(data, thresholds, depth=3)
+    order = np.argsort(-scores[0], kind="stable")
+    assert set(order[:2].tolist()) == {1, 2}
+    # The EWB of its top 2 is within the tightest threshold, as no top 1 can be.
+    from locbench.pose_approximation import approximate_poses
+    poses = np.array([im.pose for im in data.mapping], dtype=np.float64)
+    (qvec, tvec, _), = approximate_poses("ewb", order[None, :2], None, None, poses, 2, alpha=8.0)
+    from locbench.geometry import camera_center
+    assert np.linalg.norm(camera_center(np.asarray(qvec), np.asarray(tvec)) - [3, 0, 0]) < 1e-9
 
 
 def test_oracle_needs_query_poses(strecha):
@@ -265,7 +277,7 @@ def test_oracle_needs_query_poses(strecha):
     with pytest.raises(ValueError, match="'nogt'"):
         oracle_scores(no_gt, "pose")
     with pytest.raises(ValueError, match="'nogt'"):
-        task1_oracle_scores(no_gt, [(5.0, 10.0)])
+        task1_oracle_scores(no_gt, [(5.0, 10.0)], depth=5)
 
 
 # -- P@k / R@k ------------------------------------------------------------------------------

@@ -236,43 +236,91 @@ def oracle_scores(dataset, relevance_kind: str, relevance=None,
 ORACLE_RELEVANCE = "covisibility"
 
 
-def _rotation_angles_deg(query_qvecs: np.ndarray, db_qvecs: np.ndarray) -> np.ndarray:
-    """(Q, N) angles of the rotations between query and database orientations, in degrees: the
-    evaluation's rotation error, 2 acos |q_a . q_b| for unit quaternions."""
-    q = query_qvecs / np.linalg.norm(query_qvecs, axis=1, keepdims=True)
-    d = db_qvecs / np.linalg.norm(db_qvecs, axis=1, keepdims=True)
-    return np.degrees(2.0 * np.arccos(np.clip(np.abs(q @ d.T), 0.0, 1.0)))
+# The Task 1 oracle's greedy choice looks at this many candidates per query (at least 4 per
+# ranked position): the nearest database poses by tier and pose cost. A combination of farther
+# images is never better placed than one of these, and the cost stays O(queries x depth x
+# candidates) on the paper's databases.
+TASK1_ORACLE_CANDIDATES = 100
 
 
-def task1_oracle_scores(dataset, thresholds) -> np.ndarray:
-    """Scores (Q, N) of the oracle of Task 1 (pose approximation): the database images whose
-    poses are within the most accuracy thresholds of the query's first (the tightest first,
-    since the thresholds are nested), then nearest first by the pose cost of :func:`oracle_scores`,
-    then by database index. The top 1 is thus within a threshold whenever any database pose is,
-    and the top k whenever k are, which is when EWB of the top k succeeds too: a pose oracle by
-    distance alone may rank a near image that is turned away before a farther one that counts.
+def _success_key(position_error, rotation_error, thresholds):
+    """(tier, distance to the next tier) of pose errors: the number of thresholds they are
+    within (the thresholds are nested, tightest first), and how far, in units of the next
+    threshold not met (the tightest when all are), the errors are from meeting it."""
+    tiers = sum(((position_error <= m) & (rotation_error <= d)).astype(np.int64)
+                for m, d in thresholds)
+    metres = np.array([m for m, _ in thresholds])
+    degrees = np.array([d for _, d in thresholds])
+    # Within the t loosest thresholds, the next to meet is the (t+1)-th loosest.
+    target = np.maximum(len(thresholds) - 1 - tiers, 0)
+    gap = np.maximum(position_error / metres[target], rotation_error / degrees[target])
+    return tiers, gap
 
-    ``thresholds``: (metres, degrees) pairs, the evaluation's. Scores are ordinal, ``1 - rank / N``.
-    Raises ValueError naming the dataset when its queries have no ground-truth poses.
+
+def _mean_quaternions(sum_outer: np.ndarray) -> np.ndarray:
+    """Markley's average (leading eigenvector) of each (4, 4) sum of q q^T."""
+    _, vectors = np.linalg.eigh(sum_outer)
+    return vectors[..., -1]
+
+
+def task1_oracle_scores(dataset, thresholds, depth: int) -> np.ndarray:
+    """Scores (Q, N) of the oracle of Task 1 (pose approximation): for each query, the ranked
+    list whose every prefix of k images is chosen so that the pose Task 1 makes of it (EWB:
+    mean camera centre, Markley mean rotation) meets the most accuracy thresholds, then is
+    nearest to meeting the next: greedily, each position adds the candidate that does best
+    with the images ranked before it. The first image is thus within a threshold whenever any
+    database pose is; later ones surround the query, as interpolating methods (BDI, CSI) exploit
+    when no database pose is near enough (a nearest-first oracle is beaten by them there).
+
+    ``thresholds``: (metres, degrees) pairs, the evaluation's; ``depth``: how many positions
+    are chosen (the ranking's top K); the rest follow by tier, then pose cost. Scores are
+    ordinal, ``1 - rank / N``. Raises ValueError naming the dataset when its queries have no
+    ground-truth poses.
     """
     if not dataset.has_query_poses:
         raise ValueError(f"dataset {dataset.name!r}: the oracle needs ground-truth poses for every "
                          "query, and this dataset has queries without one")
-    thresholds = [(float(m), float(d)) for m, d in thresholds]
+    thresholds = sorted((float(m), float(d)) for m, d in thresholds)  # tightest first
     if not thresholds:
         raise ValueError("task1_oracle_scores needs at least one (metres, degrees) threshold")
     cost = _pose_cost(dataset)
-    distance = np.linalg.norm(dataset.centers(dataset.queries)[:, None, :]
-                              - dataset.centers(dataset.mapping)[None, :, :], axis=2)
-    angle = _rotation_angles_deg(np.array([im.qvec for im in dataset.queries], np.float64),
-                                 np.array([im.qvec for im in dataset.mapping], np.float64))
-    tiers = sum(((distance <= m) & (angle <= d)).astype(np.int64) for m, d in thresholds)
+    query_centers = dataset.centers(dataset.queries)
+    db_centers = dataset.centers(dataset.mapping)
+    query_q = np.array([im.qvec for im in dataset.queries], np.float64).reshape(-1, 4)
+    db_q = np.array([im.qvec for im in dataset.mapping], np.float64).reshape(-1, 4)
+    query_q /= np.linalg.norm(query_q, axis=1, keepdims=True)
+    db_q /= np.linalg.norm(db_q, axis=1, keepdims=True)
     n = cost.shape[1]
     columns = np.arange(n)
     scores = np.empty(cost.shape)
     for q in range(cost.shape[0]):
-        order = np.lexsort((columns, cost[q], -tiers[q]))
-        scores[q, order] = 1.0 - np.arange(n) / n
+        distance = np.linalg.norm(db_centers - query_centers[q], axis=1)
+        angle = np.degrees(2.0 * np.arccos(np.clip(np.abs(db_q @ query_q[q]), 0.0, 1.0)))
+        tiers, gap = _success_key(distance, angle, thresholds)
+        order = np.lexsort((columns, cost[q], gap, -tiers))
+        pool = order[:max(TASK1_ORACLE_CANDIDATES, 4 * depth)]
+        chosen = []
+        centre_sum = np.zeros(3)
+        outer_sum = np.zeros((4, 4))
+        free = np.ones(len(pool), bool)
+        for step in range(1, min(depth, len(pool)) + 1):
+            candidates = np.flatnonzero(free)
+            idx = pool[candidates]
+            centres = (centre_sum + db_centers[idx]) / step
+            outers = outer_sum + db_q[idx, :, None] * db_q[idx, None, :]
+            means = _mean_quaternions(outers)
+            position_error = np.linalg.norm(centres - query_centers[q], axis=1)
+            rotation_error = np.degrees(2.0 * np.arccos(np.clip(np.abs(means @ query_q[q]),
+                                                                0.0, 1.0)))
+            c_tiers, c_gap = _success_key(position_error, rotation_error, thresholds)
+            best = candidates[np.lexsort((idx, cost[q, idx], c_gap, -c_tiers))[0]]
+            free[best] = False
+            chosen.append(pool[best])
+            centre_sum += db_centers[pool[best]]
+            outer_sum += np.outer(db_q[pool[best]], db_q[pool[best]])
+        rest = [i for i in order if i not in set(chosen)]
+        ranked = np.array(chosen + rest)
+        scores[q, ranked] = 1.0 - np.arange(n) / n
     return scores
 
 

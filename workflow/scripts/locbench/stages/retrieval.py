@@ -33,7 +33,8 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
         indices, scores = rank_scores(random_scores(len(query_names), len(db_names),
                                                     descriptor.seed), options.top_k)
     elif descriptor.kind == "oracle" and task1_thresholds is not None:
-        indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds), options.top_k)
+        indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds, options.top_k),
+                                      options.top_k)
     elif descriptor.kind == "oracle":
         truth = read_relevance(relevance)
         indices, scores = rank_scores(oracle_scores(data, truth.extra.get("kind", "pose"), truth),
