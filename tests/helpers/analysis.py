@@ -39,6 +39,13 @@ def errors_frame(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLD
     query failed with ``reason`` -- or None for a query without ground truth (its
     ``gt_centers`` row is ignored).
     """
+    return evaluated_run(names, gt_centers, outcomes, subsets, thresholds)[0]
+
+
+def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
+                  ) -> tuple[pd.DataFrame, list[dict]]:
+    """The errors.csv rows of one run (as :func:`errors_frame`) and the accuracy rows that
+    ``evaluate_queries`` summarises them into (per subset, "all" added, and threshold)."""
     subsets = subsets or [("all",)] * len(names)
     estimated, ground_truth, reasons = {}, {}, []
     for name, center, outcome in zip(names, gt_centers, outcomes):
@@ -53,11 +60,12 @@ def errors_frame(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLD
             continue
         estimated[name] = pose_at(np.asarray(center, np.float64) + [position, 0.0, 0.0], rotation)
         reasons.append("")
-    per_query, _ = evaluate_queries(list(names), {n: list(s) for n, s in zip(names, subsets)},
-                                    estimated, ground_truth, thresholds)
+    per_query, summary = evaluate_queries(list(names),
+                                          {n: list(s) for n, s in zip(names, subsets)},
+                                          estimated, ground_truth, thresholds)
     frame = pd.DataFrame(per_query)
     frame["reason"] = reasons
-    return frame
+    return frame, summary
 
 
 def run_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,

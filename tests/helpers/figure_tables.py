@@ -1,0 +1,186 @@
+"""Every table the figure rules read, shaped like a workflow grid (datasets and their subsets,
+descriptors, features, Task 1 methods, k, thresholds), built by the workflow's own code from
+per-query outcomes.
+
+Each dataset is a line scene (tests/helpers/analysis.py) with one query subset or two. A
+descriptor's ranking comes from scores that mix the true camera distance with seeded noise
+(its "quality"; the oracle ranks covisible images first, random is ``random_scores``), ranked
+by ``retrieval.rank_scores``. A run's outcome per query depends on whether a covisible image is
+in its top k, so that accuracies, failure causes and gaps differ between descriptors the way
+they do in a real run. From there on the real code makes the tables: P@k / R@k by
+``precision_recall_at_k`` per subset (as rule retrieval_metrics), accuracies by
+``evaluate_queries`` (as a localization job), the correlation records as
+``stages.tables.correlation_table`` builds them and ``correlation.correlation_table``, the
+failure causes and the oracle gap by ``failures``, the AUCs by ``predictiveness_table``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from helpers.analysis import evaluated_run, line_scene, query_set, run_of
+from locbench import correlation, failures, predictiveness
+from locbench.evaluation import format_threshold
+from locbench.pose_estimation import FAILURE_REASONS
+from locbench.precision_recall import per_query_retrieval, precision_recall_at_k
+from locbench.retrieval import random_scores, rank_scores
+
+BOUNDS = ("oracle", "random")
+RELEVANCE_KINDS = ("covisibility", "pose")
+# How far a descriptor's ranking follows the true distance (1: exactly; the rest is noise).
+QUALITY = {"densevlad": 0.6, "densevlad-mono": 0.5, "gem": 0.45, "netvlad": 0.55,
+           "netvlad-pr": 0.6, "netvlad-loc": 0.7}
+
+
+@dataclass
+class GridTables:
+    retrieval: pd.DataFrame
+    localization: pd.DataFrame
+    correlation: pd.DataFrame
+    failures: pd.DataFrame
+    oracle_gap: pd.DataFrame
+    predictiveness: pd.DataFrame
+
+
+def _quality(descriptor: str, descriptors) -> float:
+    if descriptor in QUALITY:
+        return QUALITY[descriptor]
+    # Other names: a quality by their rank among the sorted names, so that a table does not
+    # depend on the order the names are given in.
+    rank = sorted(descriptors).index(descriptor)
+    return float(np.random.default_rng([11, rank]).uniform(0.35, 0.75))
+
+
+def _ranking(descriptor: str, quality: float, scene: dict, top: int, seed) -> np.ndarray:
+    distance = np.linalg.norm(scene["query_centers"][:, None] - scene["db_centers"][None], axis=2)
+    if descriptor == "oracle":
+        scores = (1000.0 * scene["relevance"]["covisibility"]
+                  + 100.0 * scene["relevance"]["pose"] - distance)
+    elif descriptor == "random":
+        scores = random_scores(*distance.shape, seed=seed[-1])
+    else:
+        noise = np.random.default_rng(seed).standard_normal(distance.shape)
+        scores = -quality * distance / 10.0 + (1.0 - quality) * 4.0 * noise
+    return rank_scores(scores, top)[0].astype(np.int64)
+
+
+def _outcomes(task: str, hit: np.ndarray, rng: np.random.Generator) -> list[tuple]:
+    """(position error, rotation error, reason) per query; a query with a covisible image in
+    its top k is mostly localized accurately, one without mostly fails (Task 2) or lands far
+    off (Task 1, which always gives a pose)."""
+    out = []
+    for h in hit:
+        if task == "task1":
+            out.append((float(rng.exponential(2.0 if h else 20.0)),
+                        float(rng.exponential(3.0 if h else 15.0)), ""))
+        elif rng.random() < (0.1 if h else 0.7):
+            out.append((None, None, str(rng.choice(FAILURE_REASONS))))
+        else:
+            out.append((float(rng.exponential(0.4 if h else 4.0)),
+                        float(rng.exponential(1.5 if h else 6.0)), ""))
+    return out
+
+
+def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_methods,
+                ks: dict[str, list[int]], thresholds, analysed=None, n_queries: int = 12,
+                n_db: int = 30, n_boot: int = 20, seed: int = 0) -> GridTables:
+    """The tables of a grid: ``datasets`` name -> its query subsets (["day", "night"], or
+    ["all"] for a dataset without subsets); ``ks`` task -> k (and "retrieval"); ``thresholds``
+    (m, deg) pairs of the evaluation. Task 1's bounds run EWB only, as in the workflow (no
+    vectors for BDI / CSI).
+
+    ``analysed``: the threshold labels of the per-query analyses (correlation, failures, gap,
+    predictiveness; default every threshold). Their cost grows with each threshold while a
+    figure draws one, so a test of the figures may name only that one. ``n_boot`` bootstrap
+    resamples: few, as a figure only draws the intervals.
+    """
+    descriptors = [str(d) for d in descriptors]
+    labels = ([format_threshold(m, d) for m, d in thresholds] if analysed is None
+              else list(analysed))
+    top = max(max(v) for v in ks.values())
+    retrieval_rows, localization_rows, records, runs, query_sets = [], [], [], [], {}
+    for d_index, (dataset, subsets) in enumerate(datasets.items()):
+        # Queries split evenly over the subsets, in blocks (the synthetic scenes' day / night).
+        query_subsets = [(subsets[i * len(subsets) // n_queries],) for i in range(n_queries)]
+        scene = line_scene(n_queries, n_db, subsets=query_subsets)
+        rankings = {d: _ranking(d, _quality(d, descriptors), scene, top, [seed, d_index, i])
+                    for i, d in enumerate(descriptors)}
+        qs = query_set(scene, rankings, dataset=dataset, subsets=list(subsets))
+        query_sets[dataset] = qs
+        masks = {s: np.array([s in q for q in query_subsets]) for s in subsets}
+        for descriptor, ranking in rankings.items():
+            for kind in RELEVANCE_KINDS:
+                relevant = scene["relevance"][kind]
+                for subset, mask in masks.items():
+                    for r in precision_recall_at_k(ranking[mask], relevant[mask], ks["retrieval"]):
+                        for metric in ("P@k", "R@k"):
+                            retrieval_rows.append({
+                                "dataset": dataset, "subset": subset, "descriptor": descriptor,
+                                "relevance": kind, "k": r["k"], "metric": metric,
+                                "value": r[metric], "n_queries": r["n_queries"],
+                                "n_without_relevant": r["n_without_relevant"]})
+        jobs = []
+        for descriptor in descriptors:
+            if "task1" in ks:
+                methods = ["ewb"] if descriptor in BOUNDS else list(task1_methods)
+                jobs += [("task1", descriptor, m, k) for m in methods for k in ks["task1"]]
+            for task in ("task2a", "task2b"):
+                if task in ks:
+                    jobs += [(task, descriptor, f, k) for f in features for k in ks[task]]
+        covisible = scene["relevance"]["covisibility"]
+        for j, (task, descriptor, variant, k) in enumerate(jobs):
+            ranking = rankings[descriptor]
+            hit = np.take_along_axis(covisible, ranking[:, :k], axis=1).any(axis=1)
+            rng = np.random.default_rng([seed, d_index, j])
+            errors, summary = evaluated_run(scene["query_names"], scene["query_centers"],
+                                            _outcomes(task, hit, rng), query_subsets, thresholds)
+            run = run_of(dataset, task, descriptor, variant, k, errors)
+            runs.append(run)
+            localization_rows += [{"dataset": dataset, "descriptor": descriptor,
+                                   "feature": run.feature, "task": task, "method": run.method,
+                                   "k": k, **row} for row in summary]
+            if descriptor in BOUNDS:
+                continue  # the bounds are references, never points of a coefficient
+            for subset, mask in masks.items():
+                for kind in RELEVANCE_KINDS:
+                    values = per_query_retrieval(ranking[mask], scene["relevance"][kind][mask], k)
+                    for metric, per_query in values.items():
+                        for label in labels:
+                            localized = errors[f"within_{label}"].to_numpy(float)[mask]
+                            for scope in ("all k", f"k={k}"):
+                                records.append({
+                                    "dataset": dataset, "subset": subset, "task": task,
+                                    "method": run.method, "feature": run.feature,
+                                    "threshold": label, "relevance": kind, "metric": metric,
+                                    "scope": scope, "descriptor": descriptor, "k": k,
+                                    "retrieval": per_query, "localized": localized})
+    oracle = "oracle" if "oracle" in descriptors else None
+    return GridTables(
+        retrieval=pd.DataFrame(retrieval_rows),
+        localization=pd.DataFrame(localization_rows),
+        correlation=pd.DataFrame(correlation.correlation_table(records, n_boot=n_boot,
+                                                               seed=seed)),
+        failures=pd.DataFrame(failures.failure_table(runs, query_sets, labels),
+                              columns=failures.FAILURE_COLUMNS),
+        oracle_gap=pd.DataFrame(failures.oracle_gap_table(runs, query_sets, labels,
+                                                          oracle=oracle, n_boot=n_boot,
+                                                          seed=seed) if oracle else [],
+                                columns=failures.GAP_COLUMNS),
+        predictiveness=pd.DataFrame(predictiveness.predictiveness_table(
+            runs, query_sets, labels, bounds=[b for b in BOUNDS if b in descriptors],
+            n_boot=n_boot, seed=seed), columns=predictiveness.TABLE_COLUMNS))
+
+
+def write_tables(tables: GridTables, folder) -> dict[str, str]:
+    """The tables as the workflow's CSV files (what the figure rules read): name -> path."""
+    paths = {}
+    for name in ("retrieval", "localization", "correlation", "failures", "oracle_gap",
+                 "predictiveness"):
+        path = folder / f"{name}.csv"
+        predictiveness.write_table(getattr(tables, name).to_dict("records"), path,
+                                   list(getattr(tables, name).columns))
+        paths[name] = str(path)
+    return paths
+
