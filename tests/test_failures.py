@@ -240,7 +240,9 @@ def test_failure_figure(tmp_path):
     cells = _cells(fig)
     assert max(cells) == (1, 1)
     assert [cells[(0, c)].get_title() for c in (0, 1)] == ["line / day", "line / night"]
-    assert "Task 2a" in cells[(0, 0)].get_ylabel() and "Task 2b" in cells[(1, 0)].get_ylabel()
+    # the row label left of the descriptor names: on their (secondary) axis
+    assert "Task 2a" in cells[(0, 0)].child_axes[0].get_ylabel()
+    assert "Task 2b" in cells[(1, 0)].child_axes[0].get_ylabel()
     for (r, c), ax in cells.items():
         task, subset = ("task2a", "task2b")[r], ("day", "night")[c]
         here = failures[(failures["task"] == task) & (failures["subset"] == subset)
@@ -249,22 +251,32 @@ def test_failure_figure(tmp_path):
         assert len(patches) == len(here) == 3 * 2 * len(CAUSES)  # descriptors x k x causes
         for row in here.itertuples():
             patch = patches[f"{row.descriptor}|{row.k}|{row.cause}"]
-            assert patch.get_height() == pytest.approx(row.share * 100)
+            assert patch.get_width() == pytest.approx(row.share * 100)  # horizontal bars
             assert to_hex(patch.get_facecolor()) == figures_analysis.CAUSE_COLOURS[row.cause]
             below = here[(here["descriptor"] == row.descriptor) & (here["k"] == row.k)
                          & (here["cause"].map(CAUSES.index) < CAUSES.index(row.cause))]
-            assert patch.get_y() == pytest.approx(below["share"].sum() * 100)  # stacked
-        # descriptor names under the groups, in the descriptors' colours (on the secondary axis)
-        names = [t for child in ax.child_axes for t in child.get_xticklabels()]
-        assert [t.get_text() for t in names] == ["a", "b", "oracle"]
-        assert [to_hex(t.get_color()) for t in names] == \
-            [to_hex(descriptor_style(d, ["a", "b"])["color"]) for d in ("a", "b", "oracle")]
+            assert patch.get_x() == pytest.approx(below["share"].sum() * 100)  # stacked
+        # Every panel puts a bar at the same height, the first descriptor on top ...
+        heights = {gid: p.get_y() for gid, p in patches.items()}
+        assert heights == {gid: p.get_y() for gid, p in
+                           ((p.get_gid(), p) for p in cells[(0, 0)].patches if p.get_gid())}
+        assert heights["a|2|retrieval"] < heights["b|2|retrieval"] and ax.yaxis_inverted()
+        # ... so the descriptor names are beside a row's first panel only, in the descriptors'
+        # colours (on the secondary axis, left of the k labels).
+        names = [t for child in ax.child_axes for t in child.get_yticklabels()]
+        if c == 0:
+            assert [t.get_text() for t in names] == ["a", "b", "oracle"]
+            assert [to_hex(t.get_color()) for t in names] == \
+                [to_hex(descriptor_style(d, ["a", "b"])["color"]) for d in ("a", "b", "oracle")]
+            assert [t.get_text() for t in ax.get_yticklabels()] == ["k=2", "k=3"] * 3
+        else:
+            assert names == [] and ax.yaxis.get_tick_params()["labelleft"] is False
     assert [t.get_text() for t in fig.legends[0].get_texts()] == list(CAUSES)
     again = tmp_path / "g.pdf", tmp_path / "g.png"
     figures_analysis.plot_failures(failures, *again, threshold=LOW)
     assert pdf.read_bytes() == again[0].read_bytes() and png.read_bytes() == again[1].read_bytes()
     one_k = figures_analysis.plot_failures(failures, None, None, threshold=LOW, ks=[2])
-    assert [t.get_text() for t in _cells(one_k)[(0, 0)].get_xticklabels()] == ["a", "b", "oracle"]
+    assert [t.get_text() for t in _cells(one_k)[(0, 0)].get_yticklabels()] == ["a", "b", "oracle"]
 
 
 def test_oracle_gap_figure(tmp_path):
@@ -281,16 +293,17 @@ def test_oracle_gap_figure(tmp_path):
         for row in here.itertuples():
             ret = patches[f"{row.descriptor}|{row.k}|retrieval"]
             down = patches[f"{row.descriptor}|{row.k}|downstream"]
-            assert ret.get_height() == pytest.approx(row.retrieval_part * 100, abs=1e-4)
-            assert down.get_height() == pytest.approx(row.downstream_part * 100, abs=1e-4)
-            # positive parts stack upwards from 0, negative ones downwards
+            assert ret.get_width() == pytest.approx(row.retrieval_part * 100, abs=1e-4)
+            assert down.get_width() == pytest.approx(row.downstream_part * 100, abs=1e-4)
+            # horizontal bars: positive parts stack rightwards from 0, negative ones leftwards
             if row.retrieval_part >= 0 and row.downstream_part >= 0:
-                assert down.get_y() == pytest.approx(ret.get_height())
+                assert down.get_x() == pytest.approx(ret.get_width())
             elif row.downstream_part < 0:
-                assert down.get_y() == pytest.approx(min(0.0, ret.get_height()))
+                assert down.get_x() == pytest.approx(min(0.0, ret.get_width()))
+            assert down.get_y() == ret.get_y()
         totals = [line for line in ax.get_lines() if line.get_marker() == "D"]
         assert len(totals) == 1
-        np.testing.assert_allclose(sorted(totals[0].get_ydata()),
+        np.testing.assert_allclose(sorted(totals[0].get_xdata()),
                                    sorted(here["gap"].to_numpy() * 100), atol=1e-4)
     empty = figures_analysis.plot_oracle_gap(pd.DataFrame(), None, None)
     assert empty.axes[0].texts[0].get_text() == "no data"

@@ -244,13 +244,7 @@ def draw_figure(call, arguments, png, monkeypatch):
     return drawn[0], records
 
 
-# Today's bar figures write the descriptor names under their groups of bars, wider than the
-# groups: they run into each other (the next commit redraws them).
-OVERLAPPING = pytest.mark.xfail(strict=True, reason="descriptor names under the bars overlap")
-
-
-@pytest.mark.parametrize("figure", [pytest.param(f, marks=OVERLAPPING)
-                                    if f in ("failures", "oracle_gap") else f for f in FIGURES])
+@pytest.mark.parametrize("figure", FIGURES)
 def test_no_text_overlaps_or_leaves_the_figure(grid, figure, monkeypatch):
     call, arguments = _figure_calls(grid["shape"], grid["paths"])[figure]
     png = grid["folder"] / f"{figure}.png"

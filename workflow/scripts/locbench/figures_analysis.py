@@ -5,13 +5,20 @@ that the same table gives the same PDF / PNG bytes (``figures.save_figure``); on
 (dataset, subset) (``figures.panels_of``: "all" only for single-subset datasets), one row per
 task (task, method, feature), panel titles "dataset / subset", one figure-level legend,
 "no data" on an empty panel, descriptor colours from ``figures.descriptor_style`` (here on the
-descriptor names under the bars, as the bars' own colours are the causes).
+descriptor names beside the bars, as the bars' own colours are the causes).
 
 - :func:`plot_failures`: per descriptor (and k), a stacked bar of the share of queries lost
-  to each cause (``failures.CAUSES``); the bar's height is 100 % minus the accuracy.
+  to each cause (``failures.CAUSES``); the bar's length is 100 % minus the accuracy.
 - :func:`plot_oracle_gap`: per descriptor (and k), the gap to the oracle (accuracy points)
-  split into its retrieval part and its downstream part (positive parts stacked up from 0,
-  negative parts down), the total as a diamond with its bootstrap CI.
+  split into its retrieval part and its downstream part (positive parts stacked right from 0,
+  negative parts left), the total as a diamond with its bootstrap CI.
+
+  Both draw horizontal bars, one per (descriptor, k), the first descriptor on top and the
+  same order in every panel: the descriptor names (in their colours) and the k labels are
+  written once per row, left of its first panel, and every other descriptor's group lies on a
+  faint band that leads the eye across the row. Names of any length then never run into each
+  other, and more descriptors make the figure taller (``BAR_PITCH`` per bar) rather than
+  crowd it.
 - :func:`plot_predictiveness`: per retrieval measure (and relevance), the ROC AUC over the
   descriptors' (query, descriptor) points with its bootstrap CI, one marker colour per k; the
   best measure at each k is a star (hollow when its CI overlaps the runner-up's); the bounds'
@@ -26,8 +33,10 @@ import matplotlib.cm
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.textpath import text_to_path
 
 from . import figures
 from .failures import CAUSES, DEFAULT_ORACLE, FAILURE_COLUMNS, GAP_COLUMNS
@@ -49,6 +58,17 @@ RELEVANCE_LABELS = {"covisibility": "covis.", "pose": "pose", NO_RELEVANCE: ""}
 UNDEFINED = "AUC undefined:\nall points localized, or none"
 BAR_WIDTH = 0.8
 GROUP_GAP = 0.6  # free bar widths between two descriptors' groups
+# Inches per bar along the descriptor axis: a k label of K_FONT_SIZE points is about 7 points
+# tall, and 0.115 in (8.3 points) leaves it a point of air to its neighbours.
+BAR_PITCH = 0.115
+K_FONT_SIZE = 6
+BAND_COLOUR = "#f2f2f2"
+# Inches of a bar figure beside its panels: per row the panel title and the value ticks, at
+# the left the row label, the descriptor names and the k labels, and in all the suptitle,
+# the value label and the legend.
+BAR_ROW_EXTRA = 0.55
+BAR_LABEL_COLUMN = 1.8
+BAR_FIGURE_EXTRA = 1.3
 TASK_ORDER = {"task1": 0, "task2a": 1, "task2b": 2}
 METHOD_ORDER = {"ewb": 0, "bdi": 1, "csi": 2}
 
@@ -116,7 +136,8 @@ def _select(frame: pd.DataFrame, row, panel) -> pd.DataFrame:
 
 
 def _bar_layout(descriptors, ks) -> tuple[dict, list[float]]:
-    """x of every (descriptor, k) bar and the centre of each descriptor's group."""
+    """The position of every (descriptor, k) bar along the descriptor axis and the centre of
+    each descriptor's group."""
     x, centres, position = {}, [], 0.0
     for d in descriptors:
         start = position
@@ -128,24 +149,49 @@ def _bar_layout(descriptors, ks) -> tuple[dict, list[float]]:
     return x, centres
 
 
-def _label_bars(ax, x: dict, centres, descriptors, ks, universe) -> None:
-    """k under every bar (when there are several), the descriptor under its group in the
-    descriptor's colour (a secondary axis, so that constrained layout makes room)."""
+def _k_label_room(ks) -> float:
+    """Points from the axis to the right end of the descriptor names: the k labels' ticks,
+    their pad and the widest k label (measured in the k labels' font), and a gap."""
+    widest = max(text_to_path.get_text_width_height_descent(
+        f"k={k}", FontProperties(size=K_FONT_SIZE), ismath=False)[0] for k in ks)
+    return (matplotlib.rcParams["ytick.major.size"] + matplotlib.rcParams["ytick.major.pad"]
+            + widest + 3.0)
+
+
+def _descriptor_axis(ax, y: dict, centres, descriptors, ks, universe, labelled: bool,
+                     row_label: str) -> None:
+    """The vertical descriptor axis of a bar panel, the first descriptor on top. ``labelled``
+    (a row's first panel): k beside every bar (when there are several), the descriptor beside
+    its group in the descriptor's colour (a secondary axis, so that constrained layout makes
+    room) and the row label left of them; the other panels share the positions unlabelled."""
+    positions = [y[(d, k)] for d in descriptors for k in ks]
+    ax.set_ylim(max(positions) + 0.5, min(positions) - 0.5)
+    ax.grid(False, axis="y")
+    for i, d in enumerate(descriptors):
+        if i % 2:
+            ax.axhspan(y[(d, ks[0])] - 0.5 - GROUP_GAP / 2, y[(d, ks[-1])] + 0.5 + GROUP_GAP / 2,
+                       color=BAND_COLOUR, linewidth=0, zorder=0)
+    names = [descriptor_style(d, universe)["label"] for d in descriptors]
+    texts = []
     if len(ks) > 1:
-        positions = [x[(d, k)] for d in descriptors for k in ks]
-        ax.set_xticks(positions, [f"k={k}" for d in descriptors for k in ks], rotation=90,
-                      fontsize=6)
-        secondary = ax.secondary_xaxis("bottom")
-        secondary.set_xticks(centres, [descriptor_style(d, universe)["label"] for d in descriptors])
-        secondary.tick_params(axis="x", length=0, pad=26)
-        secondary.spines["bottom"].set_visible(False)
-        labels = secondary.get_xticklabels()
+        ax.set_yticks(positions, [f"k={k}" for _ in descriptors for k in ks],
+                      fontsize=K_FONT_SIZE)
+        if labelled:
+            secondary = ax.secondary_yaxis("left")
+            secondary.set_yticks(centres, names)
+            secondary.tick_params(axis="y", length=0, pad=_k_label_room(ks))
+            secondary.spines["left"].set_visible(False)
+            secondary.set_ylabel(row_label)
+            texts = secondary.get_yticklabels()
     else:
-        ax.set_xticks(centres, [descriptor_style(d, universe)["label"] for d in descriptors])
-        labels = ax.get_xticklabels()
-    for label, d in zip(labels, descriptors):
-        label.set_color(descriptor_style(d, universe)["color"])
-    ax.grid(False, axis="x")
+        ax.set_yticks(centres, names)
+        if labelled:
+            ax.set_ylabel(row_label)
+            texts = ax.get_yticklabels()
+    if not labelled:
+        ax.tick_params(axis="y", labelleft=False)
+    for text, d in zip(texts, descriptors):
+        text.set_color(descriptor_style(d, universe)["color"])
 
 
 def _restrict(frame: pd.DataFrame, descriptors) -> pd.DataFrame:
@@ -173,25 +219,55 @@ def _grid(rows, panels, suptitle, draw, ylabel, legend_handles, out_pdf, out_png
                 ax.set_title(_title(panel))
                 if c == 0:
                     ax.set_ylabel(f"{_row_label(row)}\n{ylabel}")
-        handles = legend_handles()
-        if handles:
-            # As many legend columns as fit the figure's width (about 1.6 in each), so that a
-            # long legend wraps instead of running off a one-column figure.
-            fit = max(1, int(fig.get_figwidth() / 1.6))
-            fig.legend(handles=handles, loc="outside lower center",
-                       ncols=min(len(handles), fit, 8), frameon=False)
+        _figure_legend(fig, legend_handles())
         fig.suptitle(suptitle)
     save_figure(fig, out_pdf, out_png)
     return fig
 
 
-def _bars_width(frame: pd.DataFrame, ks) -> float:
-    """Panel width (inches) that leaves every bar about a tenth of an inch."""
-    if len(frame) == 0:
-        return PANEL_SIZE[0]
-    per_panel = frame.groupby(["dataset", "subset", "task", "method", "feature"])["descriptor"]
-    n_bars = int(per_panel.nunique().max()) * max(1, len(ks))
-    return max(PANEL_SIZE[0], 0.13 * n_bars + 0.9)
+def _figure_legend(fig, handles) -> None:
+    if handles:
+        # As many legend columns as fit the figure's width (about 1.6 in each), so that a
+        # long legend wraps instead of running off a one-column figure.
+        fit = max(1, int(fig.get_figwidth() / 1.6))
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=min(len(handles), fit, 8), frameon=False)
+
+
+def _bar_grid(rows, panels, descriptors, ks, universe, suptitle, draw, xlabel,
+              legend_handles, out_pdf, out_png):
+    """rows x panels axes of horizontal bars at the same heights in every panel (one per
+    (descriptor, k) of ``descriptors`` x ``ks``); ``draw(ax, row, panel, y)`` draws the bar
+    of (d, k) at y[(d, k)] and returns whether it drew anything. The figure is as tall as its
+    bars need (``BAR_PITCH`` each), the descriptor axis labelled once per row."""
+    y, centres = _bar_layout(descriptors, ks)
+    span = max(y.values()) + 1.0 if y else 0.0  # in bar pitches, half a bar free at each end
+    panel_height = max(PANEL_SIZE[1] - BAR_ROW_EXTRA, BAR_PITCH * span)
+    with _style():
+        fig = Figure(figsize=(PANEL_SIZE[0] * len(panels) + BAR_LABEL_COLUMN,
+                              (panel_height + BAR_ROW_EXTRA) * len(rows) + BAR_FIGURE_EXTRA),
+                     layout="constrained")
+        axes = fig.subplots(len(rows), len(panels), squeeze=False)
+        for r, row in enumerate(rows):
+            for c, panel in enumerate(panels):
+                ax = axes[r, c]
+                if not y:
+                    _no_data(ax)
+                    if c == 0:
+                        ax.set_ylabel(_row_label(row))
+                else:
+                    if not draw(ax, row, panel, y):
+                        ax.text(0.5, 0.5, NO_DATA, transform=ax.transAxes, ha="center",
+                                va="center", color="#7f7f7f", fontsize=9)
+                    _descriptor_axis(ax, y, centres, descriptors, ks, universe, c == 0,
+                                     _row_label(row))
+                ax.set_title(_title(panel))
+                if r == len(rows) - 1:
+                    ax.set_xlabel(xlabel)
+        _figure_legend(fig, legend_handles())
+        fig.suptitle(suptitle)
+    save_figure(fig, out_pdf, out_png)
+    return fig
 
 
 # ----------------------------------------------------------------------------- failures
@@ -211,42 +287,44 @@ def plot_failures(failures_table, out_pdf, out_png, threshold="5m,10deg",
     universe = sorted(set(sel["descriptor"])) if descriptors is None else [str(d) for d in descriptors]
     panels = _columns(sel)
 
-    def draw(ax, row, panel):
+    def draw(ax, row, panel, y):
         here = _select(sel, row, panel)
         if len(here) == 0:
             return False
-        names = descriptor_order(here["descriptor"])
-        x, centres = _bar_layout(names, kk)
-        bottom = {b: 0.0 for b in x}
+        doubled = here.duplicated(["descriptor", "k", "cause"], keep=False)
+        if doubled.any():
+            first = here[doubled].iloc[0]
+            raise ValueError(f"failures table: several rows for {row}, {panel}, "
+                             f"{first['descriptor']}, k={first['k']}, {first['cause']}")
+        shares = {(d, int(k), c): v * 100.0 for d, k, c, v in
+                  zip(here["descriptor"], here["k"], here["cause"],
+                      pd.to_numeric(here["share"], errors="coerce"))}
+        left = {b: 0.0 for b in y}
         for cause in CAUSES:
-            xs, heights, bottoms, gids = [], [], [], []
-            for (d, k), position in x.items():
-                match = here[(here["descriptor"] == d) & (here["k"] == k) & (here["cause"] == cause)]
-                if len(match) > 1:
-                    raise ValueError(f"failures table: several rows for {row}, {panel}, {d}, k={k}, "
-                                     f"{cause}")
-                share = float(match["share"].iloc[0]) * 100.0 if len(match) else math.nan
+            ys, widths, lefts, gids = [], [], [], []
+            for (d, k), position in y.items():
+                share = shares.get((d, k, cause), math.nan)
                 if not math.isfinite(share):
                     continue
-                xs.append(position)
-                heights.append(share)
-                bottoms.append(bottom[(d, k)])
+                ys.append(position)
+                widths.append(share)
+                lefts.append(left[(d, k)])
                 gids.append(f"{d}|{k}|{cause}")
-                bottom[(d, k)] += share
-            bars = ax.bar(xs, heights, BAR_WIDTH, bottom=bottoms, color=CAUSE_COLOURS[cause],
-                          label=cause, edgecolor="white", linewidth=0.3)
+                left[(d, k)] += share
+            bars = ax.barh(ys, widths, BAR_WIDTH, left=lefts, color=CAUSE_COLOURS[cause],
+                           label=cause, edgecolor="white", linewidth=0.3)
             for patch, gid in zip(bars.patches, gids):
                 patch.set_gid(gid)
-        ax.set_ylim(0, 100)
-        _label_bars(ax, x, centres, names, kk, universe)
+        ax.set_xlim(0, 100)
         return True
 
-    return _grid(rows, panels,
-                 f"Why queries are not localized within {threshold_label(key)}\n"
-                 f"(retrieval: no {relevance}-relevant image in the top k, whatever failed after)",
-                 draw, "not localized (%)",
-                 lambda: [Patch(color=CAUSE_COLOURS[c], label=c) for c in CAUSES],
-                 out_pdf, out_png, width=_bars_width(sel, kk))
+    return _bar_grid(rows, panels, descriptor_order(sel["descriptor"]) if len(sel) else [], kk,
+                     universe,
+                     f"Why queries are not localized within {threshold_label(key)}\n"
+                     f"(retrieval: no {relevance}-relevant image in the top k, whatever failed after)",
+                     draw, "not localized (%)",
+                     lambda: [Patch(color=CAUSE_COLOURS[c], label=c) for c in CAUSES],
+                     out_pdf, out_png)
 
 
 # ----------------------------------------------------------------------------- oracle gap
@@ -267,58 +345,58 @@ def plot_oracle_gap(gap_table, out_pdf, out_png, threshold="5m,10deg",
         else [str(d) for d in descriptors]
     panels = _columns(sel)
 
-    def draw(ax, row, panel):
+    def draw(ax, row, panel, y):
         here = _select(sel, row, panel)
         if len(here) == 0:
             return False
-        names = descriptor_order(here["descriptor"])
-        x, centres = _bar_layout(names, kk)
+        doubled = here.duplicated(["descriptor", "k"], keep=False)
+        if doubled.any():
+            first = here[doubled].iloc[0]
+            raise ValueError(f"oracle gap table: several rows for {row}, {panel}, "
+                             f"{first['descriptor']}, k={first['k']}")
+        by_bar = {(str(d), int(k)): i for i, (d, k) in enumerate(zip(here["descriptor"], here["k"]))}
         parts = {"retrieval": ([], [], [], []), "downstream": ([], [], [], [])}
         totals = ([], [], [], [])
-        for (d, k), position in x.items():
-            match = here[(here["descriptor"] == d) & (here["k"] == k)]
-            if len(match) == 0:
+        for (d, k), position in y.items():
+            if (d, k) not in by_bar:
                 continue
-            if len(match) > 1:
-                raise ValueError(f"oracle gap table: several rows for {row}, {panel}, {d}, k={k}")
-            m = match.iloc[0]
-            up = down = 0.0
+            m = here.iloc[by_bar[(d, k)]]
+            right = left = 0.0
             for part in ("retrieval", "downstream"):
                 value = float(m[f"{part}_part"]) * 100.0
                 if not math.isfinite(value):
                     continue
-                # Positive parts stack upwards from 0, negative ones downwards, so that the
+                # Positive parts stack rightwards from 0, negative ones leftwards, so that the
                 # bars never overlap and their ends read as sums.
-                base = up if value >= 0 else down
-                xs, hs, bs, gids = parts[part]
-                xs.append(position)
-                hs.append(value)
+                base = right if value >= 0 else left
+                ys, ws, bs, gids = parts[part]
+                ys.append(position)
+                ws.append(value)
                 bs.append(base)
                 gids.append(f"{d}|{k}|{part}")
                 if value >= 0:
-                    up += value
+                    right += value
                 else:
-                    down += value
+                    left += value
             gap = float(m["gap"]) * 100.0
             if math.isfinite(gap):
                 low, high = float(m["gap_ci_low"]) * 100.0, float(m["gap_ci_high"]) * 100.0
-                totals[0].append(position)
-                totals[1].append(gap)
+                totals[0].append(gap)
+                totals[1].append(position)
                 totals[2].append(gap - low if math.isfinite(low) else 0.0)
                 totals[3].append(high - gap if math.isfinite(high) else 0.0)
         for part, colour in (("retrieval", CAUSE_COLOURS["retrieval"]),
                              ("downstream", DOWNSTREAM_COLOUR)):
-            xs, hs, bs, gids = parts[part]
-            bars = ax.bar(xs, hs, BAR_WIDTH, bottom=bs, color=colour, label=f"{part} part",
-                          edgecolor="white", linewidth=0.3)
+            ys, ws, bs, gids = parts[part]
+            bars = ax.barh(ys, ws, BAR_WIDTH, left=bs, color=colour, label=f"{part} part",
+                           edgecolor="white", linewidth=0.3)
             for patch, gid in zip(bars.patches, gids):
                 patch.set_gid(gid)
         if totals[0]:
-            ax.errorbar(totals[0], totals[1], yerr=[totals[2], totals[3]], fmt="D",
+            ax.errorbar(totals[0], totals[1], xerr=[totals[2], totals[3]], fmt="D",
                         color=TOTAL_COLOUR, markersize=3.0, elinewidth=0.8, capsize=1.5,
                         label="gap", zorder=4)
-        ax.axhline(0.0, color="#000000", linewidth=0.6)
-        _label_bars(ax, x, centres, names, kk, universe)
+        ax.axvline(0.0, color="#000000", linewidth=0.6)
         return True
 
     def handles():
@@ -327,12 +405,11 @@ def plot_oracle_gap(gap_table, out_pdf, out_png, threshold="5m,10deg",
                 Line2D([], [], color=TOTAL_COLOUR, marker="D", markersize=3.0,
                        linestyle="none", label="gap (with CI)")]
 
-    return _grid(rows, panels,
-                 f"Accuracy gap to the oracle within {threshold_label(key)}\n"
-                 f"retrieval part (extra retrieval failures, {relevance}) + downstream part",
-                 draw,
-                 "gap to the oracle\n(accuracy points, %)", handles, out_pdf, out_png,
-                 width=_bars_width(sel, kk))
+    return _bar_grid(rows, panels, descriptor_order(sel["descriptor"]) if len(sel) else [], kk,
+                     universe,
+                     f"Accuracy gap to the oracle within {threshold_label(key)}\n"
+                     f"retrieval part (extra retrieval failures, {relevance}) + downstream part",
+                     draw, "gap to the oracle (accuracy points, %)", handles, out_pdf, out_png)
 
 
 # ----------------------------------------------------------------------------- predictiveness
