@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
-from matplotlib.colors import to_hex
+from matplotlib.colors import to_hex, to_rgb
 
 from locbench import figures_analysis
 from locbench.failures import (CAUSES, FAILURE_COLUMNS, GAP_COLUMNS, REASON_CAUSE,
@@ -262,12 +262,12 @@ def test_failure_figure(tmp_path):
                            ((p.get_gid(), p) for p in cells[(0, 0)].patches if p.get_gid())}
         assert heights["a|2|retrieval"] < heights["b|2|retrieval"] and ax.yaxis_inverted()
         # ... so the descriptor names are beside a row's first panel only, in the descriptors'
-        # colours (on the secondary axis, left of the k labels).
+        # colours made legible (on the secondary axis, left of the k labels).
         names = [t for child in ax.child_axes for t in child.get_yticklabels()]
         if c == 0:
             assert [t.get_text() for t in names] == ["a", "b", "oracle"]
-            assert [to_hex(t.get_color()) for t in names] == \
-                [to_hex(descriptor_style(d, ["a", "b"])["color"]) for d in ("a", "b", "oracle")]
+            assert [t.get_color() for t in names] == \
+                [figures_analysis.name_colour(d, ["a", "b"]) for d in ("a", "b", "oracle")]
             assert [t.get_text() for t in ax.get_yticklabels()] == ["k=2", "k=3"] * 3
         else:
             assert names == [] and ax.yaxis.get_tick_params()["labelleft"] is False
@@ -277,6 +277,22 @@ def test_failure_figure(tmp_path):
     assert pdf.read_bytes() == again[0].read_bytes() and png.read_bytes() == again[1].read_bytes()
     one_k = figures_analysis.plot_failures(failures, None, None, threshold=LOW, ks=[2])
     assert [t.get_text() for t in _cells(one_k)[(0, 0)].get_yticklabels()] == ["a", "b", "oracle"]
+
+
+def test_name_colour_is_the_descriptor_colour_made_legible():
+    universe = ["a", "rerank-sift-20"]
+    for name in ("densevlad", "netvlad", "oracle", "random", "a", "rerank-sift-20"):
+        line = np.array(to_rgb(descriptor_style(name, universe)["color"]))
+        text = np.array(to_rgb(figures_analysis.name_colour(name, universe)))
+        # the same hue: a multiple of the line colour, no lighter
+        scale = text.max() / line.max() if line.max() else 1.0
+        np.testing.assert_allclose(text, line * scale, atol=1 / 255 + 1e-9)
+        assert scale <= 1.0
+        luminance = np.where(text <= 0.04045, text / 12.92, ((text + 0.055) / 1.055) ** 2.4)
+        contrast = 1.05 / (luminance @ [0.2126, 0.7152, 0.0722] + 0.05)
+        assert contrast >= 4.45  # 4.5:1 but for the hex rounding
+    assert figures_analysis.name_colour("densevlad") == descriptor_style("densevlad")["color"]
+    assert figures_analysis.name_colour("oracle") == "#000000"
 
 
 def test_oracle_gap_figure(tmp_path):

@@ -5,7 +5,8 @@ that the same table gives the same PDF / PNG bytes (``figures.save_figure``); on
 (dataset, subset) (``figures.panels_of``: "all" only for single-subset datasets), one row per
 task (task, method, feature), panel titles "dataset / subset", one figure-level legend,
 "no data" on an empty panel, descriptor colours from ``figures.descriptor_style`` (here on the
-descriptor names beside the bars, as the bars' own colours are the causes).
+descriptor names beside the bars, darkened where too pale to read, as the bars' own colours
+are the causes).
 
 - :func:`plot_failures`: per descriptor (and k), a stacked bar of the share of queries lost
   to each cause (``failures.CAUSES``); the bar's length is 100 % minus the accuracy.
@@ -149,6 +150,23 @@ def _bar_layout(descriptors, ks) -> tuple[dict, list[float]]:
     return x, centres
 
 
+def _relative_luminance(rgb) -> float:
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return float(0.2126 * linear[0] + 0.7152 * linear[1] + 0.0722 * linear[2])
+
+
+def name_colour(descriptor: str, universe=None) -> str:
+    """The colour of a descriptor's name on a bar figure: its line colour
+    (``descriptor_style``), darkened with its hue kept until it contrasts 4.5:1 with the
+    white page (WCAG's level for text of this size). The pale fallback colours of the names
+    beyond the fixed ones (#dbdb8d: 1.45:1) are lines one can see but names one cannot read."""
+    rgb = np.array(matplotlib.colors.to_rgb(descriptor_style(descriptor, universe)["color"]))
+    scale = 1.0
+    while 1.05 / (_relative_luminance(rgb * scale) + 0.05) < 4.5:
+        scale -= 0.01
+    return matplotlib.colors.to_hex(rgb * scale)
+
+
 def _k_label_room(ks) -> float:
     """Points from the axis to the right end of the descriptor names: the k labels' ticks,
     their pad and the widest k label (measured in the k labels' font), and a gap."""
@@ -191,7 +209,7 @@ def _descriptor_axis(ax, y: dict, centres, descriptors, ks, universe, labelled: 
     if not labelled:
         ax.tick_params(axis="y", labelleft=False)
     for text, d in zip(texts, descriptors):
-        text.set_color(descriptor_style(d, universe)["color"])
+        text.set_color(name_colour(d, universe))
 
 
 def _restrict(frame: pd.DataFrame, descriptors) -> pd.DataFrame:
