@@ -277,6 +277,13 @@ def test_failure_figure(tmp_path):
     assert pdf.read_bytes() == again[0].read_bytes() and png.read_bytes() == again[1].read_bytes()
     one_k = figures_analysis.plot_failures(failures, None, None, threshold=LOW, ks=[2])
     assert [t.get_text() for t in _cells(one_k)[(0, 0)].get_yticklabels()] == ["a", "b", "oracle"]
+    # A row's first panel without data still names the descriptors for the rest of the row.
+    cut = failures[~((failures["task"] == "task2a") & (failures["subset"] == "day"))]
+    cut = pd.concat([cut[cut["subset"] == "day"], cut[cut["subset"] != "day"]])  # day first
+    first = _cells(figures_analysis.plot_failures(cut, None, None, threshold=LOW))[(0, 0)]
+    assert first.get_title() == "line / day" and [t.get_text() for t in first.texts] == ["no data"]
+    assert not [p for p in first.patches if p.get_gid()]
+    assert [t.get_text() for t in first.child_axes[0].get_yticklabels()] == ["a", "b", "oracle"]
 
 
 def test_name_colour_is_the_descriptor_colour_made_legible():

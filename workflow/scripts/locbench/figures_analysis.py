@@ -59,8 +59,8 @@ RELEVANCE_LABELS = {"covisibility": "covis.", "pose": "pose", NO_RELEVANCE: ""}
 UNDEFINED = "AUC undefined:\nall points localized, or none"
 BAR_WIDTH = 0.8
 GROUP_GAP = 0.6  # free bar widths between two descriptors' groups
-# Inches per bar along the descriptor axis: a k label of K_FONT_SIZE points is about 7 points
-# tall, and 0.115 in (8.3 points) leaves it a point of air to its neighbours.
+# Inches per bar along the descriptor axis: a k label of K_FONT_SIZE points is 6.7 points tall
+# (14 px at 150 dpi), and 0.115 in (8.3 points) leaves it air to its neighbours.
 BAR_PITCH = 0.115
 K_FONT_SIZE = 6
 BAND_COLOUR = "#f2f2f2"
@@ -88,6 +88,10 @@ def _new_figure(n_rows: int, n_cols: int, width_per_panel: float = PANEL_SIZE[0]
 def _no_data(ax) -> None:
     ax.set_xticks([])
     ax.set_yticks([])
+    _no_data_text(ax)
+
+
+def _no_data_text(ax) -> None:
     ax.text(0.5, 0.5, NO_DATA, transform=ax.transAxes, ha="center", va="center",
             color="#7f7f7f", fontsize=9)
 
@@ -275,8 +279,7 @@ def _bar_grid(rows, panels, descriptors, ks, universe, suptitle, draw, xlabel,
                         ax.set_ylabel(_row_label(row))
                 else:
                     if not draw(ax, row, panel, y):
-                        ax.text(0.5, 0.5, NO_DATA, transform=ax.transAxes, ha="center",
-                                va="center", color="#7f7f7f", fontsize=9)
+                        _no_data_text(ax)  # keeping the descriptor axis the row shares
                     _descriptor_axis(ax, y, centres, descriptors, ks, universe, c == 0,
                                      _row_label(row))
                 ax.set_title(_title(panel))
