@@ -9,6 +9,9 @@ import pytest
 
 from helpers import acceptance as wf
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 K = 5
 HIGH = (0.25, 2.0)
 # The scenes of the oracle / random comparison: those with day queries. (Indoor has none, and

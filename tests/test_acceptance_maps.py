@@ -14,6 +14,9 @@ from locbench.geometry import quaternion_to_rotation
 from locbench.sfm import pose_from_rigid
 from locbench.synthetic import scene_extent
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 KINDS = ("handheld", "driving", "indoor")
 
 

@@ -12,6 +12,9 @@ import pytest
 
 from helpers import acceptance as wf
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 STRECHA_DESCRIPTORS = ("densevlad", "densevlad-mono", "gem", "netvlad", "oracle", "random")
 
 

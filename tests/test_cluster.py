@@ -13,6 +13,9 @@ import yaml
 from conftest import REPO
 from helpers import fake_pbs
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 PROFILES = REPO / "profiles"
 SUBMIT = PROFILES / "cluster-generic" / "submit.sh"
 STATUS = PROFILES / "cluster-generic" / "status.sh"

@@ -19,6 +19,9 @@ import yaml
 
 from conftest import REPO
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 TINY = {
     "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 1, "n_mapping": 4,
                           "n_query": 2, "width": 96, "height": 64}},

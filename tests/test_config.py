@@ -83,6 +83,7 @@ def snakemake_dry_run(*args, cwd=REPO):
                           cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_workflow_rejects_bad_configfile(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("descriptors:\n  mine: {kind: superglobal}\n")

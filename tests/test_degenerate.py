@@ -13,6 +13,9 @@ from locbench.matching import match_descriptors, match_pairs
 from locbench.options import SubmissionNaming
 from locbench.query_results import QueryPose, read_query_poses, write_job, write_run_submission
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 
 def test_image_without_keypoints_goes_through_extraction_matching_and_localization(
         strecha_root, tmp_path):

@@ -45,6 +45,7 @@ def disk_net():
     return disk_module.load_disk(wheel_file(disk_module.WHEEL_FILE))
 
 
+@pytest.mark.slow
 def test_disk_matches_agree_with_ground_truth_epipolar_geometry(strecha):
     """Full-size neighbouring fountain images: mutual nearest neighbours of DISK's descriptors
     land on the known epipolar geometry (measured: 746 matches, 0.968 under 2 px, median

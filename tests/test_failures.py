@@ -233,6 +233,7 @@ def _cells(fig):
             for ax in fig.axes if getattr(ax, "get_subplotspec", lambda: None)()}
 
 
+@pytest.mark.slow
 def test_failure_figure(tmp_path):
     failures, _ = _gap_and_failure_tables()
     pdf, png = tmp_path / "f.pdf", tmp_path / "f.png"

@@ -150,6 +150,7 @@ def _reprojection_errors(index: MapIndex, posed, feats) -> np.ndarray:
     return np.concatenate(errors)
 
 
+@pytest.mark.slow
 def test_local_model_matches_colmap_on_strecha(strecha_root):
     root = data.root_of(strecha_root)
     ds, feats = data.dataset(root), data.features(root)
@@ -179,6 +180,7 @@ def _within(ds, r):
             and rotation_error_deg(quaternion_to_rotation(r.qvec), query.rotation) < 2.0)
 
 
+@pytest.mark.slow
 def test_task2a_fast_localizes_strecha_as_colmap_does(strecha_root):
     root = data.root_of(strecha_root)
     ds, feats = data.dataset(root), data.features(root)

@@ -33,6 +33,9 @@ from locbench.stages import figures as stages
 from locbench.synthetic.scene import SUBSETS
 from locbench.training import plot_loss_curves
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 TOLERANCE_PX = 1.0
 # The figures' own parameters, as workflow/rules/figures.smk passes them.
 THRESHOLD = "5m,10deg"

@@ -385,6 +385,7 @@ def test_bad_tables_are_named(tables, tmp_path):
     assert not (tmp_path / "a.pdf").exists()
 
 
+@pytest.mark.slow
 def test_same_tables_same_bytes(tables, tmp_path):
     ret, loc, corr = tables
     outputs = []

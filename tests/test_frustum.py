@@ -154,6 +154,7 @@ def test_select_pairs_equals_brute_force():
     assert all(p in selected for p in top)
 
 
+@pytest.mark.slow
 def test_select_pairs_scales_to_thousands():
     import time
     images = _scene(2000, seed=3, spread=1500.0)

@@ -307,6 +307,7 @@ def _seeded_state(module, seed=0):
     return state
 
 
+@pytest.mark.slow
 def test_apgem_checkpoint_layout(tmp_path):
     images = _tiny_images(tmp_path)
     state = _seeded_state(nets.ResNetGeM())
@@ -366,6 +367,7 @@ def test_checkpoint_with_pickled_sklearn_pca_loads_safely(tmp_path, monkeypatch)
                                expected / np.linalg.norm(expected, axis=1, keepdims=True))
 
 
+@pytest.mark.slow
 def test_netvlad_vgg16_checkpoint_layout(tmp_path):
     with torch.device("meta"):
         full = nets.VGG16NetVLAD().state_dict()

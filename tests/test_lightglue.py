@@ -87,6 +87,7 @@ def precision(strecha, features, matches):
 
 # -- precision on a real pair ----------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_aliked_lightglue_beats_mutual_nearest_neighbours(strecha, aliked, aliked_matches):
     """Measured on this pair (1024 keypoints each): mutual NN 613 matches, 0.930 correct;
     with the ratio test 0.9, 491 and 0.988; LightGlue 564 and 0.988 (557 correct)."""
@@ -100,6 +101,7 @@ def test_aliked_lightglue_beats_mutual_nearest_neighbours(strecha, aliked, alike
     assert lg_precision >= ratio_precision - 0.01 and correct >= ratio_correct + 40
 
 
+@pytest.mark.slow
 def test_disk_lightglue_beats_mutual_nearest_neighbours(strecha):
     """Measured on this pair (1024 keypoints each): mutual NN 627 matches, 0.933 correct;
     with the ratio test 0.9, 522 and 0.998; LightGlue 590 and 0.995 (587 correct)."""

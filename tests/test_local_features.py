@@ -88,6 +88,7 @@ def test_sift_matches_agree_with_ground_truth_epipolar_geometry(strecha):
     assert np.array_equal(mask, again), "RANSAC is not deterministic"
 
 
+@pytest.mark.slow
 def test_r2d2_matches_agree_with_ground_truth_epipolar_geometry(strecha):
     require(R2D2_WEIGHTS)
     # A smaller pyramid (256..512 px) than the default keeps the test fast on a shared CPU;
@@ -102,6 +103,7 @@ def test_r2d2_matches_agree_with_ground_truth_epipolar_geometry(strecha):
         assert np.all(f.scores >= 0.7 * 0.7 - 1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("max_side, ratio", [(1024, None), (700, 0.9)])
 def test_aliked_matches_agree_with_ground_truth_epipolar_geometry(strecha, max_side, ratio):
     """At full size (768 x 512), mutual matches only, and downscaled to 700 x 467 (padded to

@@ -15,6 +15,9 @@ from locbench.kapture import read_kapture_dataset
 from helpers.placeholder import (PAPER_DATASETS, PlaceholderError, PlaceholderSpec,
                                 write_paper_placeholders, write_placeholder)
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 PAPER = REPO / "config" / "paper.yaml"
 
 

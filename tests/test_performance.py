@@ -22,6 +22,9 @@ from tools.perf.projection import PROJECTION_COLUMNS, stage_group  # noqa: E402
 from tools.perf.report import panel_titles, plot_performance  # noqa: E402
 from tools.perf.timings import load_config  # noqa: E402
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 TIMED_STAGES = ("descriptors", "local_features", "matching", "retrieval", "map_building",
                 "task2a", "task2b")
 # The real dataset and R2D2's weights: measured where ../shared is checked out, else skipped.

@@ -127,6 +127,7 @@ def _report(task, ds, results, seconds):
     return ok
 
 
+@pytest.mark.slow
 def test_task2b_global_map_on_strecha(strecha_root):
     root = data.root_of(strecha_root)
     ds, feats = data.dataset(root), data.features(root)
@@ -155,6 +156,7 @@ def test_task2b_global_map_on_strecha(strecha_root):
     assert again.n_inliers == results[0].n_inliers
 
 
+@pytest.mark.slow
 def test_task2a_local_model_on_strecha(strecha_root):
     root = data.root_of(strecha_root)
     ds, feats = data.dataset(root), data.features(root)

@@ -361,6 +361,7 @@ def test_table_round_trip_and_best(tmp_path):
 
 # ----------------------------------------------------------------------------- figure
 
+@pytest.mark.slow
 def test_predictiveness_figure(tmp_path):
     subsets = [("day",)] * 3 + [("night",)] * 3
     scene = line_scene(subsets=subsets)

@@ -24,6 +24,9 @@ import yaml
 from conftest import REPO, SHARED, require
 from helpers.placeholder import write_paper_placeholders
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 README = REPO / "README.md"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 # Flags after which a snakemake command does not run jobs anyway.

@@ -168,6 +168,7 @@ def test_strecha_global_map(strecha_root):
         assert np.all((xyz @ P[:, :3].T + P[:, 3])[:, 2] > 0)
 
 
+@pytest.mark.slow
 def test_bundle_adjustment_moves_points_only(strecha_root):
     root = data.root_of(strecha_root)
     reconstruction = triangulate_known_poses(data.dataset(root), None, data.features(root),

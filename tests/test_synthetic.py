@@ -13,6 +13,9 @@ from locbench.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import (SCENE_KINDS, SUBSETS, build_scene, generate_scene, intrinsics,
                                 render, scene_extent, view_rng, visible_points)
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 SEED = 5
 SMALL = dict(seed=SEED, n_mapping=100, n_query=6, width=160, height=120)
 

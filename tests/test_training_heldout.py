@@ -21,6 +21,9 @@ from locbench.training.features import stack
 from locbench.training.head import initial_head
 from locbench.training.train import _evaluate
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 PARAMS = {"max_side": 320, "clusters": 16, "dim": 32, "epochs": 8}
 
 

@@ -7,6 +7,9 @@ import pytest
 from helpers import acceptance as wf
 from locbench.features_io import read_global_descriptors
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 SCENES = ("handheld", "driving", "indoor")
 WHITENED = ("densevlad", "netvlad")
 

@@ -13,6 +13,9 @@ import yaml
 
 from conftest import REPO
 
+# Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
+pytestmark = pytest.mark.slow
+
 RUN = Path("runs") / "default"  # the run's tables, figures and galleries (config key `run`)
 TINY = {
     # The tiny scene stands in for the default run: without `run`, this config's folder would
