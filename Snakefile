@@ -21,6 +21,12 @@ gc.freeze()
 DEFAULT_CONFIGFILE = os.path.join(workflow.basedir, "config", "config.yaml")
 configfile: DEFAULT_CONFIGFILE
 
+# HDF5's file locks fail on cluster file systems without flock (NFS without lockd, Lustre
+# mounted noflock), and this workflow needs none: every .h5 is written once under a temporary
+# name and renamed, and readers open only finished files. Set before any job imports h5py (job
+# processes, local or on a cluster node, inherit it from this one); a user's own setting wins.
+os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
+
 sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
 from locbench import run_record  # noqa: E402
 

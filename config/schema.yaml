@@ -227,6 +227,38 @@ properties:
           description: >-
             Per-dataset override of the top-level `global_map` keys (RobotCar: the 50 most
             overlapping pairs per image instead of a radius threshold).
+        shards:
+          type: object
+          additionalProperties: false
+          default: {}
+          description: >-
+            How many jobs this dataset's heavy stages are split into, so that each job's memory
+            and time are bounded by its shard (results are the same bytes whatever the
+            counts). A count left out is derived from the dataset's size and the `sharding`
+            capacities where the config knows the size (synthetic scenes), else 1: a real
+            dataset's size is known only after its import, so set its counts here
+            (config/paper.yaml does for Aachen, RobotCar and Baidu).
+          properties:
+            features:
+              type: integer
+              minimum: 1
+              description: >-
+                Image shards of local-feature extraction (database and query images in dataset
+                order, contiguous); each shard's file is written image by image.
+            matching:
+              type: integer
+              minimum: 1
+              description: >-
+                Parts of the global map's frustum pairs (and of the ground-truth model's
+                pairs) matched per feature, contiguous runs of the pairs file.
+            localization:
+              type: integer
+              minimum: 1
+              description: >-
+                Query shards (contiguous in dataset order) of Tasks 2a and 2b. Each
+                descriptor's new pairs are matched in the same shards: the shard's
+                query-database pairs in one file (all that a Task 2b job reads), a part of the
+                new database pairs of Task 2a's local models in another.
 
   descriptors:
     $ref: "#/$defs/name_map"
@@ -548,6 +580,33 @@ properties:
         description: >-
           (verify_query_pairs) A query pair with fewer RANSAC inliers keeps no match (COLMAP's
           two-view geometry min_num_inliers).
+
+  sharding:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >-
+      Capacities that size the shard counts a dataset's `shards` section leaves out (for
+      datasets whose size the config knows). Chosen so that a job of the paper's grid stays
+      within one cluster node's memory and a working day's time (README, Scale).
+    properties:
+      images_per_feature_shard:
+        type: integer
+        minimum: 1
+        default: 2000
+        description: Images per extraction job (RobotCar's 32,796 images make 17 jobs).
+      database_images_per_match_part:
+        type: integer
+        minimum: 1
+        default: 500
+        description: >-
+          Database images per part of the map pairs' matching (each image brings its share
+          of the frustum pairs: 50 on RobotCar).
+      queries_per_localization_shard:
+        type: integer
+        minimum: 1
+        default: 250
+        description: Queries per Task 2a / Task 2b job and per part of the query pairs.
 
   global_map:
     type: object

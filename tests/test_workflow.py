@@ -240,17 +240,22 @@ def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
         path.unlink()
 
 
-def test_killed_run_resumes_to_identical_results(finished, tmp_path):
-    """SIGKILL in the middle of a job, then a plain `snakemake all`: the same bytes as a run
-    that was never interrupted (and so, two runs from clean agree byte for byte)."""
+def test_results_do_not_depend_on_shards_cores_or_a_kill(finished, tmp_path):
+    """The tiny scene split into 3 image shards, 3 matching parts and 3 query shards, on one
+    core (the jobs one after the other, in another order than two cores run them), SIGKILLed
+    in the middle of a job and resumed by a plain `snakemake all`: the same bytes as the run
+    in one shard of each, on two cores, never interrupted. One run checks the three, since
+    each costs a whole workflow run."""
     import os
     import signal
     import time
 
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["datasets"]["tiny"]["shards"] = {"features": 3, "matching": 3, "localization": 3}
     configfile = tmp_path / "tiny.yaml"
-    configfile.write_text(yaml.safe_dump(TINY))
+    configfile.write_text(yaml.safe_dump(config))
     command = [sys.executable, "-m", "snakemake", "all", "--snakefile", str(REPO / "Snakefile"),
-               "--directory", str(tmp_path), "--cores", "2", "--configfile", str(configfile)]
+               "--directory", str(tmp_path), "--cores", "1", "--configfile", str(configfile)]
     run = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                            start_new_session=True)
     # Kill while a job is writing its output after the scene exists (features, matches, ...).
@@ -264,18 +269,25 @@ def test_killed_run_resumes_to_identical_results(finished, tmp_path):
     os.killpg(run.pid, signal.SIGKILL)
     run.wait()
     assert (tmp_path / ".snakemake" / "locks").is_dir()
-    snakemake(tmp_path, "all")
-    assert planned_jobs(tmp_path, "all") == []
-    assert_same_results(finished / "results", tmp_path / "results")
-    assert not list((tmp_path / "results").rglob("*.part")), "a temporary file was left behind"
+    snakemake(tmp_path, "all", config=config, cores=1)
+    assert planned_jobs(tmp_path, "all", config=config) == []
+    results = tmp_path / "results"
+    # The split is real: three shards of each, and every query pair in its query's shard.
+    assert len(list(results.glob("tiny/features/sift512/*of3.h5"))) == 3
+    assert len(list(results.glob("tiny/matches/sift512/map/*of3.h5"))) == 3
+    assert len(list(results.glob("tiny/task2b/dvlad/sift512/shards/*of3.csv"))) == 3
+    assert_same_results(finished / "results", results)
+    assert not list(results.rglob("*.part")), "a temporary file was left behind"
 
 
 def assert_same_results(reference: Path, other: Path) -> None:
     """Every table, per-query pose file, submission and per-run evaluation of two runs are the
-    same bytes (cost.csv holds run times: a measurement, different by nature)."""
+    same bytes (cost.csv holds run times: a measurement, different by nature; a query shard's
+    poses exist only for the split that made it)."""
     compared = 0
     for path in sorted(reference.rglob("*")):
-        if path.suffix not in (".csv", ".txt") or path.name == "cost.csv":
+        if path.suffix not in (".csv", ".txt") or path.name == "cost.csv" \
+                or path.parent.name == "shards":
             continue
         twin = other / path.relative_to(reference)
         assert twin.read_bytes() == path.read_bytes(), path.relative_to(reference)
@@ -376,13 +388,6 @@ def test_a_config_without_run_never_replaces_another_run(finished):
     shutil.rmtree(runs / "fewer")
     for name in ("fewer.yaml", "clash.yaml"):
         (finished / name).unlink()
-
-
-def test_results_do_not_depend_on_the_number_of_cores(finished, tmp_path):
-    """One core runs the jobs one after the other, two cores in another order and side by
-    side: the results are the same bytes."""
-    snakemake(tmp_path, "all", cores=1)
-    assert_same_results(finished / "results", tmp_path / "results")
 
 
 def test_bad_dataset_stops_with_the_file_named_and_no_output(tmp_path, strecha_root):

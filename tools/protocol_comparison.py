@@ -58,8 +58,8 @@ def ransac_verified(run: "wf.Run", shard: str, feature: str) -> str:
 def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]:
     cfg = config()
     rows = []
-    shard = run.retrieval_shard(descriptor, K, feature)
-    verified = ransac_verified(run, shard, feature)
+    query_shard, database_shard = run.retrieval_shard(descriptor, K, feature)
+    verified = ransac_verified(run, query_shard, feature)
     for variant, (pose_changes, triangulation_changes, ransac) in VARIANTS.items():
         for task in ("task2a", "task2b"):
             pose = dataclasses.replace(
@@ -68,19 +68,19 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                                           **triangulation_changes)
             with tempfile.TemporaryDirectory() as tmp:
                 files = {part: f"{tmp}/{part}.csv" for part in ("poses", "errors", "accuracy")}
+                shard = f"{tmp}/shard-1of1.csv"
                 common = dict(dataset=str(run.dataset_path),
                               features=run.features_path(feature),
                               ranking=run.retrieval_path(descriptor),
-                              matches=[run.matches_path("map", feature),
-                                       verified if ransac else shard],
-                              ks=[K], thresholds=wf.thresholds(), descriptor=descriptor,
-                              feature=feature, **files)
+                              matches=[run.matches_path("map", feature), database_shard,
+                                       verified if ransac else query_shard],
+                              ks=[K], descriptor=descriptor, feature=feature, poses=shard)
                 if task == "task2b":
                     if triangulation_changes:
                         index = f"{tmp}/index.npz"
                         stages.build_global_map(
                             dataset=str(run.dataset_path), features=run.features_path(feature),
-                            pairs=run.pairs_path("map"), matches=run.matches_path("map", feature),
+                            pairs=run.pairs_path("map"), matches=[run.matches_path("map", feature)],
                             model=f"{tmp}/model", stats=f"{tmp}/stats.json", index=index,
                             feature=feature, options=filters, seed=cfg["seed"])
                     else:
@@ -90,6 +90,9 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                     stages.localize_local_sfm(pose=pose,
                                               model=LocalModelOptions.from_config(cfg["task2a"]),
                                               triangulation=filters, **common)
+                stages.gather_localization(dataset=str(run.dataset_path), shards=[shard],
+                                           task=task, descriptor=descriptor, feature=feature,
+                                           thresholds=wf.thresholds(), **files)
                 accuracy = pd.read_csv(files["accuracy"])
             for _, row in accuracy[accuracy.subset == "all"].iterrows():
                 rows.append({"dataset": run.name, "descriptor": descriptor, "task": task,

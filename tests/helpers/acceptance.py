@@ -136,7 +136,7 @@ class Run:
             stage, index = ((stages.build_global_map, {"index": folder + "_index.npz"})
                             if shard == "map" else (stages.ground_truth_model, {}))
             stage(dataset=str(self.dataset_path), features=self.features_path(feature),
-                  pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
+                  pairs=self.pairs_path(shard), matches=[self.matches_path(shard, feature)],
                   model=folder, stats=stats, feature=feature,
                   options=TriangulationOptions.from_config(self.global_map_section),
                   seed=config()["seed"], threads=THREADS, **index)
@@ -253,17 +253,20 @@ class Run:
 
     # -- localization ---------------------------------------------------------------------------
 
-    def retrieval_shard(self, descriptor: str, k: int, feature: str = "sift") -> str:
+    def retrieval_shard(self, descriptor: str, k: int, feature: str = "sift") -> list[str]:
         """retrieval_pairs + match_features for the top-k pairs of one descriptor: the query
         pairs (not verified: localization never sees query poses) and the database pairs
-        among the top k (verified), less the map's pairs."""
+        among the top k (verified), less the map's pairs; their two match files."""
         def compute():
             shard = f"retrieval-{descriptor}-k{k}"
-            pairs = self._path("pairs", f"{shard}.txt")
+            pairs = {side: self._path("pairs", f"{shard}-{side}.txt")
+                     for side in ("query", "database")}
             stages.retrieval_pairs(map_pairs=self.pairs_path("map"),
-                                   rankings=[self.retrieval_path(descriptor)], pairs=pairs,
+                                   rankings=[self.retrieval_path(descriptor)],
+                                   query_pairs=pairs["query"], database_pairs=pairs["database"],
                                    query_k=k, local_sfm_k=k)
-            return self._match(shard, pairs, feature)
+            return [self._match(f"{shard}-{side}", path, feature)
+                    for side, path in pairs.items()]
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
@@ -290,13 +293,14 @@ class Run:
         def compute():
             cfg = config()
             outputs = self._run_outputs(task, descriptor, feature, k)
+            # One query shard holding every query, gathered into the job files as the
+            # workflow's gather_localization does.
+            shard = str(Path(outputs.poses).with_name("shard-1of1.csv"))
             common = dict(dataset=str(self.dataset_path), features=self.features_path(feature),
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
-                                   self.retrieval_shard(descriptor, k, feature)],
-                          ks=[k], thresholds=thresholds(), descriptor=descriptor,
-                          feature=feature, poses=outputs.poses, errors=outputs.errors,
-                          accuracy=outputs.accuracy)
+                                   *self.retrieval_shard(descriptor, k, feature)],
+                          ks=[k], descriptor=descriptor, feature=feature, poses=shard)
             pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
             if task == "task2b":
                 folder, _ = self.model_path("map", feature)
@@ -306,6 +310,10 @@ class Run:
                     pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),
                     triangulation=TriangulationOptions.from_config(self.global_map_section),
                     **common)
+            stages.gather_localization(dataset=str(self.dataset_path), shards=[shard], task=task,
+                                       descriptor=descriptor, feature=feature,
+                                       thresholds=thresholds(), poses=outputs.poses,
+                                       errors=outputs.errors, accuracy=outputs.accuracy)
             self._write_submission(outputs)
             return outputs
         return self._once(("localize", task, descriptor, k, feature), compute)

@@ -93,14 +93,12 @@ def _map_building(dataset, features, config, threads, folder) -> None:
 
 def _task2(task, inputs, config, ks, folder) -> None:
     from locbench import stages
-    from locbench.options import (LocalModelOptions, PoseEstimationOptions,
-                                  TriangulationOptions, thresholds_from_config)
+    from locbench.options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
 
-    outputs = {part: f"{folder}/{part}.csv" for part in ("poses", "errors", "accuracy")}
+    # The job of one query shard holding every query (its gathering is a job of its own).
     common = dict(dataset=inputs.dataset, features=inputs.features, ranking=inputs.ranking,
-                  matches=inputs.matches, ks=ks,
-                  thresholds=thresholds_from_config(config["evaluation"]),
-                  descriptor="oracle-pose", feature="sift", **outputs)
+                  matches=inputs.matches, ks=ks, descriptor="oracle-pose", feature="sift",
+                  poses=f"{folder}/poses.csv")
     seed = config["seed"]
     if task == "task2a":
         stages.localize_local_sfm(

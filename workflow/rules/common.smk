@@ -2,6 +2,7 @@
 import os
 
 from locbench.evaluation import run_labels
+from locbench.sharding import PART_PATTERN, ShardCounts, part_names
 
 RESULTS = "results"
 # What summarises a run (its tables, figures and galleries) lands in a folder of its own, so
@@ -47,6 +48,12 @@ wildcard_constraints:
     descriptor=wildcard_pattern(DESCRIPTORS),
     feature=wildcard_pattern(FEATURES),
     k=r"\d+",
+    part=PART_PATTERN,
+
+
+def shard_counts(dataset):
+    """How many jobs the dataset's extraction, database matching and localization take."""
+    return ShardCounts.for_dataset(DATASETS[dataset], config["sharding"])
 
 
 def dataset_json(wildcards):
@@ -145,6 +152,11 @@ def job_outputs(task):
     return {part: f"{base}/{part}.csv" for part in JOB_FILES}
 
 
+def localization_shard(task):
+    """The poses of one query shard of a Task 2 job (``{part}``), gathered into the job's."""
+    return f"{job_dir('{dataset}', task, '{descriptor}', '{feature}')}/shards/{{part}}.csv"
+
+
 def localization_targets(task):
     """Every job's poses of a task; for a dataset without query ground truth (whose results
     are the files it submits to visuallocalization.net) also every run's submission."""
@@ -196,13 +208,19 @@ def cost_measurements():
             add(dataset, "retrieve", f"retrieve_{d}")
             if d in TASK1_ORACLES and "task1" in GRID.tasks:
                 add(dataset, "retrieve", f"retrieve_{d}@task1")
+        counts = shard_counts(dataset)
         for f in GRID.features if TASK2 else []:
-            add(dataset, "extract_local_features", f"extract_local_features_{f}")
-            for shard in ["map"] + [f"retrieval-{d}" for d in descriptors]:
-                add(dataset, "match_features", f"match_features_{f}_{shard}")
+            for part in part_names(counts.features):
+                add(dataset, "extract_local_features", f"extract_local_features_{f}_{part}")
+            for part in part_names(counts.matching):
+                add(dataset, "match_features", f"match_features_{f}_map_{part}")
+            for d in descriptors:
+                for part in part_names(counts.localization):
+                    add(dataset, "match_features", f"match_retrieval_pairs_{f}_{d}_{part}")
             if "task2b" in TASK2:
                 add(dataset, "build_global_map", f"build_global_map_{f}")
             for task in TASK2:
                 for d in descriptors:
-                    add(dataset, task, f"{task}/{d}_{f}")
+                    for part in part_names(counts.localization):
+                        add(dataset, task, f"{task}/{d}_{f}_{part}")
     return records

@@ -1,21 +1,44 @@
-# Local features: one extraction job per dataset x feature over all images.
+# Local features: one extraction job per image shard of a dataset x feature (the dataset's
+# `shards.features`), each file written image by image; one index presents the shards as the
+# single features file every later stage reads.
+
+
+def feature_shards(dataset, feature):
+    return [f"{RESULTS}/{dataset}/features/{feature}/{part}.h5"
+            for part in part_names(shard_counts(dataset).features)]
 
 
 rule extract_local_features:
-    """Detect and describe local features in every mapping and query image."""
+    """Detect and describe local features in one shard of a dataset's images."""
     input:
         dataset=dataset_json,
     output:
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}/{{part}}.h5",
     params:
         entry=lambda w: with_dataset_paths(FEATURES[w.feature], w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/extract_local_features_{{feature}}.log",
+        f"{LOGS}/{{dataset}}/extract_local_features_{{feature}}_{{part}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/extract_local_features_{{feature}}.tsv"
+        f"{COSTS}/{{dataset}}/extract_local_features_{{feature}}_{{part}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,
         runtime=120,
     script:
         "../scripts/extract_local_features.py"
+
+
+rule link_local_feature_shards:
+    """Present a feature's image shards as one features file, by links (no copy)."""
+    input:
+        parts=lambda w: feature_shards(w.dataset, w.feature),
+    output:
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+    log:
+        f"{LOGS}/{{dataset}}/link_local_feature_shards_{{feature}}.log",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/link_local_feature_shards.py"

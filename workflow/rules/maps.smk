@@ -9,7 +9,7 @@ rule build_global_map:
         dataset=dataset_json,
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
-        matches=f"{RESULTS}/{{dataset}}/matches/{{feature}}/map.h5",
+        matches=lambda w: match_parts(w.dataset, w.feature, "map"),
     output:
         model=directory(f"{RESULTS}/{{dataset}}/maps/{{feature}}/model"),
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",

@@ -1,6 +1,10 @@
 # Image pairs and their matches. Each pair is matched once per feature: the map's frustum pairs
-# first, then, in grid order, the pairs each descriptor's retrieval adds that no earlier shard
-# has. A descriptor appended to the grid therefore adds one matching job and reruns no other.
+# first, then, in grid order, the pairs each descriptor's retrieval adds that no earlier
+# descriptor has. A descriptor appended to the grid therefore adds its own matching jobs and
+# reruns no other. A descriptor's new pairs are matched in the query shards of localization
+# (its queries' pairs, and a part of the new database pairs, in two files: Task 2b reads only
+# the first); the map's and the ground truth's in the dataset's matching parts (config: a
+# dataset's `shards`).
 
 
 def query_k():
@@ -19,10 +23,32 @@ def descriptor_chain(descriptor):
     return order[: order.index(descriptor) + 1]
 
 
-def match_shards(dataset, feature, descriptor):
-    return ([f"{RESULTS}/{dataset}/matches/{feature}/map.h5"]
-            + [f"{RESULTS}/{dataset}/matches/{feature}/retrieval-{d}.h5"
-               for d in descriptor_chain(descriptor)])
+def match_parts(dataset, feature, pairs):
+    """The match files of the map's or the ground truth's pairs: the dataset's matching parts."""
+    return [f"{RESULTS}/{dataset}/matches/{feature}/{pairs}/{part}.h5"
+            for part in part_names(shard_counts(dataset).matching)]
+
+
+def retrieval_matches(dataset, feature, descriptor, side, part):
+    """The matches a descriptor's retrieval added in one query shard: its queries' pairs
+    (side `query`), or that shard's part of the new database pairs (side `database`)."""
+    return f"{RESULTS}/{dataset}/matches/{feature}/retrieval-{descriptor}/{side}-{part}.h5"
+
+
+def query_match_parts(dataset, feature, descriptor, part):
+    """The matches of one query shard's query pairs under a descriptor (its own and those
+    earlier descriptors of the chain matched first): all that Task 2b reads."""
+    return [retrieval_matches(dataset, feature, d, "query", part)
+            for d in descriptor_chain(descriptor)]
+
+
+def database_match_parts(dataset, feature, descriptor):
+    """Every database pair's matches a descriptor's local models may use: the map's, and the
+    parts each descriptor of the chain added."""
+    return match_parts(dataset, feature, "map") + [
+        retrieval_matches(dataset, feature, d, "database", part)
+        for d in descriptor_chain(descriptor)
+        for part in part_names(shard_counts(dataset).localization)]
 
 
 rule map_pairs:
@@ -44,13 +70,14 @@ rule map_pairs:
 
 
 rule retrieval_pairs:
-    """List the pairs a descriptor's retrieval needs that no earlier shard holds."""
+    """List the query and database pairs a descriptor's retrieval needs that no earlier one holds."""
     input:
         map_pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
         rankings=lambda w: [f"{RESULTS}/{w.dataset}/retrieval/{d}.h5"
                             for d in descriptor_chain(w.descriptor)],
     output:
-        pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}.txt",
+        query_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-query.txt",
+        database_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-database.txt",
     params:
         query_k=query_k(),
         local_sfm_k=local_sfm_k(),
@@ -65,28 +92,56 @@ rule retrieval_pairs:
 
 
 rule match_features:
-    """Match the local features of one shard of pairs; verify database pairs by known poses."""
+    """Match the local features of one part of the map's or the ground truth's pairs, verified by known poses."""
     input:
         dataset=dataset_json,
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        pairs=f"{RESULTS}/{{dataset}}/pairs/{{shard}}.txt",
+        pairs=f"{RESULTS}/{{dataset}}/pairs/{{pairs}}.txt",
     output:
-        matches=f"{RESULTS}/{{dataset}}/matches/{{feature}}/{{shard}}.h5",
+        matches=f"{RESULTS}/{{dataset}}/matches/{{feature}}/{{pairs}}/{{part}}.h5",
     wildcard_constraints:
-        shard="map|groundtruth|retrieval-(" + wildcard_pattern(DESCRIPTORS) + ")",
+        pairs="map|groundtruth",
     params:
         matching=config["matching"],
         # The GT model may use query poses; localization shards must never see them.
-        verify_queries_with_poses=lambda w: w.shard == "groundtruth",
+        verify_queries_with_poses=lambda w: w.pairs == "groundtruth",
         matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
         kind=lambda w: FEATURES[w.feature]["kind"],
     log:
-        f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{shard}}.log",
+        f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.log",
     benchmark:
-        f"{COSTS}/{{dataset}}/match_features_{{feature}}_{{shard}}.tsv"
+        f"{COSTS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.tsv"
     threads: 2
     resources:
         mem_mb=6000,
         runtime=120,
     script:
         "../scripts/match_features.py"
+
+
+rule match_retrieval_pairs:
+    """Match one query shard's new retrieval pairs and its part of the new database pairs."""
+    input:
+        dataset=dataset_json,
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        query_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-query.txt",
+        database_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-database.txt",
+    output:
+        query_matches=retrieval_matches("{dataset}", "{feature}", "{descriptor}", "query",
+                                        "{part}"),
+        database_matches=retrieval_matches("{dataset}", "{feature}", "{descriptor}",
+                                           "database", "{part}"),
+    params:
+        matching=config["matching"],
+        matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
+        kind=lambda w: FEATURES[w.feature]["kind"],
+    log:
+        f"{LOGS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.tsv"
+    threads: 2
+    resources:
+        mem_mb=6000,
+        runtime=120,
+    script:
+        "../scripts/match_retrieval_pairs.py"

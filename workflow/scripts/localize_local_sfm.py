@@ -1,7 +1,7 @@
 """Rule localize_local_sfm: locbench.stages.localize_local_sfm."""
 from locbench import logs
 from locbench.options import (LocalModelOptions, PoseEstimationOptions,
-                              TriangulationOptions, thresholds_from_config)
+                              TriangulationOptions)
 from locbench.stages import localize_local_sfm
 
 p, w = snakemake.params, snakemake.wildcards
@@ -10,5 +10,4 @@ localize_local_sfm(**snakemake.input, **snakemake.output, ks=p.ks,
                    pose=PoseEstimationOptions.from_config(p.task2a, seed=p.seed),
                    model=LocalModelOptions.from_config(p.task2a),
                    triangulation=TriangulationOptions.from_config(p.global_map),
-                   thresholds=thresholds_from_config(p.evaluation), descriptor=w.descriptor,
-                   feature=w.feature)
+                   descriptor=w.descriptor, feature=w.feature, part=w.part)

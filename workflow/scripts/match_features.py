@@ -10,4 +10,4 @@ lightglue = (LightGlueOptions.from_config(p.matching["lightglue"])
 match_features(**snakemake.input, **snakemake.output, feature=snakemake.wildcards.feature,
                options=MatchingOptions.from_config(p.matching), lightglue=lightglue,
                lightglue_weights=p.kind, verify_queries_with_poses=p.verify_queries_with_poses,
-               threads=snakemake.threads)
+               part=snakemake.wildcards.part, threads=snakemake.threads)

@@ -253,8 +253,9 @@ def write_pairs(path: str | os.PathLike, pairs: list[tuple[str, str]]) -> None:
             out.write(f"{a}, {b}\n")
 
 
-def read_pairs(path: str | os.PathLike) -> list[tuple[str, str]]:
-    pairs = []
+def iter_pairs(path: str | os.PathLike):
+    """The pairs of a pairs file one by one (a job that needs a part of a large file never
+    holds the rest)."""
     with open(path, encoding="utf-8") as f:
         for number, line in enumerate(f, start=1):
             line = line.strip()
@@ -263,8 +264,11 @@ def read_pairs(path: str | os.PathLike) -> list[tuple[str, str]]:
             fields = [x.strip() for x in line.split(",")]
             if len(fields) < 2:
                 raise FeatureFileError(f"{path}, line {number}: expected 'name0, name1'")
-            pairs.append((fields[0], fields[1]))
-    return pairs
+            yield fields[0], fields[1]
+
+
+def read_pairs(path: str | os.PathLike) -> list[tuple[str, str]]:
+    return list(iter_pairs(path))
 
 
 def merge_matches(shards: list[PairMatches]) -> PairMatches:

@@ -85,31 +85,46 @@ def write_query_poses(path: str | os.PathLike, runs: list[tuple[str, int, list[Q
                 writer.writerow([method, k, *by_name[name].row()])
 
 
-def read_query_poses(path: str | os.PathLike, method: str, k: int) -> list[QueryPose]:
-    """The rows of one run (``method``, ``k``) of a job's poses.csv, in file order."""
-    out = []
+def _query_pose(row: dict) -> QueryPose:
+    localized = row["status"] == "localized"
+    return QueryPose(
+        row["name"], tuple(s for s in row["subsets"].split(";") if s),
+        tuple(float(row[c]) for c in ("qw", "qx", "qy", "qz")) if localized else None,
+        tuple(float(row[c]) for c in ("tx", "ty", "tz")) if localized else None,
+        row["reason"], int(row["n_retrieved"]), int(row["n_matches"]),
+        int(row["n_correspondences"]), int(row["n_inliers"]), int(row["n_model_points"]),
+        [s for s in row["retrieved"].split(";") if s])
+
+
+def _rows(path: str | os.PathLike):
+    """(line number, method, k, QueryPose) of every row of a poses file, in file order."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         absent = [c for c in RUN_KEY + COLUMNS if c not in (reader.fieldnames or [])]
         if absent:
             raise ValueError(f"{path}: missing column(s) {absent}")
         for line, row in enumerate(reader, start=2):
-            if row["method"] != method or row["k"] != str(int(k)):
-                continue
-            localized = row["status"] == "localized"
             try:
-                out.append(QueryPose(
-                    row["name"], tuple(s for s in row["subsets"].split(";") if s),
-                    tuple(float(row[c]) for c in ("qw", "qx", "qy", "qz")) if localized else None,
-                    tuple(float(row[c]) for c in ("tx", "ty", "tz")) if localized else None,
-                    row["reason"], int(row["n_retrieved"]), int(row["n_matches"]),
-                    int(row["n_correspondences"]), int(row["n_inliers"]),
-                    int(row["n_model_points"]), [s for s in row["retrieved"].split(";") if s]))
+                yield line, row["method"], int(row["k"]), _query_pose(row)
             except ValueError as error:
                 raise ValueError(f"{path}, line {line}: {error}") from error
+
+
+def read_query_poses(path: str | os.PathLike, method: str, k: int) -> list[QueryPose]:
+    """The rows of one run (``method``, ``k``) of a job's poses.csv, in file order."""
+    out = [pose for _, m, kk, pose in _rows(path) if m == method and kk == int(k)]
     if not out:
         raise ValueError(f"{path}: no rows of run method={method!r}, k={k}")
     return out
+
+
+def read_job_poses(path: str | os.PathLike) -> dict[tuple[str, int], list[QueryPose]]:
+    """Every run's rows of a poses file (a job's, or one query shard's), by (method, k) in
+    the order the runs first appear; a shard without queries has none."""
+    runs: dict[tuple[str, int], list[QueryPose]] = {}
+    for _, method, k, pose in _rows(path):
+        runs.setdefault((method, k), []).append(pose)
+    return runs
 
 
 def submission_name(name: str, prefix: str = "", basename: bool = False,

@@ -375,16 +375,20 @@ def read_retrieval(path: str | os.PathLike) -> Retrieval:
     return retrieval
 
 
-def retrieval_pairs_needed(ranking: Retrieval, query_k: int, local_sfm_k: int
-                           ) -> set[tuple[str, str]]:
-    """The canonical pairs localization needs from a ranking: each query with its top
-    ``query_k`` (Tasks 2a and 2b), and every pair among its top ``local_sfm_k`` (the local
-    models of Task 2a)."""
-    from .features_io import canonical_pair, pairs_among
+def query_pairs_needed(ranking: Retrieval, query_k: int) -> list[tuple[str, str]]:
+    """(query, database image) of each query with its top ``query_k``, grouped by query in
+    the ranking's order (what Tasks 2a and 2b match a query with)."""
+    return [(query, d) for qi, query in enumerate(ranking.query_names)
+            for d in ranking.retrieved_names(qi, query_k)]
 
-    pairs = set()
-    for qi, query in enumerate(ranking.query_names):
-        pairs.update(canonical_pair(query, d) for d in ranking.retrieved_names(qi, query_k))
+
+def database_pairs_needed(ranking: Retrieval, local_sfm_k: int) -> set[tuple[str, str]]:
+    """The canonical database pairs among each query's top ``local_sfm_k`` (the k(k-1)/2 pairs
+    of Task 2a's local models)."""
+    from .features_io import pairs_among
+
+    pairs: set[tuple[str, str]] = set()
+    for qi in range(len(ranking.query_names)):
         pairs.update(pairs_among(ranking.retrieved_names(qi, local_sfm_k)))
     return pairs
 

@@ -1,6 +1,7 @@
 """Stages of workflow/rules/task1.smk, task2a.smk and task2b.smk: the localization runs of one
-job (Task 1: every method and k; Task 2: every k) over every query of a dataset, evaluated in
-the same job (their errors and accuracy), and one run's submission file."""
+job (Task 1: every method and k, over every query, evaluated in the same job; Task 2: every k,
+over one query shard, gathered and evaluated by ``gather_localization``), and one run's
+submission file."""
 from __future__ import annotations
 
 import logging
@@ -12,12 +13,14 @@ import numpy as np
 
 from ..dataset import Dataset
 from ..evaluation import TASK2_METHODS
-from ..features_io import LocalFeatureReader, merge_matches, read_matches
+from ..features_io import LocalFeatureReader, MatchStore
 from ..logs import Progress
 from ..options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
                        TriangulationOptions)
-from ..query_results import QueryPose, write_job, write_run_submission
+from ..query_results import (QueryPose, read_job_poses, write_job, write_query_poses,
+                             write_run_submission)
 from ..retrieval import read_retrieval
+from ..sharding import part_of
 
 log = logging.getLogger("locbench")
 
@@ -61,24 +64,42 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
               [runs[method, k] for method in methods for k in ks], thresholds)
 
 
-def _localize_every_k(task, data, ranked, ks, localize, files, thresholds, descriptor,
+def _localize_every_k(task, data, queries, ranked, ks, localize, poses, descriptor,
                       feature) -> None:
-    """Each k of ``ks``: every query through ``localize(query, its top k)``; then the job's
-    files. A query that fails is a failed row, never dropped."""
+    """Each k of ``ks``: every query of the shard through ``localize(query, its top k)``, into
+    the shard's poses file. A query that fails is a failed row, never dropped."""
+    query_index = {query.name: qi for qi, query in enumerate(data.queries)}
     runs = []
     for k in ks:
         results = []
-        progress = Progress(log, len(data.queries), f"{task} k={k} queries")
-        for qi, query in enumerate(data.queries):
-            retrieved = ranked.retrieved_names(qi, k)
+        progress = Progress(log, len(queries), f"{task} k={k} queries")
+        for query in queries:
+            retrieved = ranked.retrieved_names(query_index[query.name], k)
             results.append(localize(query, retrieved).to_query_pose(query.subsets, retrieved))
             progress()
         failures = Counter(r.reason for r in results if not r.localized)
         log.info("%s %s/%s k=%d: %d of %d localized; failures %s", task, descriptor, feature, k,
                  sum(r.localized for r in results), len(results), dict(failures))
-        runs.append(({"dataset": data.name, "descriptor": descriptor, "feature": feature,
-                      "task": task, "method": TASK2_METHODS[task], "k": k}, results))
-    write_job(files, data, runs, thresholds)
+        runs.append((TASK2_METHODS[task], k, results))
+    write_query_poses(poses, runs, [query.name for query in queries])
+
+
+def gather_localization(*, dataset: str, shards: list[str], task: str, descriptor: str,
+                        feature: str, thresholds, poses: str, errors: str,
+                        accuracy: str) -> None:
+    """Gather a Task 2 job's query shards (in order) into its poses, errors and accuracy
+    files, the same bytes as one unsharded job would write."""
+    data = Dataset.read(dataset)
+    runs: dict[tuple[str, int], list] = {}
+    for shard in shards:
+        for run, results in read_job_poses(shard).items():
+            runs.setdefault(run, []).extend(results)
+    labels = {"dataset": data.name, "descriptor": descriptor, "feature": feature, "task": task}
+    write_job(_job_files(poses, errors, accuracy), data,
+              [({**labels, "method": method, "k": k}, results)
+               for (method, k), results in runs.items()], thresholds)
+    log.info("%s %s/%s: %d shards, %d runs of %d queries", task, descriptor, feature,
+             len(shards), len(runs), len(data.queries))
 
 
 def write_submission(*, poses: str, method: str, k: int, naming: SubmissionNaming,
@@ -90,46 +111,45 @@ def write_submission(*, poses: str, method: str, k: int, naming: SubmissionNamin
 
 def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: list[str],
                        ks: list[int], pose: PoseEstimationOptions, model: LocalModelOptions,
-                       triangulation: TriangulationOptions, thresholds, descriptor: str,
-                       feature: str, poses: str, errors: str, accuracy: str) -> None:
-    """Task 2a: localize every query against a local model of its top-k retrieved images, for
-    each k of ``ks``, into the job's poses, errors and accuracy files (``matches``: the shards
-    holding every pair the runs need). One job serves every k: the inputs are read once."""
+                       triangulation: TriangulationOptions, descriptor: str, feature: str,
+                       poses: str, part: str = "1of1") -> None:
+    """Task 2a: localize one shard of the queries (``part``) against a local model of their
+    top-k retrieved images, for each k of ``ks``, into the shard's poses file (``matches``:
+    the match parts holding every pair the shard's runs need, read pair by pair). One job
+    serves every k: the inputs are read once."""
     from ..pose_estimation import localize_with_local_model
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
-    verified = merge_matches([read_matches(path) for path in matches])
-    with LocalFeatureReader(features) as reader, tempfile.TemporaryDirectory() as work_dir:
+    with MatchStore(matches) as verified, LocalFeatureReader(features) as reader, \
+            tempfile.TemporaryDirectory() as work_dir:
         def localize(query, retrieved):
             return localize_with_local_model(query.name, reader[query.name],
                                              data.camera_of(query), retrieved, reader, data,
                                              verified, verified, pose, model, triangulation,
                                              work_dir=work_dir)
 
-        _localize_every_k("task2a", data, ranked, ks, localize,
-                          _job_files(poses, errors, accuracy), thresholds, descriptor, feature)
+        _localize_every_k("task2a", data, part_of(data.queries, part), ranked, ks, localize,
+                          poses, descriptor, feature)
 
 
 def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
-                        index: str, ks: list[int], options: PoseEstimationOptions, thresholds,
-                        descriptor: str, feature: str, poses: str, errors: str,
-                        accuracy: str) -> None:
-    """Task 2b: localize every query against the global map (``index``: its MapIndex file)
-    through its top-k images, for each k of ``ks``, into the job's poses, errors and accuracy
-    files."""
+                        index: str, ks: list[int], options: PoseEstimationOptions,
+                        descriptor: str, feature: str, poses: str, part: str = "1of1") -> None:
+    """Task 2b: localize one shard of the queries (``part``) against the global map
+    (``index``: its MapIndex file) through their top-k images, for each k of ``ks``, into the
+    shard's poses file (``matches``: the query pairs' parts of the shard)."""
     from ..pose_estimation import localize_with_global_map
     from ..sfm import MapIndex
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
-    verified = merge_matches([read_matches(path) for path in matches])
     global_map = MapIndex.read(index)
-    with LocalFeatureReader(features) as reader:
+    with MatchStore(matches) as verified, LocalFeatureReader(features) as reader:
         def localize(query, retrieved):
             return localize_with_global_map(query.name, reader[query.name],
                                             data.camera_of(query), retrieved, global_map,
                                             reader, verified, options)
 
-        _localize_every_k("task2b", data, ranked, ks, localize,
-                          _job_files(poses, errors, accuracy), thresholds, descriptor, feature)
+        _localize_every_k("task2b", data, part_of(data.queries, part), ranked, ks, localize,
+                          poses, descriptor, feature)

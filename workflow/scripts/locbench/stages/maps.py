@@ -6,21 +6,22 @@ import logging
 import tempfile
 
 from ..dataset import Dataset
-from ..features_io import LocalFeatureReader, read_matches, read_pairs
+from ..features_io import LocalFeatureReader, MatchStore, read_pairs
 from ..io_utils import atomic_write_text
 from ..options import TriangulationOptions
 
 log = logging.getLogger("locbench")
 
 
-def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: str, stats: str,
+def _triangulate(dataset: str, features: str, pairs: str, matches: list[str], model: str,
+                 stats: str,
                  feature: str, options: TriangulationOptions, seed: int, threads: int):
     from ..sfm import model_statistics, triangulate_known_poses, write_model
 
     data = Dataset.read(dataset)
     pair_list = read_pairs(pairs)
-    verified = read_matches(matches)
-    with LocalFeatureReader(features) as reader, tempfile.TemporaryDirectory() as work_dir:
+    with MatchStore(matches) as verified, LocalFeatureReader(features) as reader, \
+            tempfile.TemporaryDirectory() as work_dir:
         reconstruction = triangulate_known_poses(data, None, reader, verified, pair_list,
                                                  options, work_dir, seed=seed,
                                                  num_threads=threads)
@@ -32,11 +33,12 @@ def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: s
     return reconstruction
 
 
-def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, model: str,
+def build_global_map(*, dataset: str, features: str, pairs: str, matches: list[str], model: str,
                      stats: str, index: str, feature: str, options: TriangulationOptions,
                      seed: int, threads: int = 1) -> None:
     """Triangulate the database images' matches with known poses and bundle-adjust the points
-    (Task 2b's map: the COLMAP model, and the index localization reads)."""
+    (Task 2b's map: the COLMAP model, and the index localization reads); ``matches``: the
+    parts of the map pairs' matches."""
     from ..sfm import MapIndex
 
     reconstruction = _triangulate(dataset, features, pairs, matches, model, stats, feature,
@@ -44,7 +46,8 @@ def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, m
     MapIndex.from_reconstruction(reconstruction).write(index)
 
 
-def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: str, model: str,
+def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: list[str],
+                       model: str,
                        stats: str, feature: str, options: TriangulationOptions, seed: int,
                        threads: int = 1) -> None:
     """Triangulate database and query images with their known poses (the covisibility ground

@@ -4,11 +4,12 @@ from __future__ import annotations
 import logging
 
 from ..dataset import Dataset
-from ..features_io import (LocalFeatureReader, canonical_pair, read_pairs, write_matches,
+from ..features_io import (LocalFeatureReader, canonical_pair, iter_pairs, write_matches,
                            write_pairs)
 from ..logs import Progress
 from ..options import FrustumOptions, LightGlueOptions, MatchingOptions
-from ..retrieval import read_retrieval, retrieval_pairs_needed
+from ..retrieval import read_retrieval
+from ..sharding import part_bounds, part_of
 
 log = logging.getLogger("locbench")
 
@@ -27,25 +28,66 @@ def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> 
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
 
 
-def retrieval_pairs(*, map_pairs: str, rankings: list[str], pairs: str, query_k: int,
-                    local_sfm_k: int) -> None:
+def retrieval_pairs(*, map_pairs: str, rankings: list[str], query_pairs: str,
+                    database_pairs: str, query_k: int, local_sfm_k: int) -> None:
     """List the pairs the last ranking's localization needs that no earlier shard holds (the
-    map's pairs, then those of the earlier rankings)."""
-    held = {canonical_pair(a, b) for a, b in read_pairs(map_pairs)}
+    map's pairs, then those of the earlier rankings): each query with its top ``query_k``
+    (grouped by query, in ranking order, query first), and the database pairs among each
+    query's top ``local_sfm_k`` (Task 2a's local models; sorted)."""
+    from ..retrieval import database_pairs_needed, query_pairs_needed
+
+    held_queries: set[tuple[str, str]] = set()
+    held_database = {canonical_pair(a, b) for a, b in iter_pairs(map_pairs)}
     *earlier, own = rankings
     for path in earlier:
-        held |= retrieval_pairs_needed(read_retrieval(path), query_k, local_sfm_k)
-    mine = retrieval_pairs_needed(read_retrieval(own), query_k, local_sfm_k)
-    new = sorted(mine - held)
-    write_pairs(pairs, new)
-    log.info("%s: needs %d pairs, %d not matched by an earlier shard", own, len(mine), len(new))
+        ranking = read_retrieval(path)
+        held_queries.update(query_pairs_needed(ranking, query_k))
+        held_database |= database_pairs_needed(ranking, local_sfm_k)
+    ranking = read_retrieval(own)
+    mine_queries = query_pairs_needed(ranking, query_k)
+    new_queries = [pair for pair in mine_queries if pair not in held_queries]
+    mine_database = database_pairs_needed(ranking, local_sfm_k)
+    new_database = sorted(mine_database - held_database)
+    write_pairs(query_pairs, new_queries)
+    write_pairs(database_pairs, new_database)
+    log.info("%s: needs %d query pairs (%d not matched by an earlier shard) and %d database "
+             "pairs (%d new)", own, len(mine_queries), len(new_queries), len(mine_database),
+             len(new_database))
+
+
+def _pairs_of_part(pairs: str, part: str, data: Dataset, by_query: bool):
+    """The pairs of one part of a pairs file, read line by line (a job holds its part only):
+    those of the part's queries (``by_query``: the query shards of localization), or the
+    part's contiguous run of lines."""
+    if by_query:
+        queries = {query.name for query in part_of(data.queries, part)}
+        return [(a, b) for a, b in iter_pairs(pairs) if a in queries or b in queries]
+    start, stop = part_bounds(sum(1 for _ in iter_pairs(pairs)), part)
+    return [pair for index, pair in enumerate(iter_pairs(pairs)) if start <= index < stop]
+
+
+def match_retrieval_pairs(*, dataset: str, features: str, query_pairs: str,
+                          database_pairs: str, query_matches: str, database_matches: str,
+                          feature: str, options: MatchingOptions, part: str = "1of1",
+                          threads: int = 1, lightglue: LightGlueOptions | None = None,
+                          lightglue_weights: str | None = None) -> None:
+    """Match the new retrieval pairs of one query shard (``part``): its queries' pairs, and
+    the same part of the new database pairs (a contiguous run), into two files, so that Task
+    2b reads only the first. One job, not two: each costs a process and the features' index."""
+    common = dict(dataset=dataset, features=features, feature=feature, options=options,
+                  verify_queries_with_poses=False, threads=threads, part=part,
+                  lightglue=lightglue, lightglue_weights=lightglue_weights)
+    match_features(pairs=query_pairs, matches=query_matches, by_query=True, **common)
+    match_features(pairs=database_pairs, matches=database_matches, by_query=False, **common)
 
 
 def match_features(*, dataset: str, features: str, pairs: str, matches: str, feature: str,
                    options: MatchingOptions, verify_queries_with_poses: bool, threads: int = 1,
+                   part: str = "1of1", by_query: bool = False,
                    lightglue: LightGlueOptions | None = None,
                    lightglue_weights: str | None = None) -> None:
-    """Match the local features of one shard of pairs; verify the pairs of posed images with
+    """Match the local features of one part of a pairs file (``part``: a contiguous run of its
+    lines, or with ``by_query`` the pairs of one query shard); verify the pairs of posed images with
     their known relative poses (pairs with a query only when ``verify_queries_with_poses``:
     the ground-truth model may use query poses, localization never); with
     ``options.verify_query_pairs``, the pairs with a query by two-view RANSAC. With
@@ -55,7 +97,7 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
     from ..verification import verify_pairs_with_known_poses, verify_query_pairs_by_ransac
 
     data = Dataset.read(dataset)
-    pair_list = read_pairs(pairs)
+    pair_list = _pairs_of_part(pairs, part, data, by_query)
     with LocalFeatureReader(features) as reader:
         progress = Progress(log, len(pair_list), "pairs matched")
         if lightglue is not None:
