@@ -20,8 +20,10 @@ L2-normalised rows.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,18 +49,68 @@ class LocalFeatures:
         return len(self.keypoints)
 
 
-def write_local_features(path: str | os.PathLike, features: dict[str, LocalFeatures],
-                         attrs: dict | None = None) -> None:
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
-        for key, value in (attrs or {}).items():
+class LocalFeatureWriter:
+    """Writes one local-features file image by image (a context manager).
+
+    A job's memory is one image's features, not the whole dataset's. The file is written to a
+    temporary file beside ``path`` and renamed onto ``path`` only when the ``with`` block ends
+    without an exception; otherwise nothing is left at ``path`` and the temporary is removed.
+    """
+
+    def __init__(self, path: str | os.PathLike, attrs: dict | None = None):
+        self.path = Path(path)
+        self._attrs = dict(attrs or {})
+        self._h5: h5py.File | None = None
+        self._stack: contextlib.ExitStack | None = None
+
+    def __enter__(self) -> "LocalFeatureWriter":
+        with contextlib.ExitStack() as stack:
+            # Entered in this order, exited in reverse: the h5 file is closed (flushed) before
+            # atomic_path renames it into place, or removes it after an exception.
+            tmp = stack.enter_context(atomic_path(self.path))
+            self._h5 = stack.enter_context(h5py.File(tmp, "w"))
+            self.set_attrs(**self._attrs)
+            self._stack = stack.pop_all()
+        return self
+
+    def __exit__(self, *exc):
+        stack, self._stack, self._h5 = self._stack, None, None
+        return stack.__exit__(*exc)
+
+    def _file(self) -> h5py.File:
+        if self._h5 is None:
+            raise RuntimeError(f"{self.path}: LocalFeatureWriter is used outside its with block")
+        return self._h5
+
+    def set_attrs(self, **attrs) -> None:
+        """Set file attributes, e.g. ``descriptor_dim`` once the first image is described."""
+        h5 = self._file()
+        for key, value in attrs.items():
             h5.attrs[key] = value
+
+    def write(self, name: str, features: LocalFeatures) -> None:
+        """Write image ``name``'s group (keypoints, descriptors, scores); each name once."""
+        h5 = self._file()
+        if name in h5:
+            what = ("was already written" if "keypoints" in h5[name]
+                    else "is already a group of nested image names")
+            raise FeatureFileError(f"{self.path}: image {name!r} {what}")
+        group = h5.create_group(name)
+        group.create_dataset("keypoints",
+                             data=np.asarray(features.keypoints, np.float32).reshape(-1, 2))
+        # (0, D) stays (0, D): a reader learns D even from an image without keypoints.
+        dim = features.descriptors.shape[1] if np.ndim(features.descriptors) == 2 else 0
+        group.create_dataset("descriptors",
+                             data=np.asarray(features.descriptors, np.float32).reshape(-1, dim))
+        group.create_dataset("scores", data=np.asarray(features.scores, np.float32).reshape(-1))
+
+
+def write_local_features(path: str | os.PathLike, features: Mapping[str, LocalFeatures],
+                         attrs: dict | None = None) -> None:
+    """Write a whole local-features file (``features`` may be a lazy Mapping)."""
+    with LocalFeatureWriter(path, attrs) as writer:
         for name, f in features.items():
-            group = h5.create_group(name)
-            group.create_dataset("keypoints", data=np.asarray(f.keypoints, np.float32).reshape(-1, 2))
-            dim = f.descriptors.shape[1] if np.ndim(f.descriptors) == 2 else 0
-            group.create_dataset("descriptors",
-                                 data=np.asarray(f.descriptors, np.float32).reshape(-1, dim))
-            group.create_dataset("scores", data=np.asarray(f.scores, np.float32).reshape(-1))
+            writer.write(name, f)
 
 
 class LocalFeatureReader:
