@@ -2,12 +2,20 @@
 over feature shards, and the on-demand match store (real h5 files in tmp_path)."""
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import h5py
 import numpy as np
 import pytest
 
-from locbench.features_io import (FeatureFileError, LocalFeatures, LocalFeatureWriter,
-                                  write_local_features)
+from locbench.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
+                                  LocalFeatureWriter, link_local_features, write_local_features)
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
 
 
 def features(seed: int, n: int, dim: int = 8) -> LocalFeatures:
@@ -115,3 +123,183 @@ def test_writer_only_writes_inside_its_with_block(tmp_path):
     with pytest.raises(RuntimeError, match="outside its with block"):
         w.set_attrs(descriptor_dim=8)
     assert (tmp_path / "f.h5").exists()
+
+
+# -- link_local_features ------------------------------------------------------------------------
+
+SHARDS = [{"a.jpg": features(10, 5), "day/cam0/001.jpg": features(11, 3)},
+          {"day/cam0/002.jpg": features(12, 0), "day/cam1/001.jpg": features(13, 4),
+           "night/x.jpg": features(14, 6)},
+          {}]  # a shard that got no images
+
+
+def write_shards(results: Path, shards=SHARDS, dims=(8, 8, 0)) -> list[Path]:
+    """Parts in a subfolder of the index's folder and in a sibling folder."""
+    paths = [results / "features" / "parts" / "sift.0.h5", results / "shards" / "sift.1.h5",
+             results / "shards" / "sift.2.h5"]
+    for path, shard, dim in zip(paths, shards, dims):
+        write_local_features(path, shard, {"feature": "sift", "kind": "sift", "descriptor_dim": dim})
+    return paths
+
+
+def assert_reads_every_image(index: Path, shards=SHARDS):
+    with LocalFeatureReader(index) as reader, LocalFeatureReader(index) as uncached:
+        for shard in shards:
+            for name, f in shard.items():
+                assert name in reader
+                assert np.array_equal(uncached.keypoints(name), f.keypoints)
+                got = reader[name]
+                for field in ("keypoints", "descriptors", "scores"):
+                    a, b = getattr(got, field), getattr(f, field)
+                    assert a.dtype == np.float32 and a.shape == b.shape and np.array_equal(a, b)
+        for absent in ("b.jpg", "day/cam0/999.jpg", "day/cam9/001.jpg", "dusk/x.jpg",
+                       "day", "day/cam0"):  # the last two: groups of nested names, not images
+            assert absent not in reader
+        with pytest.raises(FeatureFileError, match="no local features for image 'day/cam0/999"):
+            reader["day/cam0/999.jpg"]
+
+
+def test_index_links_every_image_of_the_parts(tmp_path):
+    parts = write_shards(tmp_path / "results")
+    index = tmp_path / "results" / "features" / "sift.h5"
+    link_local_features(index, parts)
+    assert_reads_every_image(index)
+    with h5py.File(index, "r") as h5:
+        assert dict(h5.attrs) == {"feature": "sift", "kind": "sift", "descriptor_dim": 8}
+        links = {name: h5.get(name, getlink=True) for name in
+                 ("a.jpg", "day/cam0/001.jpg", "day/cam0/002.jpg", "night/x.jpg")}
+    # no copy: the image groups are links, their targets relative to the index's folder
+    assert {name: (link.filename, link.path) for name, link in links.items()} == {
+        "a.jpg": ("parts/sift.0.h5", "/a.jpg"),
+        "day/cam0/001.jpg": ("parts/sift.0.h5", "/day/cam0/001.jpg"),
+        "day/cam0/002.jpg": ("../shards/sift.1.h5", "/day/cam0/002.jpg"),
+        "night/x.jpg": ("../shards/sift.1.h5", "/night/x.jpg")}
+    assert index.stat().st_size < 64 * 1024
+    assert sorted(p.name for p in index.parent.iterdir()) == ["parts", "sift.h5"]  # no temporary
+
+
+def test_index_links_resolve_beside_the_index_not_in_the_working_directory(tmp_path, monkeypatch):
+    parts = write_shards(tmp_path / "results")
+    link_local_features(tmp_path / "results" / "features" / "sift.h5", parts)
+    # Decoys at the links' relative paths from the working directory: HDF5 must not take them.
+    elsewhere = tmp_path / "elsewhere" / "features"
+    write_local_features(elsewhere / "parts" / "sift.0.h5", {"a.jpg": features(99, 5)})
+    write_local_features(elsewhere.parent / "shards" / "sift.1.h5", {"night/x.jpg": features(99, 6)})
+    monkeypatch.chdir(elsewhere)
+    assert_reads_every_image(tmp_path / "results" / "features" / "sift.h5")
+    # The results folder moved as a whole; opened by an absolute and by a relative path.
+    shutil.move(tmp_path / "results", tmp_path / "moved")
+    assert_reads_every_image(tmp_path / "moved" / "features" / "sift.h5")
+    assert_reads_every_image(Path(os.path.relpath(tmp_path / "moved" / "features" / "sift.h5")))
+    # A reader opened before a chdir keeps resolving beside the index.
+    with LocalFeatureReader(Path("../../moved/features/sift.h5")) as reader:
+        monkeypatch.chdir(tmp_path)
+        assert np.array_equal(reader["a.jpg"].descriptors, SHARDS[0]["a.jpg"].descriptors)
+
+
+READ_IN_SUBPROCESS = """
+import sys
+from locbench.features_io import LocalFeatureReader
+with LocalFeatureReader(sys.argv[1]) as reader:
+    print(len(reader["night/x.jpg"]))
+"""
+
+
+def test_index_reads_through_links_with_file_locking_disabled(tmp_path):
+    parts = write_shards(tmp_path / "results")
+    index = tmp_path / "results" / "features" / "sift.h5"
+    link_local_features(index, parts)
+    env = {k: v for k, v in os.environ.items() if k != "HDF5_USE_FILE_LOCKING"}
+    env["PYTHONPATH"] = os.pathsep.join([str(SCRIPTS), env.get("PYTHONPATH", "")])
+
+    def read(**extra):
+        return subprocess.run([sys.executable, "-c", READ_IN_SUBPROCESS, str(index)],
+                              env={**env, **extra}, capture_output=True, text=True, timeout=60)
+
+    # Another process holds a part open for writing, with HDF5's (exclusive) file lock.
+    with h5py.File(parts[1], "r+", locking=True):
+        locked = read()
+        unlocked = read(HDF5_USE_FILE_LOCKING="FALSE")
+    # The part is opened through the link with the index's file access settings, locking
+    # included: the environment switch reaches it.
+    assert locked.returncode != 0 and "unable to lock file" in locked.stderr
+    assert unlocked.returncode == 0, unlocked.stderr
+    assert unlocked.stdout.split() == ["6"]
+
+
+def test_index_refuses_parts_that_disagree(tmp_path):
+    index = tmp_path / "features" / "sift.h5"
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    write_local_features(a, {"1.jpg": features(0, 2, 128)},
+                         {"feature": "sift", "kind": "sift", "descriptor_dim": 128})
+    write_local_features(b, {"2.jpg": features(1, 2, 64)},
+                         {"feature": "sift", "kind": "sift", "descriptor_dim": 64})
+    with pytest.raises(FeatureFileError, match=r"descriptor_dim: 128 in .*a\.h5, 64 in .*b\.h5"):
+        link_local_features(index, [a, b])
+    write_local_features(b, {"2.jpg": features(1, 2, 128)},
+                         {"feature": "superpoint", "kind": "sift", "descriptor_dim": 128})
+    with pytest.raises(FeatureFileError, match=r"feature: 'sift' in .*a\.h5, 'superpoint' in"):
+        link_local_features(index, [a, b])
+    write_local_features(b, {"2.jpg": features(1, 2, 128)}, {"feature": "sift",
+                                                               "descriptor_dim": 128})
+    with pytest.raises(FeatureFileError, match=r"kind: 'sift' in .*a\.h5, None in .*b\.h5"):
+        link_local_features(index, [a, b])
+    assert not index.parent.exists() or list(index.parent.iterdir()) == []
+    # An empty part's descriptor_dim (0 or another) is not held against the others; attributes
+    # other than the three are kept where the parts agree.
+    empty = tmp_path / "empty.h5"
+    for dim in (0, 64):
+        write_local_features(b, {"2.jpg": features(1, 2, 128)},
+                             {"feature": "sift", "kind": "sift", "descriptor_dim": 128, "x": 1})
+        write_local_features(empty, {}, {"feature": "sift", "kind": "sift", "descriptor_dim": dim,
+                                         "x": 2})
+        link_local_features(index, [a, empty, b])
+        with h5py.File(index, "r") as h5:
+            assert dict(h5.attrs) == {"feature": "sift", "kind": "sift", "descriptor_dim": 128}
+    link_local_features(index, [empty])  # every part empty: the dim given
+    with h5py.File(index, "r") as h5, LocalFeatureReader(index) as reader:
+        assert dict(h5.attrs) == {"feature": "sift", "kind": "sift", "descriptor_dim": 64, "x": 2}
+        assert "1.jpg" not in reader
+
+
+def test_index_refuses_an_image_in_two_parts(tmp_path):
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    write_local_features(a, {"day/1.jpg": features(0, 2), "2.jpg": features(1, 2)})
+    write_local_features(b, {"3.jpg": features(2, 2), "day/1.jpg": features(3, 2)})
+    with pytest.raises(FeatureFileError, match=r"'day/1\.jpg' is in two .*a\.h5 and .*b\.h5"):
+        link_local_features(tmp_path / "index.h5", [a, b])
+    assert not (tmp_path / "index.h5").exists()
+    write_local_features(b, {"day": features(2, 2)})  # an image named like a group of a's
+    with pytest.raises(FeatureFileError, match=r"'day/1\.jpg' \(.*a\.h5\) lies inside image "
+                                               r"'day' \(.*b\.h5\)"):
+        link_local_features(tmp_path / "index.h5", [a, b])
+
+
+def test_index_refuses_missing_and_unreadable_parts(tmp_path):
+    a = tmp_path / "a.h5"
+    write_local_features(a, {"1.jpg": features(0, 2)})
+    (tmp_path / "text.h5").write_text("not hdf5")
+    for bad in (tmp_path / "missing.h5", tmp_path / "text.h5"):
+        with pytest.raises(FeatureFileError, match=f"{bad.name}: cannot open the local features"):
+            link_local_features(tmp_path / "index.h5", [a, bad])
+        assert not (tmp_path / "index.h5").exists()
+    link_local_features(tmp_path / "index.h5", [a])
+    with pytest.raises(FeatureFileError, match="holds links"):  # an index is not a part
+        link_local_features(tmp_path / "again.h5", [tmp_path / "index.h5"])
+    with pytest.raises(ValueError, match="one of its own parts"):
+        link_local_features(a, [a])
+    with pytest.raises(ValueError, match="at least one part"):
+        link_local_features(tmp_path / "none.h5", [])
+
+
+def test_reader_names_the_part_a_dangling_link_points_to(tmp_path):
+    parts = write_shards(tmp_path / "results")
+    index = tmp_path / "results" / "features" / "sift.h5"
+    link_local_features(index, parts)
+    parts[1].unlink()
+    with LocalFeatureReader(index) as reader:
+        assert "a.jpg" in reader and "b.jpg" not in reader
+        for read in (reader.__contains__, reader.__getitem__, reader.keypoints):
+            with pytest.raises(FeatureFileError, match=r"'night/x\.jpg' links to '/night/x\.jpg' "
+                                                       r"in \.\./shards/sift\.1\.h5"):
+                read("night/x.jpg")

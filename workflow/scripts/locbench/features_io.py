@@ -6,6 +6,13 @@ with slashes makes nested groups, as in hloc), each with
     descriptors  float32 (N, D)  in keypoint order (L2-normalised for the learned features)
     scores       float32 (N,)    detector score
 File attributes: ``feature`` (config name), ``kind``, ``descriptor_dim``.
+LocalFeatureWriter writes such a file image by image (one image's features in memory).
+
+An index features file (link_local_features) has the same layout and attributes, but each image
+group is an HDF5 external link to the group of the same name in one of several part files
+(features extracted in shards), the part's path stored relative to the index's folder. Readers
+(LocalFeatureReader) see no difference and nothing is copied; the parts must stay where they
+are relative to the index (moving the results folder as a whole is fine).
 
 Matches, ``results/{dataset}/matches/{feature}.h5``: every pair once, flat arrays
     names0, names1  utf-8 strings (P,), name0 < name1 in string order
@@ -113,8 +120,116 @@ def write_local_features(path: str | os.PathLike, features: Mapping[str, LocalFe
             writer.write(name, f)
 
 
+# Attributes that say what the descriptors are: the parts of one index must agree on them.
+_LINKED_ATTRS = ("feature", "kind", "descriptor_dim")
+
+
+def _shown(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _same_value(a, b) -> bool:
+    return a is b or (a is not None and b is not None and np.array_equal(np.asarray(a),
+                                                                          np.asarray(b)))
+
+
+def _part_images(part: Path) -> tuple[list[str], dict]:
+    """Image names (groups holding ``keypoints``) and file attributes of a features file."""
+    images, links = [], []
+
+    # The low-level visits: h5py's visititems opens every object, ~6 times slower.
+    def visit(name: bytes, info):
+        if info.type == h5py.h5o.TYPE_DATASET and name.rsplit(b"/", 1)[-1] == b"keypoints" \
+                and b"/" in name:
+            images.append(name.rsplit(b"/", 1)[0].decode("utf-8"))
+
+    def visit_links(name: bytes, info):
+        if info.type != h5py.h5l.TYPE_HARD:
+            links.append(name.decode("utf-8"))
+
+    try:
+        with h5py.File(part, "r") as h5:
+            h5py.h5o.visit(h5.id, visit, info=True)
+            h5.id.links.visit(visit_links, info=True)
+            attrs = dict(h5.attrs)
+    except OSError as error:
+        raise FeatureFileError(f"{part}: cannot open the local features part: {error}") from error
+    if links:
+        # The visit does not follow soft or external links: the images behind them would be
+        # left out of the index without a word.
+        raise FeatureFileError(f"{part}: holds links ({links[0]!r}); link the files it links to "
+                               "instead of this one")
+    return images, attrs
+
+
+def link_local_features(path: str | os.PathLike, parts: list[str | os.PathLike]) -> None:
+    """Write (atomically) an index features file whose image groups are external links into the
+    ``parts`` (features files of disjoint sets of images, e.g. extracted in shards).
+
+    Every reader of ``features/{feature}.h5`` then reads the sharded features without a copy.
+    Links are stored relative to the index's folder: the results folder can be moved whole.
+    The file attributes are the parts' (``feature``, ``kind`` and ``descriptor_dim`` must agree;
+    ``descriptor_dim`` of a part without images is not held against the others; any other
+    attribute is kept when all parts give it the same value). Raises FeatureFileError for a
+    part that cannot be read, parts that disagree, or an image in two parts.
+    """
+    path = Path(path)
+    if not parts:
+        raise ValueError(f"{path}: an index of local features needs at least one part")
+    folder = os.path.abspath(path.parent)
+    owner: dict[str, int] = {}  # image name -> index of the part holding it
+    per_part, attrs_of = [], []
+    for i, part in enumerate(map(Path, parts)):
+        if os.path.abspath(part) == os.path.abspath(path):
+            raise ValueError(f"{path}: the index cannot be one of its own parts")
+        images, attrs = _part_images(part)
+        for name in images:
+            if owner.setdefault(name, i) != i:
+                raise FeatureFileError(f"image {name!r} is in two local features parts: "
+                                       f"{parts[owner[name]]} and {part}")
+        per_part.append(images)
+        attrs_of.append(attrs)
+    for name in owner:
+        # Creating the nested image's link would traverse the ancestor's link into its part,
+        # which HDF5 opens with the index's read-write intent, and write the link there.
+        head = name
+        while "/" in head:
+            head = head.rsplit("/", 1)[0]
+            if head in owner:
+                raise FeatureFileError(f"image {name!r} ({parts[owner[name]]}) lies inside "
+                                       f"image {head!r} ({parts[owner[head]]})")
+    index_attrs = {}
+    keys = dict.fromkeys(key for attrs in attrs_of for key in attrs)
+    for key in keys:
+        # descriptor_dim of an empty part is whatever its extractor defaulted to (often 0).
+        given = [(part, attrs.get(key)) for part, attrs, images in zip(parts, attrs_of, per_part)
+                 if not (key == "descriptor_dim" and not images)]
+        if not given:  # every part is empty
+            given = [(parts[0], attrs_of[0].get(key))]
+        first_part, first = given[0]
+        other = next(((p, v) for p, v in given[1:] if not _same_value(v, first)), None)
+        if other is None:
+            if first is not None:
+                index_attrs[key] = first
+        elif key in _LINKED_ATTRS:
+            raise FeatureFileError(f"local features parts disagree on {key}: {_shown(first)!r} "
+                                   f"in {first_part}, {_shown(other[1])!r} in {other[0]}")
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        for key, value in index_attrs.items():
+            h5.attrs[key] = value
+        for part, images in zip(parts, per_part):
+            # Relative to the index's folder. HDF5 looks for a relative target under
+            # HDF5_EXT_PREFIX, then under a link-access prefix, then in the folder of the file
+            # holding the link, and only then in the working directory: with no prefix set,
+            # beside the index, wherever the results folder was moved and whatever the cwd.
+            target = Path(os.path.relpath(os.path.abspath(part), folder)).as_posix()
+            for name in images:
+                h5[name] = h5py.ExternalLink(target, "/" + name)
+
+
 class LocalFeatureReader:
-    """Random access to one features file; keeps it open (use as a context manager)."""
+    """Random access to one features file, or an index of links into parts (see
+    link_local_features); keeps it open (use as a context manager)."""
 
     def __init__(self, path: str | os.PathLike, cache_size: int = 256):
         self.path = Path(path)
@@ -135,16 +250,34 @@ class LocalFeatureReader:
     def close(self):
         self.h5.close()
 
+    def _group(self, name: str) -> h5py.Group | None:
+        """The image's group (through an external link in an index file), None if absent."""
+        try:
+            if name not in self.h5:
+                return None
+            group = self.h5[name]
+        except (KeyError, OSError) as error:
+            # The name is there but cannot be opened: a dangling link into a part file.
+            link = self.h5.get(name, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                raise FeatureFileError(f"{self.path}: image {name!r} links to {link.path!r} in "
+                                       f"{link.filename}, which cannot be read (relative to "
+                                       f"{self.path.parent}): {error}") from error
+            raise FeatureFileError(f"{self.path}: cannot read image {name!r}: {error}") from error
+        if not isinstance(group, h5py.Group) or "keypoints" not in group:
+            return None
+        return group
+
     def __contains__(self, name: str) -> bool:
-        return name in self.h5 and "keypoints" in self.h5[name]
+        return self._group(name) is not None
 
     def __getitem__(self, name: str) -> LocalFeatures:
         if name in self._cache:
             self._cache.move_to_end(name)
             return self._cache[name]
-        if name not in self:
+        group = self._group(name)
+        if group is None:
             raise FeatureFileError(f"{self.path}: no local features for image {name!r}")
-        group = self.h5[name]
         features = LocalFeatures(group["keypoints"][()], group["descriptors"][()],
                                  group["scores"][()])
         self._cache[name] = features
@@ -155,9 +288,10 @@ class LocalFeatureReader:
     def keypoints(self, name: str) -> np.ndarray:
         if name in self._cache:
             return self._cache[name].keypoints
-        if name not in self:
+        group = self._group(name)
+        if group is None:
             raise FeatureFileError(f"{self.path}: no local features for image {name!r}")
-        return self.h5[name]["keypoints"][()]
+        return group["keypoints"][()]
 
 
 @dataclass
