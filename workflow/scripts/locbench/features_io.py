@@ -309,6 +309,11 @@ class PairMatches:
     def __len__(self) -> int:
         return len(self.names0)
 
+    @property
+    def verified(self) -> bool:
+        """Whether the matches carry two-view verification (``inlier``)."""
+        return self.inlier is not None
+
     def pair_index(self, name0: str, name1: str) -> tuple[int, bool]:
         """Index of the pair and whether (name0, name1) is stored swapped."""
         if (name0, name1) in self._index:
@@ -326,7 +331,7 @@ class PairMatches:
         rows = slice(self.offsets[p], self.offsets[p + 1])
         m = self.matches[rows]
         if inliers_only:
-            if self.inlier is None:
+            if not self.verified:
                 raise ValueError("these matches were not verified")
             m = m[self.inlier[rows]]
         return m[:, ::-1] if swapped else m

@@ -301,7 +301,7 @@ def write_hloc_matches(path: str | os.PathLike, matches: PairMatches,
     """
     count = num_keypoints if callable(num_keypoints) else num_keypoints.__getitem__
     score_dtype = np.float16 if as_half else np.float32
-    if inliers_only and matches.inlier is None:
+    if inliers_only and not matches.verified:
         raise FeatureFileError(f"{path}: inliers_only needs verified matches, these have no "
                                "inlier flags")
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:

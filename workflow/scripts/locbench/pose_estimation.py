@@ -173,7 +173,7 @@ def _query_matches(source: MatchSource, query_name: str, query_features: LocalFe
     else:
         if (query_name, db_name) not in source:
             raise KeyError(f"query {query_name!r} was not matched to database image {db_name!r}")
-        m = source.get(query_name, db_name, inliers_only=source.inlier is not None)
+        m = source.get(query_name, db_name, inliers_only=source.verified)
     m = np.asarray(m).reshape(-1, 2).astype(np.int64)
     if len(m) and (m[:, 0].min() < 0 or m[:, 0].max() >= len(query_features)):
         raise ValueError(f"matches of query {query_name!r} with {db_name!r} index query keypoint "

@@ -126,7 +126,7 @@ def checked_inliers(matches, name0: str, name1: str, n0: int, n1: int) -> np.nda
 def verified_unique_pairs(matches, pairs, where: str) -> list[tuple[str, str]]:
     """The pairs in canonical order, each once, after checking that the matches are verified
     (both triangulators take only pose-verified matches)."""
-    if matches.inlier is None:
+    if not matches.verified:
         raise ValueError(f"{where}: the matches are not verified (no 'inlier' array); verify "
                          "them with the known poses first")
     try:
