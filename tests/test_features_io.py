@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tracemalloc
 from pathlib import Path
 
 import h5py
@@ -13,7 +14,9 @@ import numpy as np
 import pytest
 
 from locbench.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
-                                  LocalFeatureWriter, link_local_features, write_local_features)
+                                  LocalFeatureWriter, MatchStore, build_pair_matches,
+                                  link_local_features, merge_matches, read_matches,
+                                  write_local_features, write_matches)
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
 
@@ -303,3 +306,179 @@ def test_reader_names_the_part_a_dangling_link_points_to(tmp_path):
             with pytest.raises(FeatureFileError, match=r"'night/x\.jpg' links to '/night/x\.jpg' "
                                                        r"in \.\./shards/sift\.1\.h5"):
                 read("night/x.jpg")
+
+
+# -- MatchStore ---------------------------------------------------------------------------------
+
+IMAGES = [f"db/{i:03d}.jpg" for i in range(12)] + ["q/été/1.jpg", "q/2.jpg"]
+
+
+def random_matches(pairs, seed: int, verified: bool):
+    rng = np.random.default_rng(seed)
+    per_pair = [rng.integers(0, 500, (int(rng.integers(0, 6)), 2)) for _ in pairs]
+    scores = [rng.uniform(size=len(m)) for m in per_pair]
+    inlier = [rng.uniform(size=len(m)) < 0.6 for m in per_pair] if verified else None
+    return build_pair_matches(pairs, per_pair, scores, inlier)
+
+
+def write_parts(folder: Path, verified: bool, n_parts: int = 3) -> tuple[list[Path], list]:
+    """Match parts over disjoint pairs of IMAGES; a few pairs stored as (name1, name0)."""
+    every = [(a, b) for i, a in enumerate(IMAGES) for b in IMAGES[i + 1:]]
+    rng = np.random.default_rng(7)
+    chosen = [every[i] for i in rng.permutation(len(every))[:60]]
+    chosen = [(b, a) if i % 7 == 3 else (a, b) for i, (a, b) in enumerate(chosen)]
+    paths = []
+    for p in range(n_parts):
+        path = folder / f"matches.{p}.h5"
+        write_matches(path, random_matches(chosen[p::n_parts], p, verified), {"feature": "sift"})
+        paths.append(path)
+    return paths, chosen
+
+
+def write_empty(path: Path, verified: bool) -> Path:
+    write_matches(path, build_pair_matches([], [], [], [] if verified else None))
+    return path
+
+
+def assert_same_as_merged(store: MatchStore, paths, pairs):
+    merged = merge_matches([read_matches(p) for p in paths])
+    assert len(store) == len(merged) == len(pairs)
+    assert store.verified == merged.verified
+    for a, b in pairs:
+        for x, y in ((a, b), (b, a)):
+            assert (x, y) in store and [x, y] in store
+            got, expected = store.get(x, y), merged.get(x, y)
+            assert got.dtype == expected.dtype and got.shape == expected.shape
+            assert np.array_equal(got, expected)
+            scores, expected = store.get_scores(x, y), merged.get_scores(x, y)
+            assert scores.dtype == expected.dtype and np.array_equal(scores, expected)
+            if merged.verified:
+                got, expected = store.get(x, y, inliers_only=True), merged.get(x, y, True)
+                assert got.shape == expected.shape and np.array_equal(got, expected)
+            else:
+                with pytest.raises(ValueError, match="not verified"):
+                    store.get(x, y, inliers_only=True)
+
+
+@pytest.mark.parametrize("verified", [True, False])
+def test_store_gives_what_the_merged_matches_give(tmp_path, verified):
+    paths, pairs = write_parts(tmp_path, verified)
+    with MatchStore(paths) as store:
+        assert_same_as_merged(store, paths, pairs)
+    # Empty parts (0 pairs) anywhere among the others, and a cache of one pair.
+    with_empty = [write_empty(tmp_path / "empty.0.h5", verified), *paths[:2],
+                  write_empty(tmp_path / "empty.1.h5", verified), paths[2]]
+    with MatchStore(with_empty, cache_size=1) as store:
+        assert_same_as_merged(store, with_empty, pairs)
+        assert_same_as_merged(store, with_empty, pairs)  # again, through the cache
+        assert len(store._cache) == 1
+    with MatchStore([write_empty(tmp_path / "empty.2.h5", verified)]) as store:
+        assert len(store) == 0 and ("db/000.jpg", "db/001.jpg") not in store
+        assert store.verified == verified
+
+
+def test_store_rows_are_read_on_demand_and_cached_within_bounds(tmp_path):
+    paths, pairs = write_parts(tmp_path, True)
+    with MatchStore(paths, cache_size=4) as store:
+        assert len(store._cache) == 0  # opening read no rows
+        for a, b in pairs[:10]:
+            store.get(a, b)
+            store.get_scores(b, a)
+        assert len(store._cache) == 4
+        m = store.get(*pairs[-1])
+        with pytest.raises(ValueError, match="read-only"):
+            m[...] = 0  # the cached rows cannot be changed through a returned array
+    with pytest.raises(ValueError, match="closed"):
+        store.get(*pairs[0])
+
+
+def test_store_absent_pairs(tmp_path):
+    paths, pairs = write_parts(tmp_path, True)
+    merged = merge_matches([read_matches(p) for p in paths])
+    matched = set(pairs) | {(b, a) for a, b in pairs}
+    absent = [(a, b) for a in IMAGES for b in IMAGES if (a, b) not in matched][:40]
+    absent += [("db/000.jpg", "unknown.jpg"), ("unknown.jpg", "db/000.jpg"), ("x", "y")]
+    with MatchStore(paths) as store:
+        for a, b in absent:
+            assert (a, b) not in store and ((a, b) in merged) == ((a, b) in store)
+            for read in (store.get, store.get_scores):
+                with pytest.raises(KeyError, match="was not matched"):
+                    read(a, b)
+            with pytest.raises(KeyError):
+                store.get(a, b, inliers_only=True)
+
+
+def test_store_refuses_a_pair_in_two_files(tmp_path):
+    a = tmp_path / "a.h5"
+    write_matches(a, random_matches([("db/1.jpg", "db/2.jpg"), ("db/1.jpg", "db/3.jpg")], 0, True))
+    for pair in (("db/1.jpg", "db/3.jpg"), ("db/3.jpg", "db/1.jpg")):  # in either order
+        b = tmp_path / "b.h5"
+        write_matches(b, random_matches([("db/4.jpg", "db/5.jpg"), pair], 1, True))
+        with pytest.raises(ValueError, match=r"pair \('db/1\.jpg', 'db/3\.jpg'\) is in two match "
+                                             r"files: .*a\.h5 and .*b\.h5"):
+            MatchStore([a, b])
+    write_matches(b, random_matches([("db/4.jpg", "db/5.jpg"), ("db/5.jpg", "db/4.jpg")], 1, True))
+    with pytest.raises(ValueError, match=r"pair \('db/4\.jpg', 'db/5\.jpg'\) is twice in match "
+                                         r"file .*b\.h5"):
+        MatchStore([a, b])
+    with pytest.raises(ValueError, match="is in two match shards"):  # as merge_matches does
+        merge_matches([read_matches(a), read_matches(a)])
+    with pytest.raises(ValueError, match="is in two match files"):
+        MatchStore([a, a])
+
+
+def test_store_refuses_unreadable_files_and_mixed_verification(tmp_path):
+    good = tmp_path / "good.h5"
+    write_matches(good, random_matches([("db/1.jpg", "db/2.jpg")], 0, True))
+    (tmp_path / "text.h5").write_text("not hdf5")
+    with h5py.File(tmp_path / "nonames.h5", "w") as h5:
+        h5.create_dataset("offsets", data=np.zeros(1, np.int64))
+    write_matches(tmp_path / "short.h5", random_matches([("a", "b"), ("a", "c")], 0, False))
+    with h5py.File(tmp_path / "short.h5", "r+") as h5:  # offsets of another number of pairs
+        del h5["offsets"]
+        h5.create_dataset("offsets", data=np.zeros(2, np.int64))
+    for bad, what in (("missing.h5", "not a readable matches file"),
+                      ("text.h5", "not a readable matches file"),
+                      ("nonames.h5", "not a readable matches file"),
+                      ("short.h5", "names0, names1, offsets and matches do not describe")):
+        with pytest.raises(FeatureFileError, match=f"{bad}: {what}"):
+            MatchStore([good, tmp_path / bad])
+    with h5py.File(good, "r+"):  # the store closed the files it had opened before failing
+        pass
+    unverified = tmp_path / "unverified.h5"
+    write_matches(unverified, random_matches([("db/3.jpg", "db/4.jpg")], 1, False))
+    with pytest.raises(FeatureFileError, match=r"good\.h5 has inlier flags, .*unverified\.h5 "
+                                               r"has none"):
+        MatchStore([good, unverified])
+    with pytest.raises(ValueError, match="at least one match file"):
+        MatchStore([])
+
+
+def test_store_index_is_arrays_not_python_objects_per_pair(tmp_path):
+    names = [f"seq/{i:04d}.jpg" for i in range(640)]
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]  # 204,480 pairs
+    per_pair = [np.full((i % 3, 2), i % 500) for i in range(len(pairs))]
+    half = len(pairs) // 2
+    paths = [tmp_path / "a.h5", tmp_path / "b.h5"]
+    for path, part in zip(paths, (slice(None, half), slice(half, None))):
+        write_matches(path, build_pair_matches(pairs[part], per_pair[part],
+                                               [np.ones(len(m)) for m in per_pair[part]]))
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        store = MatchStore(paths)
+        held = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    with store:
+        assert len(store) == len(pairs)
+        assert store.index_nbytes <= 24 * len(pairs)  # 23 bytes a pair; dicts take ~200
+        assert held < 40 * len(pairs), held  # everything the store keeps, the name dict too
+        for value in vars(store).values():  # nothing per pair but numpy arrays of numbers
+            if isinstance(value, np.ndarray):
+                assert value.dtype != object
+            elif hasattr(value, "__len__"):
+                assert len(value) <= len(names), type(value)
+        for i in (0, 1, half - 1, half, len(pairs) - 1):
+            a, b = pairs[i]
+            assert np.array_equal(store.get(b, a), per_pair[i][:, ::-1])

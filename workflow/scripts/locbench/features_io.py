@@ -20,6 +20,9 @@ Matches, ``results/{dataset}/matches/{feature}.h5``: every pair once, flat array
     matches         int32 (M, 2)     keypoint indices in name0, name1
     scores          float32 (M,)     descriptor similarity of the match
 Verified matches (two-view geometry) use the same layout plus ``inlier`` (bool (M,)).
+read_matches loads a whole file as PairMatches; MatchStore looks pairs up in several match
+files (the parts a job needs) and reads a pair's rows only when asked for it: its memory is an
+index of ~23 bytes a pair, not the matches.
 
 Global descriptors, ``results/{dataset}/global/{descriptor}.h5``: groups ``mapping`` and
 ``query``, each with ``names`` (utf-8 strings, dataset order) and ``descriptors`` float32 (N, D),
@@ -339,6 +342,194 @@ class PairMatches:
     def get_scores(self, name0: str, name1: str) -> np.ndarray:
         p, _ = self.pair_index(name0, name1)
         return self.scores[self.offsets[p]:self.offsets[p + 1]]
+
+
+class MatchStore:
+    """Read-only, on-demand access to the pairs of several match files, with PairMatches'
+    lookup interface (``pair in store``, ``get``, ``get_scores``, ``len``, ``verified``).
+
+    At open only ``names0``, ``names1`` and ``offsets`` are read, into a compact index: a dict
+    of image names (O(images)) and, per pair, a sorted int64 key and a few numbers (about 23
+    bytes a pair, where a dict of name tuples would take some 200). A pair's rows are read from
+    its file when asked for, and the last ``cache_size`` pairs are kept. Use as a context
+    manager (or call close()): the files stay open.
+
+    A pair (in either order) in two files, or twice in one, is a ValueError; a file that cannot
+    be read, or files of which only some are verified, a FeatureFileError.
+    """
+
+    # Names are read in blocks at open: a file of 10^7 pairs never has all its names as Python
+    # strings at once.
+    _BLOCK = 1 << 20
+
+    def __init__(self, paths: list[str | os.PathLike], cache_size: int = 1024):
+        self.paths = [Path(p) for p in paths]
+        if not self.paths:
+            raise ValueError("a MatchStore needs at least one match file")
+        self._files: list[h5py.File] = []
+        self._datasets: list[tuple] = []  # per file: (matches, scores, inlier or None)
+        self._ids: dict[str, int] = {}  # image name -> id
+        self._cache: "OrderedDict[int, tuple]" = OrderedDict()
+        self._cache_size = cache_size
+        try:
+            self._build_index()
+        except BaseException:
+            self.close()
+            raise
+
+    def _name_ids(self, names: h5py.Dataset) -> np.ndarray:
+        ids = np.empty(len(names), np.int64)
+        for lo in range(0, len(names), self._BLOCK):
+            # h5py gives utf-8 strings as bytes objects: as a numpy bytes array, np.unique
+            # sorts them in C and only the distinct names become Python strings.
+            block = np.asarray(names[lo:lo + self._BLOCK]).astype(np.bytes_)
+            distinct, inverse = np.unique(block, return_inverse=True)
+            distinct_ids = np.fromiter(
+                (self._ids.setdefault(b.decode("utf-8"), len(self._ids)) for b in distinct),
+                np.int64, len(distinct))
+            ids[lo:lo + len(block)] = distinct_ids[inverse.reshape(-1)]
+        return ids
+
+    def _build_index(self) -> None:
+        keys, starts, counts, files, flipped = [], [], [], [], []
+        file_dtype = np.int16 if len(self.paths) <= np.iinfo(np.int16).max else np.int32
+        for f, path in enumerate(self.paths):
+            try:
+                h5 = h5py.File(path, "r")
+            except OSError as error:
+                raise FeatureFileError(f"{path}: not a readable matches file: {error}") from error
+            self._files.append(h5)
+            try:
+                names0, names1, offsets = h5["names0"], h5["names1"], h5["offsets"][()]
+                rows = len(h5["matches"])
+                self._datasets.append((h5["matches"], h5["scores"],
+                                       h5["inlier"] if "inlier" in h5 else None))
+            except (KeyError, OSError) as error:
+                raise FeatureFileError(f"{path}: not a readable matches file: {error}") from error
+            n = len(names0)
+            offsets = offsets.astype(np.int64)
+            if (len(names1) != n or offsets.shape != (n + 1,) or offsets[0] != 0
+                    or np.any(np.diff(offsets) < 0) or offsets[-1] > rows):
+                raise FeatureFileError(f"{path}: names0, names1, offsets and matches do not "
+                                       "describe the same pairs")
+            id0, id1 = self._name_ids(names0), self._name_ids(names1)
+            # The key of the unordered pair, so that (a, b) in one file and (b, a) in another
+            # are found to be the same pair; ``flipped`` remembers the stored order.
+            keys.append(np.minimum(id0, id1) << 32 | np.maximum(id0, id1))
+            flipped.append(id0 > id1)
+            starts.append(offsets[:-1])
+            count = np.diff(offsets)
+            if n and count.max() > np.iinfo(np.int32).max:
+                raise FeatureFileError(f"{path}: a pair has more than 2^31 matches")
+            counts.append(count.astype(np.int32))
+            files.append(np.full(n, f, file_dtype))
+        if len(self._ids) > np.iinfo(np.int32).max:  # ids must fit 31 bits of the key
+            raise ValueError("a MatchStore holds at most 2^31 image names")
+        with_inlier = [p for p, d in zip(self.paths, self._datasets) if d[2] is not None]
+        without = [p for p, d in zip(self.paths, self._datasets) if d[2] is None]
+        if with_inlier and without:
+            raise FeatureFileError(f"match files disagree on verification: {with_inlier[0]} has "
+                                   f"inlier flags, {without[0]} has none")
+        self._verified = not without
+        key = np.concatenate(keys)
+        order = np.argsort(key, kind="stable")
+        self._keys = key[order]
+        self._start = np.concatenate(starts)[order]
+        self._count = np.concatenate(counts)[order]
+        self._file = np.concatenate(files)[order]
+        self._flipped = np.concatenate(flipped)[order]
+        same = np.flatnonzero(self._keys[1:] == self._keys[:-1])
+        if len(same):
+            self._duplicate(int(same[0]))
+
+    def _duplicate(self, k: int):
+        names = list(self._ids)  # ids are in insertion order
+        lo, hi = int(self._keys[k]) >> 32, int(self._keys[k]) & 0xFFFFFFFF
+        a, b = (names[hi], names[lo]) if self._flipped[k] else (names[lo], names[hi])
+        first, second = self.paths[self._file[k]], self.paths[self._file[k + 1]]
+        if self._file[k] == self._file[k + 1]:
+            raise ValueError(f"pair ({a!r}, {b!r}) is twice in match file {first}")
+        raise ValueError(f"pair ({a!r}, {b!r}) is in two match files: {first} and {second}")
+
+    def __enter__(self) -> "MatchStore":
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        self._cache.clear()
+        self._datasets = []
+        for h5 in self._files:
+            h5.close()
+        self._files = []
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    @property
+    def verified(self) -> bool:
+        """Whether the matches carry two-view verification (every file has ``inlier``)."""
+        return self._verified
+
+    @property
+    def index_nbytes(self) -> int:
+        """Bytes of the per-pair index arrays (the image-name dict not counted)."""
+        return sum(a.nbytes for a in (self._keys, self._start, self._count, self._file,
+                                      self._flipped))
+
+    def _find(self, name0: str, name1: str) -> tuple[int, bool] | None:
+        """(position in the index, whether (name0, name1) is stored swapped), None if absent."""
+        i, j = self._ids.get(name0), self._ids.get(name1)
+        if i is None or j is None:
+            return None
+        key = (min(i, j) << 32) | max(i, j)
+        k = int(np.searchsorted(self._keys, key))
+        if k == len(self._keys) or self._keys[k] != key:
+            return None
+        return k, bool(self._flipped[k]) != (i > j)
+
+    def _lookup(self, name0: str, name1: str) -> tuple[int, bool]:
+        found = self._find(name0, name1)
+        if found is None:
+            raise KeyError(f"pair ({name0!r}, {name1!r}) was not matched")
+        return found
+
+    def __contains__(self, pair) -> bool:
+        name0, name1 = pair
+        return self._find(name0, name1) is not None
+
+    def _rows(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(matches, scores, inlier) of the pair at index position k, in stored order."""
+        if k in self._cache:
+            self._cache.move_to_end(k)
+            return self._cache[k]
+        if not self._files:
+            raise ValueError("the MatchStore is closed")
+        start = int(self._start[k])
+        rows = slice(start, start + int(self._count[k]))
+        arrays = tuple(None if d is None else d[rows] for d in self._datasets[self._file[k]])
+        for a in arrays:
+            if a is not None:  # shared through the cache: a caller must not change them
+                a.flags.writeable = False
+        self._cache[k] = arrays
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return arrays
+
+    def get(self, name0: str, name1: str, inliers_only: bool = False) -> np.ndarray:
+        """(M, 2) keypoint indices into name0 and name1 (in that order)."""
+        k, swapped = self._lookup(name0, name1)
+        m, _, inlier = self._rows(k)
+        if inliers_only:
+            if not self.verified:
+                raise ValueError("these matches were not verified")
+            m = m[inlier]
+        return m[:, ::-1] if swapped else m
+
+    def get_scores(self, name0: str, name1: str) -> np.ndarray:
+        k, _ = self._lookup(name0, name1)
+        return self._rows(k)[1]
 
 
 def canonical_pair(name0: str, name1: str) -> tuple[str, str]:

@@ -31,7 +31,7 @@ import numpy as np
 import pycolmap
 
 from .dataset import Camera, check_camera
-from .features_io import LocalFeatures, PairMatches, pairs_among
+from .features_io import LocalFeatures, MatchStore, PairMatches, pairs_among
 from .options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
 from .sfm import (LOCAL_MODEL_SETTINGS, MapIndex, pose_from_rigid, posed_images,
                   pycolmap_camera, triangulate_known_poses, triangulate_tracks_known_poses)
@@ -156,15 +156,15 @@ def estimate_pose(points2D, points3D, camera: Camera, options: PoseEstimationOpt
 
 # -- matches between the query and database images --------------------------------------------
 
-MatchSource = PairMatches | Callable
+MatchSource = PairMatches | MatchStore | Callable
 
 
 def _query_matches(source: MatchSource, query_name: str, query_features: LocalFeatures,
                    db_name: str, db_features) -> np.ndarray:
     """(M, 2) keypoint indices (query, database image).
 
-    source: PairMatches holding the query-database pairs (only inliers when it is verified), or
-    a callable ``f(query_features, db_features) -> (M, 2) | ((M, 2), scores)``.
+    source: PairMatches or MatchStore holding the query-database pairs (only inliers when it is
+    verified), or a callable ``f(query_features, db_features) -> (M, 2) | ((M, 2), scores)``.
     """
     if callable(source):
         m = source(query_features, db_features[db_name])
@@ -237,7 +237,7 @@ def localize_with_global_map(query_name: str, query_features: LocalFeatures, que
 
 def localize_with_local_model(query_name: str, query_features: LocalFeatures,
                               query_camera: Camera, retrieved_db_names: Sequence[str],
-                              db_features, db_images, db_matches: PairMatches,
+                              db_features, db_images, db_matches: PairMatches | MatchStore,
                               query_matches: MatchSource, pose: PoseEstimationOptions,
                               model: LocalModelOptions, triangulation: TriangulationOptions,
                               db_cameras: Mapping[str, Camera] | None = None,
@@ -247,8 +247,9 @@ def localize_with_local_model(query_name: str, query_features: LocalFeatures,
 
     db_images: the database images with poses, in any form ``sfm.posed_images`` accepts (a
     Dataset, dataset.Image list with ``db_cameras``, or name -> (Camera, pose)).
-    db_matches: verified matches (PairMatches with ``inlier``) covering all k(k-1)/2 pairs of
-    the retrieved images; query_matches: PairMatches of the query pairs or a match callable.
+    db_matches: verified matches (PairMatches or MatchStore) covering all k(k-1)/2 pairs of
+    the retrieved images; query_matches: PairMatches or MatchStore of the query pairs, or a
+    match callable.
     The local model must have points seen by at least ``model.min_images_in_model`` images
     and at least ``model.min_model_points`` points, else the reason is "model too small".
     work_dir: where the "colmap" triangulator's temporary databases go.
