@@ -35,7 +35,8 @@ def reference_write(path, feats: dict, attrs: dict) -> None:
             h5.attrs[key] = value
         for name, f in feats.items():
             group = h5.create_group(name)
-            group.create_dataset("keypoints", data=np.asarray(f.keypoints, np.float32).reshape(-1, 2))
+            group.create_dataset("keypoints",
+                                 data=np.asarray(f.keypoints, np.float32).reshape(-1, 2))
             dim = f.descriptors.shape[1] if np.ndim(f.descriptors) == 2 else 0
             group.create_dataset("descriptors",
                                  data=np.asarray(f.descriptors, np.float32).reshape(-1, dim))
@@ -141,7 +142,8 @@ def write_shards(results: Path, shards=SHARDS, dims=(8, 8, 0)) -> list[Path]:
     paths = [results / "features" / "parts" / "sift.0.h5", results / "shards" / "sift.1.h5",
              results / "shards" / "sift.2.h5"]
     for path, shard, dim in zip(paths, shards, dims):
-        write_local_features(path, shard, {"feature": "sift", "kind": "sift", "descriptor_dim": dim})
+        write_local_features(path, shard,
+                             {"feature": "sift", "kind": "sift", "descriptor_dim": dim})
     return paths
 
 
@@ -187,7 +189,8 @@ def test_index_links_resolve_beside_the_index_not_in_the_working_directory(tmp_p
     # Decoys at the links' relative paths from the working directory: HDF5 must not take them.
     elsewhere = tmp_path / "elsewhere" / "features"
     write_local_features(elsewhere / "parts" / "sift.0.h5", {"a.jpg": features(99, 5)})
-    write_local_features(elsewhere.parent / "shards" / "sift.1.h5", {"night/x.jpg": features(99, 6)})
+    write_local_features(elsewhere.parent / "shards" / "sift.1.h5",
+                         {"night/x.jpg": features(99, 6)})
     monkeypatch.chdir(elsewhere)
     assert_reads_every_image(tmp_path / "results" / "features" / "sift.h5")
     # The results folder moved as a whole; opened by an absolute and by a relative path.
@@ -482,3 +485,28 @@ def test_store_index_is_arrays_not_python_objects_per_pair(tmp_path):
         for i in (0, 1, half - 1, half, len(pairs) - 1):
             a, b = pairs[i]
             assert np.array_equal(store.get(b, a), per_pair[i][:, ::-1])
+
+
+def test_pose_estimation_and_triangulation_checks_take_a_store(tmp_path):
+    from locbench.pose_estimation import _query_matches
+    from locbench.sfm.posed import checked_inliers, verified_unique_pairs
+
+    paths, pairs = write_parts(tmp_path, True)
+    merged = merge_matches([read_matches(p) for p in paths])
+    a, b = max(pairs, key=lambda pair: len(merged.get(*pair, inliers_only=True)))
+    assert len(merged.get(a, b, inliers_only=True)) >= 2
+    query = LocalFeatures(np.zeros((500, 2), np.float32), np.zeros((500, 4), np.float32),
+                          np.zeros(500, np.float32))
+    with MatchStore(paths) as store:
+        assert verified_unique_pairs(store, [(b, a)], "here") == [min((a, b), (b, a))]
+        assert np.array_equal(checked_inliers(store, b, a, 500, 500),
+                              checked_inliers(merged, b, a, 500, 500))
+        # verified: the query's matches are its inliers
+        assert np.array_equal(_query_matches(store, b, query, a, None),
+                              merged.get(b, a, inliers_only=True))
+    unverified, _ = write_parts(tmp_path / "unverified", False)
+    with MatchStore(unverified) as store:
+        with pytest.raises(ValueError, match="here: the matches are not verified"):
+            verified_unique_pairs(store, [(a, b)], "here")
+        assert np.array_equal(_query_matches(store, b, query, a, None),
+                              merge_matches([read_matches(p) for p in unverified]).get(b, a))
