@@ -12,7 +12,10 @@ An index features file (link_local_features) has the same layout and attributes,
 group is an HDF5 external link to the group of the same name in one of several part files
 (features extracted in shards), the part's path stored relative to the index's folder. Readers
 (LocalFeatureReader) see no difference and nothing is copied; the parts must stay where they
-are relative to the index (moving the results folder as a whole is fine).
+are relative to the index (moving the results folder as a whole is fine). HDF5 finds a relative
+link target beside the index whatever the working directory, but searches HDF5_EXT_PREFIX
+first: leave that variable unset. A part opened through a link gets the index's file access
+settings, file locking (HDF5_USE_FILE_LOCKING, h5py's ``locking``) included.
 
 Matches, ``results/{dataset}/matches/{feature}.h5``: every pair once, flat arrays
     names0, names1  utf-8 strings (P,), name0 < name1 in string order
