@@ -20,8 +20,9 @@ PROFILES = REPO / "profiles"
 SUBMIT = PROFILES / "cluster-generic" / "submit.sh"
 STATUS = PROFILES / "cluster-generic" / "status.sh"
 TINY = {
+    # Features in two image shards: the cluster runs each as a job of its own, then their index.
     "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 1, "n_mapping": 4,
-                          "n_query": 2, "width": 96, "height": 64}},
+                          "n_query": 2, "width": 96, "height": 64, "shards": {"features": 2}}},
     "grid": {"datasets": ["tiny"], "descriptors": ["random"], "features": ["sift"]},
 }
 
@@ -204,7 +205,7 @@ def test_workflow_runs_on_a_fake_pbs_with_a_retry(tmp_path, tiny_config):
     submit_cmd = f"{SUBMIT} {submit_cmd[len(prefix):]}"
     workdir = tmp_path / "work"
     targets = ["results/tiny/dataset.json", "results/tiny/ground_truth/pose.h5",
-               "results/tiny/retrieval/random.h5"]
+               "results/tiny/retrieval/random.h5", "results/tiny/features/sift.h5"]
     run = snakemake([*targets, "--workflow-profile", str(PROFILES / "cluster-generic"),
                      "--cluster-generic-submit-cmd", submit_cmd, "--directory", str(workdir),
                      "--configfile", str(tiny_config), "--jobs", "2", "--retries", "1",
@@ -218,7 +219,9 @@ def test_workflow_runs_on_a_fake_pbs_with_a_retry(tmp_path, tiny_config):
     by_name = {}
     for sub in subs:
         by_name.setdefault(sub.name, []).append(sub)
-    assert sorted(by_name) == ["generate_synthe", "import_dataset", "pose_relevance", "retrieve"]
+    assert sorted(by_name) == ["extract_local_f", "generate_synthe", "import_dataset",
+                               "link_local_feat", "pose_relevance", "retrieve"]
+    assert len(by_name["extract_local_f"]) == 2  # one job per image shard
     # The rule's own resources, then the profile's set-resources (8000 * attempt, 120 min).
     assert by_name["generate_synthe"][0].resources == {"ncpus": "1", "mem": "2000mb"}
     assert by_name["generate_synthe"][0].walltime == "00:20:00"
@@ -245,4 +248,8 @@ def test_workflow_runs_on_a_fake_pbs_with_a_retry(tmp_path, tiny_config):
                               25.0, 45.0)
     np.testing.assert_array_equal(relevance.relevant, expected)
     assert (workdir / "results/tiny/retrieval/random.h5").stat().st_size > 0
+    # The shards' index reads every image, each from its shard's file.
+    from locbench.features_io import LocalFeatureReader
+    with LocalFeatureReader(workdir / "results/tiny/features/sift.h5") as features:
+        assert all(im.name in features for im in dataset.images)
     assert (workdir / "logs/tiny/pose_relevance.log").exists()

@@ -105,8 +105,11 @@ def job_counts(output: str) -> dict[str, int]:
 def test_paper_grid_dag_builds(workdir, paper):
     root, _ = workdir
     start = time.monotonic()
+    # Planned as a cluster plans it: through the SLURM profile (its executor, set-threads and
+    # set-resources are checked against every job of the sharded grid).
     run = subprocess.run([sys.executable, "-m", "snakemake", "all", "-n", "--snakefile",
                           str(REPO / "Snakefile"), "--configfile", str(PAPER),
+                          "--workflow-profile", str(REPO / "profiles" / "slurm"),
                           "--directory", str(root)],
                          cwd=root, capture_output=True, text=True, timeout=600)
     seconds = time.monotonic() - start
@@ -119,10 +122,21 @@ def test_paper_grid_dag_builds(workdir, paper):
     k = grid["k"]
     # Task 1: one job per dataset x descriptor x k writes every method.
     assert counts["approximate_poses"] == n_data * n_desc  # every method and k in one job
-    # Tasks 2a and 2b: one job per dataset x descriptor x feature serves every k.
-    assert counts["localize_local_sfm"] == n_data * n_desc * n_feat
-    assert counts["localize_global_map"] == n_data * n_desc * n_feat
-    assert counts["extract_local_features"] == n_data * n_feat
+    # Every heavy stage in the shards paper.yaml sets per dataset (features, matching,
+    # localization): every shard is planned, before any job has run.
+    shards = {d: paper["datasets"][d]["shards"] for d in grid["datasets"]}
+    n_queries = sum(s["localization"] for s in shards.values())
+    # Tasks 2a and 2b: one job per query shard x descriptor x feature serves every k, and one
+    # gathers the shards of each descriptor x feature.
+    assert counts["localize_local_sfm"] == n_queries * n_desc * n_feat
+    assert counts["localize_global_map"] == n_queries * n_desc * n_feat
+    assert counts["gather_localization"] == 2 * n_data * n_desc * n_feat
+    assert counts["match_retrieval_pairs"] == n_queries * n_desc * n_feat
+    # The map's pairs in the matching parts, and Baidu's ground-truth pairs in its own.
+    assert counts["match_features"] == (sum(s["matching"] for s in shards.values()) * n_feat
+                                        + shards["baidu"]["matching"])
+    assert counts["extract_local_features"] == sum(s["features"] for s in shards.values()) * n_feat
+    assert counts["link_local_feature_shards"] == n_data * n_feat
     assert counts["import_dataset"] == n_data
     # Retrieval metrics and the covisibility model need query poses: Baidu only.
     assert counts["retrieval_metrics"] == n_desc
@@ -133,7 +147,7 @@ def test_paper_grid_dag_builds(workdir, paper):
     runs_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
                            + n_feat * (len(k["task2a"]) + len(k["task2b"])))
     assert counts["write_submission"] == len(without_poses) * n_desc * runs_per_descriptor == 528
-    assert counts["total"] == 222 + 528  # the grid is the paper's, not a toy
+    assert counts["total"] == 3217  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"
 

@@ -39,7 +39,9 @@ default-resources:
   mem_mb: 2000
   runtime: 30
 
-# Threads of the heavy rules (each of their jobs covers a whole dataset).
+# Threads of the heavy rules that use them. Localization is single-threaded by design (a fixed
+# RANSAC seed reproduces only on one thread): its parallelism is the query shards (a dataset's
+# `shards.localization`), so its jobs ask for one thread.
 set-threads:
   extract_local_features: 8
   fit_global_descriptor: 8
@@ -47,8 +49,8 @@ set-threads:
   match_features: 8
   build_global_map: 8
   ground_truth_model: 8
-  localize_local_sfm: 4
-  localize_global_map: 4
+  localize_local_sfm: 1
+  localize_global_map: 1
 
 # Resources at the paper's scale (RobotCar Seasons: ~33k images, ~12k queries; Aachen: ~7.7k
 # images). mem_mb grows with the attempt, so a job killed for memory gets twice as much on its
