@@ -13,5 +13,6 @@ set-threads:
   fit_global_descriptor: 1
   encode_global_descriptors: 1
   match_features: 1
+  match_retrieval_pairs: 1
   build_global_map: 1
   ground_truth_model: 1

@@ -44,6 +44,7 @@ set-threads:
   fit_global_descriptor: 8
   encode_global_descriptors: 8
   match_features: 8
+  match_retrieval_pairs: 8
   build_global_map: 8
   ground_truth_model: 8
   localize_local_sfm: 1
