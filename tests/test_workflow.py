@@ -204,8 +204,8 @@ def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
         assert "dvlad8" in wildcards, (rule, wildcards)
     rules = {rule for rule, _ in compute}
     assert {"fit_global_descriptor", "encode_global_descriptors", "retrieve",
-            "retrieval_pairs", "match_features", "localize_local_sfm",
-            "localize_global_map"} <= rules
+            "retrieval_pairs", "match_retrieval_pairs", "localize_local_sfm",
+            "localize_global_map", "gather_localization"} <= rules
 
 
 def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
