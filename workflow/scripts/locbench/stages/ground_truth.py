@@ -1,13 +1,17 @@
-"""Stages of workflow/rules/ground_truth.smk: relevance of database images to each query."""
+"""Stages of workflow/rules/ground_truth.smk: relevance of database images to each query, by pose
+or by covisibility, and the known-pose model of database and query images that defines
+covisibility where a dataset has no observations of its own."""
 from __future__ import annotations
 
 import logging
 
 from ..dataset import Dataset
-from ..options import PoseRelevanceOptions
+from ..features_io import write_pairs
+from ..options import FrustumOptions, PoseRelevanceOptions, TriangulationOptions
 from ..relevance import covisibility_relevance as relevance_by_covisibility
 from ..relevance import dataset_pose_relevance
 from ..relevance import write_relevance
+from .maps import _triangulate  # the global map's triangulation, shared with build_global_map
 
 log = logging.getLogger("locbench")
 
@@ -53,3 +57,20 @@ def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None 
     log.info("covisibility (%s): %.2f relevant database images per query; %d queries observe "
              "no point", source, relevant.sum(1).mean(),
              sum(not observed.get(q.name) for q in queries))
+
+
+def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
+    """Pairs of all images, database and queries, whose frusta overlap (for the GT model)."""
+    from ..frustum import frustum_pairs
+
+    write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
+
+
+def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: list[str],
+                       model: str,
+                       stats: str, feature: str, options: TriangulationOptions, seed: int,
+                       threads: int = 1) -> None:
+    """Triangulate database and query images with their known poses (the covisibility ground
+    truth of real datasets)."""
+    _triangulate(dataset, features, pairs, matches, model, stats, feature, options, seed,
+                 threads)

@@ -1,4 +1,5 @@
-"""Stages of workflow/rules/maps.smk and ground_truth.smk: models triangulated with known poses."""
+"""Stages of workflow/rules/maps.smk: Task 2b's global map, triangulated with known poses
+(``_triangulate`` also makes the ground-truth model of stages/ground_truth.py)."""
 from __future__ import annotations
 
 import json
@@ -44,13 +45,3 @@ def build_global_map(*, dataset: str, features: str, pairs: str, matches: list[s
     reconstruction = _triangulate(dataset, features, pairs, matches, model, stats, feature,
                                   options, seed, threads)
     MapIndex.from_reconstruction(reconstruction).write(index)
-
-
-def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: list[str],
-                       model: str,
-                       stats: str, feature: str, options: TriangulationOptions, seed: int,
-                       threads: int = 1) -> None:
-    """Triangulate database and query images with their known poses (the covisibility ground
-    truth of real datasets)."""
-    _triangulate(dataset, features, pairs, matches, model, stats, feature, options, seed,
-                 threads)

@@ -21,13 +21,6 @@ def map_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=False))
 
 
-def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
-    """Pairs of all images, database and queries, whose frusta overlap (for the GT model)."""
-    from ..frustum import frustum_pairs
-
-    write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
-
-
 def retrieval_pairs(*, map_pairs: str, rankings: list[str], query_pairs: str,
                     database_pairs: str, query_k: int, local_sfm_k: int) -> None:
     """List the pairs the last ranking's localization needs that no earlier shard holds (the
