@@ -1,6 +1,6 @@
 """The fixed cost of one Task 2 job: what every localize_local_sfm / localize_global_map job pays
-before its first query, whatever its size. One job serves every k of the grid (task2a.smk,
-task2b.smk), so this cost is paid once per dataset x descriptor x feature.
+before its first query, whatever its size. One job serves every k of the grid (localization.smk),
+so this cost is paid once per dataset x descriptor x feature.
 
 (a) a fresh interpreter importing what the job imports, as Snakemake runs the adapter script
 (Snakemake's preamble unpickles its ``snakemake`` object, which imports snakemake.script; the

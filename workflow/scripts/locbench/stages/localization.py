@@ -1,7 +1,6 @@
-"""Stages of workflow/rules/task1.smk, task2a.smk and task2b.smk: the localization runs of one
-job (Task 1: every method and k, over every query, evaluated in the same job; Task 2: every k,
-over one query shard, gathered and evaluated by ``gather_localization``), and one run's
-submission file."""
+"""Stages of workflow/rules/localization.smk: the localization runs of one job (Task 1: every
+method and k, over every query, evaluated in the same job; Task 2: every k, over one query
+shard, gathered and evaluated by ``gather_localization``), and one run's submission file."""
 from __future__ import annotations
 
 import logging

@@ -1,0 +1,173 @@
+# Localization: Task 1 (pose approximation), Task 2a (local SfM) and Task 2b (global map), and
+# the submission file of one run, in that order.
+
+
+# Task 1, pose approximation: a weighted combination of the top-k database poses.
+# One job per dataset x descriptor writes every method and k: each costs milliseconds, a job
+# costs a process start and the reading of its inputs (about half a core-second).
+
+
+rule approximate_poses:
+    """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI, for every k."""
+    input:
+        dataset=dataset_json,
+        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+    output:
+        **job_outputs("task1"),
+    wildcard_constraints:
+        descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
+    params:
+        methods=GRID.task1_methods,
+        ks=GRID.k["task1"],
+        task1=config["task1"],
+        evaluation=config["evaluation"],
+    log:
+        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/approximate_poses.py"
+
+
+rule approximate_poses_of_bound:
+    """Approximate each query pose by EWB of the oracle's or the random ranking's top k, for every k."""
+    input:
+        dataset=dataset_json,
+        ranking=lambda w: ranking_file(w.dataset, w.descriptor, "task1"),
+    output:
+        **job_outputs("task1"),
+    wildcard_constraints:
+        descriptor=wildcard_pattern(BOUNDS),
+    params:
+        methods=["ewb"],
+        ks=GRID.k["task1"],
+        task1=config["task1"],
+        evaluation=config["evaluation"],
+    log:
+        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/approximate_poses.py"
+
+
+# Task 2a, local SfM (the paper's version): a model triangulated on the fly from the top-k
+# database images with their poses fixed, the query registered in it by PnP. One job per query
+# shard (a dataset's `shards.localization`), gathered into the job files by gather_localization.
+
+
+rule localize_local_sfm:
+    """Localize one shard of the queries against local models of their top-k retrieved images."""
+    input:
+        dataset=dataset_json,
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        matches=lambda w: (query_match_parts(w.dataset, w.feature, w.descriptor, w.part)
+                           + database_match_parts(w.dataset, w.feature, w.descriptor)),
+    output:
+        poses=localization_shard("task2a"),
+    params:
+        ks=GRID.k["task2a"],
+        task2a=config["task2a"],
+        global_map=lambda w: global_map_section(w.dataset),
+        seed=config["seed"],
+    log:
+        f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/localize_local_sfm.py"
+
+
+# Task 2b, global map: query keypoints matched to the top-k images, lifted to 2D-3D through the
+# map's tracks, PnP. One job per query shard, reading only its own queries' matches; gathered
+# into the job files by gather_localization.
+
+
+rule localize_global_map:
+    """Localize one shard of the queries against the global map through their top-k retrieved images."""
+    input:
+        dataset=dataset_json,
+        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        matches=lambda w: query_match_parts(w.dataset, w.feature, w.descriptor, w.part),
+        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
+    output:
+        poses=localization_shard("task2b"),
+    params:
+        ks=GRID.k["task2b"],
+        task2b=config["task2b"],
+        seed=config["seed"],
+    log:
+        f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.log",
+    benchmark:
+        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/localize_global_map.py"
+
+
+rule gather_localization:
+    """Gather a Task 2 job's query shards into its poses, errors and accuracy files."""
+    input:
+        dataset=dataset_json,
+        shards=lambda w: [localization_shard(w.task).format(**w, part=part)
+                          for part in part_names(shard_counts(w.dataset).localization)],
+    output:
+        **job_outputs("{task}"),
+    wildcard_constraints:
+        task="task2a|task2b",
+    params:
+        evaluation=config["evaluation"],
+    log:
+        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{feature}}_gather.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/gather_localization.py"
+
+
+# The visuallocalization.net submission file of one run, from its job's poses. `all` asks for
+# them where they are the results (datasets without query ground truth); elsewhere they are
+# made on request, by their path.
+
+
+def submission_method(wildcards):
+    return run_labels(wildcards.task, wildcards.variant)[0]
+
+
+rule write_submission:
+    """Write one run's visuallocalization.net submission file from its job's poses."""
+    input:
+        poses=lambda w: f"{job_dir(w.dataset, w.task, w.descriptor, w.variant)}/poses.csv",
+    output:
+        submission=f"{RESULTS}/{{dataset}}/{{task}}/{{descriptor}}/{{variant}}/k{{k}}/submission.txt",
+    wildcard_constraints:
+        task="task1|task2a|task2b",
+        variant=wildcard_pattern([*GRID.task1_methods, *FEATURES]),
+    params:
+        method=submission_method,
+        naming=naming_section,
+    log:
+        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{variant}}_k{{k}}_submission.log",
+    localrule: True
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/write_submission.py"
