@@ -87,7 +87,7 @@ include: "workflow/rules/local_features.smk"
 include: "workflow/rules/matching.smk"
 include: "workflow/rules/maps.smk"
 include: "workflow/rules/localization.smk"
-include: "workflow/rules/evaluation.smk"
+include: "workflow/rules/tables.smk"
 include: "workflow/rules/analysis.smk"
 include: "workflow/rules/figures.smk"
 

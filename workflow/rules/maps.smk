@@ -1,8 +1,5 @@
 # Task 2b's global map: database images triangulated with their known poses, poses fixed in BA.
 
-MAPS_TABLE = f"{TABLES}/maps.csv"
-
-
 rule build_global_map:
     """Triangulate the database images' matches with known poses and bundle-adjust the points."""
     input:
@@ -27,20 +24,3 @@ rule build_global_map:
         runtime=120,
     script:
         "../scripts/build_global_map.py"
-
-
-rule maps_table:
-    """Gather the statistics of every global map into one table."""
-    input:
-        parts=[f"{RESULTS}/{dataset}/maps/{feature}/stats.json"
-               for dataset in GRID.datasets for feature in GRID.features if "task2b" in TASK2],
-    output:
-        table=report(MAPS_TABLE, category="Tables", caption="../report/maps.rst"),
-    log:
-        f"{LOGS}/tables/maps.log",
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
-    script:
-        "../scripts/maps_table.py"

@@ -2,9 +2,6 @@
 
 from locbench.retrieval import ORACLE_RELEVANCE
 
-RETRIEVAL_METRICS_TABLE = f"{TABLES}/retrieval_metrics.csv"
-
-
 def retrieval_inputs(wildcards):
     kind = descriptor_kind(wildcards.descriptor)
     inputs = {"dataset": dataset_json(wildcards)}
@@ -85,21 +82,3 @@ rule retrieval_metrics:
         runtime=10,
     script:
         "../scripts/retrieval_metrics.py"
-
-
-rule retrieval_metrics_table:
-    """Gather every dataset's and descriptor's P@k and R@k into one table."""
-    input:
-        parts=[f"{RESULTS}/{dataset}/retrieval/{descriptor}_metrics.csv"
-               for dataset in evaluated_datasets() for descriptor in grid_descriptors(dataset)],
-    output:
-        table=report(RETRIEVAL_METRICS_TABLE, category="Tables",
-                     caption="../report/retrieval_metrics.rst"),
-    log:
-        f"{LOGS}/tables/retrieval_metrics.log",
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
-    script:
-        "../scripts/retrieval_metrics_table.py"

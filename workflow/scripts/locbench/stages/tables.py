@@ -1,5 +1,4 @@
-"""Stages of workflow/rules/evaluation.smk, retrieval.smk, maps.smk and figures.smk that gather
-per-job files into the run's tables."""
+"""Stages of workflow/rules/tables.smk: the run's tables, gathered from per-job files."""
 from __future__ import annotations
 
 import json

@@ -1,9 +1,12 @@
-# The run's tables. Each localization job evaluates its own poses (errors.csv, accuracy.csv):
-# a job of its own per pose file would cost a process start for milliseconds of work.
+# The run's tables, each gathered from per-job files. Each localization job evaluates its own
+# poses (errors.csv, accuracy.csv): a job of its own per pose file would cost a process start for
+# milliseconds of work.
 
 LOCALIZATION_TABLE = f"{TABLES}/localization.csv"
+RETRIEVAL_METRICS_TABLE = f"{TABLES}/retrieval_metrics.csv"
 CORRELATION_TABLE = f"{TABLES}/correlation.csv"
 QUERY_OUTCOMES_TABLE = f"{TABLES}/query_outcomes.csv"
+MAPS_TABLE = f"{TABLES}/maps.csv"
 COST_TABLE = f"{TABLES}/cost.csv"
 
 
@@ -76,6 +79,24 @@ rule query_outcomes_table:
         "../scripts/query_outcomes_table.py"
 
 
+rule retrieval_metrics_table:
+    """Gather every dataset's and descriptor's P@k and R@k into one table."""
+    input:
+        parts=[f"{RESULTS}/{dataset}/retrieval/{descriptor}_metrics.csv"
+               for dataset in evaluated_datasets() for descriptor in grid_descriptors(dataset)],
+    output:
+        table=report(RETRIEVAL_METRICS_TABLE, category="Tables",
+                     caption="../report/retrieval_metrics.rst"),
+    log:
+        f"{LOGS}/tables/retrieval_metrics.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/retrieval_metrics_table.py"
+
+
 rule correlation_table:
     """Correlate each retrieval metric with each task's accuracy over descriptors x k."""
     input:
@@ -105,6 +126,23 @@ rule correlation_table:
         runtime=30,
     script:
         "../scripts/correlation_table.py"
+
+
+rule maps_table:
+    """Gather the statistics of every global map into one table."""
+    input:
+        parts=[f"{RESULTS}/{dataset}/maps/{feature}/stats.json"
+               for dataset in GRID.datasets for feature in GRID.features if "task2b" in TASK2],
+    output:
+        table=report(MAPS_TABLE, category="Tables", caption="../report/maps.rst"),
+    log:
+        f"{LOGS}/tables/maps.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/maps_table.py"
 
 
 rule cost_table:
