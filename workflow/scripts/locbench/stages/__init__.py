@@ -1,11 +1,14 @@
-"""The stage layer: one function per workflow rule, named as the rule.
+"""The stage layer: the functions the workflow's rules run, named as their rules.
 
 A stage takes paths (its rule's inputs and outputs, by the rule's names for them) and typed
 options (``locbench.options``, built from the configuration by their ``from_config``), and
 writes its outputs. The rule scripts in workflow/scripts/ are adapters that hand a job's
 input, params, output and threads to their stage; the tests and the performance harness call
-the same functions. Rule ``X`` of workflow/rules/<file>.smk runs ``stages.X``, defined in
-``stages/<file>.py`` (Task 1, 2a and 2b in ``localization``; the gathering rules in ``tables``).
+the same functions. Each rule ``X`` of workflow/rules/<file>.smk that runs a script runs
+workflow/scripts/<S>.py and its stage ``stages.<S>``, defined in ``stages/<file>.py``, where
+``S`` is ``X``, or, for rules that share one adapter, the start of each of their names
+(``retrieve_for_task1`` runs ``retrieve``). tests/test_stage_table.py holds the rules files,
+the adapters and the table below to it.
 """
 from importlib import import_module
 
