@@ -1,11 +1,14 @@
-"""The stage layer: one function per workflow rule, named as the rule.
+"""The stage layer: the functions the workflow's rules run, named as their rules.
 
 A stage takes paths (its rule's inputs and outputs, by the rule's names for them) and typed
 options (``locbench.options``, built from the configuration by their ``from_config``), and
 writes its outputs. The rule scripts in workflow/scripts/ are adapters that hand a job's
 input, params, output and threads to their stage; the tests and the performance harness call
-the same functions. Rule ``X`` of workflow/rules/<file>.smk runs ``stages.X``, defined in
-``stages/<file>.py`` (Task 1, 2a and 2b in ``localization``; the gathering rules in ``tables``).
+the same functions. Each rule ``X`` of workflow/rules/<file>.smk that runs a script runs
+workflow/scripts/<S>.py and its stage ``stages.<S>``, defined in ``stages/<file>.py``, where
+``S`` is ``X``, or, for rules that share one adapter, the start of each of their names
+(``retrieve_for_task1`` runs ``retrieve``). tests/test_stage_table.py holds the rules files,
+the adapters and the table below to it.
 """
 from importlib import import_module
 
@@ -16,18 +19,18 @@ _MODULES = {
     "analysis": ["descriptor_comparison_table", "failures_table", "gallery",
                  "predictiveness_table"],
     "datasets": ["generate_synthetic_scene", "import_dataset"],
-    "descriptors": ["encode_global_descriptors", "fit_global_descriptor",
-                    "import_precomputed_descriptors"],
-    "features": ["extract_local_features", "link_local_feature_shards"],
     "figures": ["figure_correlation", "figure_failures", "figure_oracle_gap",
                 "figure_predictiveness", "figure_relevance", "figure_retrieval", "figure_task1",
                 "figure_task2"],
-    "ground_truth": ["covisibility_relevance", "pose_relevance"],
+    "global_features": ["encode_global_descriptors", "fit_global_descriptor",
+                        "import_precomputed_descriptors"],
+    "ground_truth": ["covisibility_relevance", "ground_truth_model", "ground_truth_pairs",
+                     "pose_relevance"],
+    "local_features": ["extract_local_features", "link_local_feature_shards"],
     "localization": ["approximate_poses", "gather_localization", "localize_global_map",
                      "localize_local_sfm", "write_submission"],
-    "maps": ["build_global_map", "ground_truth_model"],
-    "matching": ["ground_truth_pairs", "map_pairs", "match_features", "match_retrieval_pairs",
-                 "retrieval_pairs"],
+    "maps": ["build_global_map"],
+    "matching": ["map_pairs", "match_features", "match_retrieval_pairs", "retrieval_pairs"],
     "retrieval": ["retrieval_metrics", "retrieve"],
     "tables": ["correlation_table", "cost_table", "localization_table", "maps_table",
                "query_outcomes_table", "retrieval_metrics_table"],
