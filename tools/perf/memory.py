@@ -129,14 +129,27 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def resolve_work(work: str):
+    """A WORK name, or ``module:function`` (the scale benchmark's work, tools.perf.scale)."""
+    if work in WORK:
+        return WORK[work]
+    import importlib
+
+    module, _, function = work.partition(":")
+    if not function:
+        raise KeyError(f"unknown memory work {work!r}")
+    return getattr(importlib.import_module(module), function)
+
+
 def _child(conn, work: str, kwargs: dict) -> None:
     import importlib
 
     try:
         for name in BASE_IMPORTS:  # preloaded by the server: no-ops, unless it could not
             importlib.import_module(name)
+        fn = resolve_work(work)
         t0 = time.perf_counter()
-        WORK[work](**kwargs)
+        fn(**kwargs)
         seconds = time.perf_counter() - t0
         conn.send(("ok", peak_rss_bytes(), seconds))
     except BaseException as error:  # noqa: BLE001 - reported to the parent, which raises
@@ -152,7 +165,8 @@ def _context():
 
 
 def peak_memory(work: str, kwargs: dict, timeout_s: float = CHILD_TIMEOUT_S) -> tuple[int, float]:
-    """(peak resident bytes, work seconds) of ``WORK[work](**kwargs)`` in a forkserver child."""
+    """(peak resident bytes, work seconds) of ``WORK[work](**kwargs)`` (or of the function
+    ``module:function`` names) in a forkserver child."""
     context = _context()
     receive, send = context.Pipe(duplex=False)
     child = context.Process(target=_child, args=(send, work, kwargs), daemon=True)

@@ -235,6 +235,17 @@ class _Grid:
         return m["matches_per_pair"] / ((m["mean_n0"] + m["mean_n1"]) / 2)
 
 
+def retrieval_shard_pairs(n_db: int, n_query: int, query_k: int, local_k: int,
+                          unique_fraction: float) -> float:
+    """One descriptor's new retrieval pairs: each query with its top ``query_k`` (always new:
+    the query differs) plus the database pairs among its top ``local_k`` that are new
+    (``unique_fraction`` of those asked), capped by the n_db choose 2 database pairs there
+    are (Baidu: 689 database images allow 237,016, where 2,292 queries ask 2.8M)."""
+    database = min(n_db * (n_db - 1) / 2,
+                   n_query * local_k * (local_k - 1) / 2 * unique_fraction)
+    return n_query * query_k + database
+
+
 def project_paper_grid(paper: dict, measured: Measured) -> list[Row]:
     """One row per stage and dataset of the paper's grid."""
     grid = paper["grid"]
@@ -246,13 +257,17 @@ def project_paper_grid(paper: dict, measured: Measured) -> list[Row]:
     for dataset in grid["datasets"]:
         size = PAPER_DATASETS[dataset]
         ppi = measured.pairs_per_image[dataset]
+        top_n = global_map_section(paper, dataset).get("top_n_per_image")
+        if top_n:  # each image's top n pairs: n (all mutual) to 2n (none) per image
+            ppi = max(ppi, float(top_n))
         g = _Grid(paper, measured, dataset, size.n_mapping, size.n_query, size,
                   list(grid["descriptors"]), list(grid["features"]),
                   {f: paper_keypoints(f, paper["features"][f], measured)
                    for f in grid["features"]},
                   size.n_mapping * ppi / 2, ppi,
-                  size.n_query * (query_k + local_k * (local_k - 1) / 2)
-                  * measured.retrieval_unique_fraction, query_k, local_k, task2, rows)
+                  retrieval_shard_pairs(size.n_mapping, size.n_query, query_k, local_k,
+                                        measured.retrieval_unique_fraction),
+                  query_k, local_k, task2, rows)
         _descriptors(g)
         _local_features(g)
         _matching(g)
