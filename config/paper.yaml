@@ -30,9 +30,11 @@ datasets:
     subsets: {day: query_day.txt, night: query_night.txt}
     query_ground_truth: false
     submission_basename: true
-    # Jobs per stage, by the `sharding` capacities (2,000 images per extraction job, 500
-    # database images per matching part, 250 queries per localization job).
-    shards: {features: 4, matching: 14, localization: 5}
+    # Jobs per stage (2,000 images per extraction job, 500 database images per matching
+    # part); localization shards of ~57 queries, so that each match_retrieval_pairs job (its
+    # part of the local models' new database pairs, held until written) fits 16 GB and 12 h
+    # at the scale benchmark's high bound (python -m tools.perf.scale; README).
+    shards: {features: 4, matching: 14, localization: 18}
   # Version 1 (used by the paper): 20,862 database images (3 cameras x 6,954 timestamps),
   # 11,934 queries; night = conditions night and night-rain. No public query poses. The
   # submission names an image `<camera>/<timestamp>.jpg` (the last two components of its
@@ -48,13 +50,14 @@ datasets:
     global_map:
       min_radius_m: null
       top_n_per_image: 50
-    shards: {features: 17, matching: 42, localization: 48}
+    shards: {features: 17, matching: 42, localization: 210}   # ~57 queries per shard
   # 689 database images, 2,292 queries with ground-truth poses (all metrics are computed).
   baidu:
     format: kapture
     path: datasets/baidu-mall
     query_ground_truth: true
-    shards: {features: 2, matching: 2, localization: 10}
+    # 3 matching parts: the ground-truth model's pairs (queries included) fit 16 GB.
+    shards: {features: 2, matching: 3, localization: 10}
 
 descriptors:
   # The authors' own global features, as the kapture downloader ships them beside each

@@ -82,7 +82,7 @@ def test_profile_is_accepted_and_reaches_the_jobs(profile, tmp_path, tiny_config
     assert f"workflow specific profile {PROFILES / profile}" in out
     jobs = {m.group(1): m.group(2) for m in
             re.finditer(r"rule (\w+):\n(.*?)(?=\n\S|\n\s*\[|\Z)", out, flags=re.S)}
-    assert re.search(r"threads: 8\n.*mem_mb=32000,.*runtime=2880", jobs["extract_local_features"])
+    assert re.search(r"threads: 8\n.*mem_mb=3000,.*runtime=480", jobs["extract_local_features"])
     assert re.search(r"mem_mb=16000,.*runtime=60", jobs["pose_relevance"])
     # The two Task 1 jobs (each every k of a bound) are bundled into one group job.
     assert out.count("Group job small") == 1

@@ -44,6 +44,7 @@ set-threads:
   fit_global_descriptor: 8
   encode_global_descriptors: 8
   match_features: 8
+  match_retrieval_pairs: 8
   build_global_map: 8
   ground_truth_model: 8
   localize_local_sfm: 1
@@ -57,9 +58,11 @@ set-resources:
   import_dataset:
     mem_mb: "8000 * attempt"
     runtime: 120              # every image is opened and checked
-  extract_local_features:
-    mem_mb: "32000 * attempt"
-    runtime: 2880
+  # Measured by `python -m tools.perf.scale` at the paper's per-job sizes (README, "What the
+  # paper grid costs"): peak GB and hours of one job at the threads above, high bound.
+  extract_local_features:     # 1.2 GB (streaming), <= 4.4 h (R2D2 float32, 1,930 images)
+    mem_mb: "3000 * attempt"
+    runtime: 480
   fit_global_descriptor:
     mem_mb: "32000 * attempt"
     runtime: 480
@@ -84,21 +87,33 @@ set-resources:
   ground_truth_pairs:
     mem_mb: "32000 * attempt"
     runtime: 240
-  match_features:
-    mem_mb: "32000 * attempt"
-    runtime: 2880
-  build_global_map:
+  match_features:             # <= 8.7 GB map parts, 12.4 GB Baidu ground truth; <= 4 h
+    mem_mb: "14000 * attempt"
+    runtime: 480
+  build_global_map:           # 6-59 GB Aachen, 46-182 GB RobotCar (one job: over 16 GB)
     mem_mb: "64000 * attempt"
-    runtime: 2880
+    runtime: 480
   ground_truth_model:
     mem_mb: "64000 * attempt"
     runtime: 2880
-  localize_local_sfm:
-    mem_mb: "16000 * attempt"
-    runtime: 1440
-  localize_global_map:
-    mem_mb: "32000 * attempt"
-    runtime: 720
+  localize_local_sfm:         # <= 5.2 GB, <= 1.7 h
+    mem_mb: "6000 * attempt"
+    runtime: 180
+  localize_global_map:        # <= 11 GB (RobotCar's map index), <= 0.1 h
+    mem_mb: "12000 * attempt"
+    runtime: 60
+  retrieval_pairs:            # <= 1.5 GB (four rankings' pairs as name tuples), < 1 min
+    mem_mb: "3000 * attempt"
+    runtime: 30
+  match_retrieval_pairs:      # <= 15.1 GB (the part's matches held until written), <= 5.8 h
+    mem_mb: "17000 * attempt"
+    runtime: 480
+  gather_localization:        # a shard's poses files joined: small
+    mem_mb: "2000 * attempt"
+    runtime: 30
+  link_local_feature_shards:  # HDF5 links only
+    mem_mb: "1000 * attempt"
+    runtime: 10
   correlation_table:
     mem_mb: "16000 * attempt"
     runtime: 120

@@ -25,10 +25,12 @@ BATCH_IMAGES = 32  # stages.features.IMAGES_PER_BATCH
 # Threads the SLURM profile gives each rule (profiles/slurm/config.v8+.yaml set-threads, else
 # the rule's own), and the parallel efficiency assumed beyond the one thread measured.
 THREADS = {"extract_local_features": (8, 0.7), "match_features": (8, 0.8),
-           "match_retrieval_pairs": (2, 0.8), "build_global_map": (8, 1 / 8),
+           "match_retrieval_pairs": (8, 0.8), "build_global_map": (8, 1 / 8),
            "localize_local_sfm": (1, 1.0), "localize_global_map": (1, 1.0),
            "retrieval_pairs": (1, 1.0)}
 DESCRIPTORS = 4
+MATCHED_SHARE = 0.4  # keypoints of an image in a pair's mutual nearest neighbours (assumed)
+MATCH_BYTES = 21  # int32 x 2 + float32 score + inlier flag, and the index's share
 FEATURES = {  # name: (keypoints low, keypoints high, dim)
     "r2d2": (None, 20000, 128),  # low: measured on Strecha at the paper's setting
     "sift": (8192, 8192, 128),
@@ -134,8 +136,10 @@ class Model:
     def extraction(self, images, size):
         f = self.f("extract_local_features", "r2d2-f32")
         seconds = f["seconds"].a + f["seconds"].b * images * _pixel_ratio(size)
+        # Streaming: the measured peak (1 image per batch, flat in the shard's size up to
+        # noise) plus the features of a batch of 32 held before they are written.
         held = BATCH_IMAGES * FEATURES["r2d2"][1] * (4 * 128 + 12) / GB
-        return seconds, max(f["peak"](images), max(f["peak"].y)) + held
+        return seconds, max(f["peak"].y) + held
 
     def match_pair_seconds(self, kp, dim):
         """Seconds per pair: the largest measured keypoint count's, times (kp / it)^2 D/128."""
@@ -147,12 +151,14 @@ class Model:
 
     def matching(self, pairs, images, kp, dim):
         f = self.f("match_features", "pairs")
-        kp_ref = self.plan["match_keypoints"]
         seconds = f["seconds"].a + pairs * self.match_pair_seconds(kp, dim)
-        held = f["peak"].b * pairs * kp / kp_ref  # the part's matches, held until written
+        # The measured slope per pair is the caches filling (each pair a new image): bounded
+        # below; what grows with the part is its matches, held until written (mutual nearest
+        # neighbours of MATCHED_SHARE of the keypoints, MATCH_BYTES each).
+        held = pairs * MATCHED_SHARE * kp * MATCH_BYTES / GB
         cache = min(DESCRIPTOR_CACHE_BYTES, images * kp * dim * 4) / GB
         reader = min(FEATURE_CACHE_IMAGES, images) * kp * (4 * dim + 12) / GB
-        return seconds, f["peak"].a + held + max(cache, reader)
+        return seconds, f["peak"].a + held + cache + reader
 
     def ransac(self, query_pairs, kp):
         f = self.f("query_ransac", "pairs")
