@@ -90,7 +90,7 @@ def test_paper_jobs_cover_every_stage_and_dataset():
     from tools.perf.timings import load_config
 
     paper = load_paper_config(REPO, load_config(REPO))
-    jobs = scale_model.paper_jobs(_result(), paper)
+    jobs = scale_model.paper_jobs(_result(), paper, unique_fraction=lambda n, q, k: 0.3)
     stages = {j.stage for j in jobs}
     assert {"extract_local_features", "match_features (map)", "match_features (ground truth)",
             "retrieval_pairs", "match_retrieval_pairs", "build_global_map",

@@ -226,9 +226,11 @@ def _wall(stage, seconds):
     return seconds / max(1.0, threads * efficiency) / 3600
 
 
-def paper_jobs(result: dict, paper: dict, a: GridAssumptions = GridAssumptions()) -> list[Job]:
+def paper_jobs(result: dict, paper: dict, a: GridAssumptions = GridAssumptions(),
+               unique_fraction=oracle_unique_fraction) -> list[Job]:
     """Every heavy stage's job on each dataset of the paper's grid: per-job size, peak GB and
-    wall hours (low-high), and the stage's CPU-hours on the dataset."""
+    wall hours (low-high), and the stage's CPU-hours on the dataset (``unique_fraction(n_db,
+    n_query, k)``: the low bound's share of distinct database pairs)."""
     m = Model(result)
     features = list(paper["grid"]["features"])
     kp_range = {f: ((m.r2d2_low if f == "r2d2" else FEATURES[f][0]), FEATURES[f][1])
@@ -275,7 +277,7 @@ def paper_jobs(result: dict, paper: dict, a: GridAssumptions = GridAssumptions()
                 per, "R2D2, database and query images")
         # retrieval pairs: per descriptor, new query and database pairs
         cap = n * (n - 1) / 2
-        u_low = oracle_unique_fraction(n, q, k)
+        u_low = unique_fraction(n, q, k)
         per_desc = []
         for i, u in ((0, u_low), (1, 1.0)):
             first_db = min(cap, q * k * (k - 1) / 2 * u)
