@@ -28,3 +28,16 @@ def strecha_root() -> Path:
 def strecha(strecha_root):
     from locbench.kapture import read_kapture_dataset
     return read_kapture_dataset("strecha", strecha_root)
+
+
+# Each synthetic scene is built once per session (tests/helpers/scene_cache.py): installed
+# before the test modules import build_scene.
+from helpers import scene_cache  # noqa: E402
+
+scene_cache.install()
+
+
+@pytest.fixture
+def fresh_scenes(monkeypatch):
+    """The library's own build_scene, for a test of its determinism."""
+    scene_cache.uninstall(monkeypatch)

@@ -91,7 +91,8 @@ def tree_bytes(root):
             if p.is_file()}
 
 
-def test_same_seed_gives_identical_files(tmp_path):
+def test_same_seed_gives_identical_files(tmp_path, fresh_scenes):
+    """Three builds of their own (no session cache): the same seed gives the same bytes."""
     args = dict(n_mapping=4, n_query=3, width=96, height=72)
     generate_scene("indoor", tmp_path / "a", seed=11, **args)
     generate_scene("indoor", tmp_path / "b", seed=11, **args)
@@ -294,7 +295,9 @@ def test_depth_is_exact_on_the_ground_and_infinite_in_the_sky():
 
 def test_every_scene_of_the_default_config_builds():
     """The default config's scenes, training split included, with their seeds and layouts (the
-    corridor of train-indoor once looped for ever on its wall's last sliver)."""
+    corridor of train-indoor once looped for ever on its wall's last sliver). A scene that
+    another test of the session built already (the acceptance tests build all six) is read
+    back from the session's cache (tests/helpers/scene_cache.py)."""
     import signal
 
     import yaml
@@ -334,3 +337,26 @@ def test_layouts_change_the_place():
         build_scene("handheld", 1, {"towers": 2})
     with pytest.raises(ValueError, match=r"layout.squares: must be a number in \[1, 12\]"):
         build_scene("handheld", 1, {"squares": 0})
+
+
+def test_the_session_cache_gives_fresh_copies_of_the_library_build(monkeypatch):
+    """What conftest installs for build_scene (tests/helpers/scene_cache.py): the library's
+    scene, byte for byte, a new copy on each call."""
+    import pickle
+
+    from helpers import scene_cache
+
+    monkeypatch.setattr(scene_cache, "_stored", {})
+    monkeypatch.setattr(scene_cache, "_bytes", 0)
+    assert synthetic.build_scene is scene_cache.cached_build_scene
+    assert generate.build_scene is scene_cache.cached_build_scene
+    expected = pickle.dumps(scene_cache.ORIGINAL("indoor", 3, {"storefronts": 2}))
+    first = scene_cache.cached_build_scene("indoor", 3, {"storefronts": 2})   # built, stored
+    assert pickle.dumps(first) == expected
+    first.points[:] = 0.0                                                    # its caller's
+    second = scene_cache.cached_build_scene("indoor", 3, {"storefronts": 2})  # read back
+    assert second is not first and len(scene_cache._stored) == 1
+    assert pickle.dumps(second) == expected
+    with pytest.raises(ValueError, match="kind"):
+        scene_cache.cached_build_scene("forest", 0)
+    assert len(scene_cache._stored) == 1
