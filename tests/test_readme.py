@@ -17,6 +17,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -115,9 +116,15 @@ def checking_form(command: str) -> list[str] | None:
                          "it; add one (a dry run) to tests/test_readme.py")
 
 
+# The README's checking forms run this many at a time: each is a dry run in its own process
+# that reads the repository copy and writes nothing another one reads (the one redirect is
+# written here, after its command), and CI has two cores.
+PARALLEL = 2
+
+
 def test_every_bash_command_of_the_readme_runs_as_written(repo_copy):
     cwd, env = repo_copy, dict(os.environ)
-    ran = []
+    planned = []  # (README line, command, argv, folder, environment, redirect), README order
     for line, command in commands():
         words = shlex.split(command)
         if words[0] == "cd":
@@ -125,23 +132,33 @@ def test_every_bash_command_of_the_readme_runs_as_written(repo_copy):
             continue
         if words[0] == "export":
             name, value = words[1].split("=", 1)
-            env[name] = value
+            env = {**env, name: value}
             continue
         redirect = None
         if ">" in words:  # `... > file`: the output goes into that file
             i = words.index(">")
             redirect, words = cwd / words[i + 1], words[:i]
             command = shlex.join(words)
-        argv = checking_form(command)
-        done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True,
-                              timeout=600)
-        assert done.returncode == 0, (f"README line {line}: {command!r} (run as "
-                                      f"{shlex.join(argv)}) failed:\n{done.stdout[-3000:]}\n"
-                                      f"{done.stderr[-3000:]}")
-        if redirect is not None:
-            redirect.write_text(done.stdout)
-            assert done.stdout.strip(), f"README line {line}: {command!r} printed nothing"
-        ran.append(command)
+        planned.append((line, command, checking_form(command), cwd, env, redirect))
+    # A command shown twice in the same folder and environment (pip install -r environment.txt
+    # is in both quick starts) is run once; its result stands for both lines.
+    with ThreadPoolExecutor(PARALLEL) as pool:
+        runs = {}
+        for _, _, argv, folder, environment, _ in planned:
+            key = (tuple(argv), str(folder), tuple(sorted(environment.items())))
+            if key not in runs:
+                runs[key] = pool.submit(subprocess.run, argv, cwd=folder, env=environment,
+                                        capture_output=True, text=True, timeout=600)
+        ran = []
+        for line, command, argv, folder, environment, redirect in planned:
+            done = runs[(tuple(argv), str(folder), tuple(sorted(environment.items())))].result()
+            assert done.returncode == 0, (f"README line {line}: {command!r} (run as "
+                                          f"{shlex.join(argv)}) failed:\n{done.stdout[-3000:]}\n"
+                                          f"{done.stderr[-3000:]}")
+            if redirect is not None:
+                redirect.write_text(done.stdout)
+                assert done.stdout.strip(), f"README line {line}: {command!r} printed nothing"
+            ran.append(command)
     print("README commands checked:\n" + "\n".join(ran))
     assert any(c.startswith("snakemake") and "paper.yaml" in c for c in ran)
 
