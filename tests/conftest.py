@@ -41,3 +41,25 @@ scene_cache.install()
 def fresh_scenes(monkeypatch):
     """The library's own build_scene, for a test of its determinism."""
     scene_cache.uninstall(monkeypatch)
+
+
+@pytest.fixture(scope="session")
+def paper_placeholders(tmp_path_factory):
+    """The paper's three datasets as placeholders of the real sizes (tests/helpers/placeholder.py,
+    seed 0), written once per session (about 10 s; test_paper_grid and test_readme each wrote
+    them): (folder, summaries). A test copies them with ``copy_paper_placeholders``."""
+    from helpers.placeholder import write_paper_placeholders
+
+    folder = tmp_path_factory.mktemp("paper-placeholders")
+    return folder, write_paper_placeholders(folder, seed=0)
+
+
+def copy_paper_placeholders(placeholders, datasets: Path) -> dict:
+    """The session's placeholders copied into ``datasets`` (as write_paper_placeholders would
+    have written them there); their summaries, roots in ``datasets``."""
+    import shutil
+
+    folder, summaries = placeholders
+    shutil.copytree(folder, datasets, symlinks=True)
+    return {name: {**summary, "root": str(datasets / Path(summary["root"]).relative_to(folder))}
+            for name, summary in summaries.items()}

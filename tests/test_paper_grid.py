@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO
+from conftest import REPO, copy_paper_placeholders
 from locbench.dataset import DatasetError
 from locbench.kapture import read_kapture_dataset
-from helpers.placeholder import (PAPER_DATASETS, PlaceholderError, PlaceholderSpec,
-                                write_paper_placeholders, write_placeholder)
+from helpers.placeholder import PAPER_DATASETS, PlaceholderError, PlaceholderSpec, write_placeholder
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow
@@ -28,10 +27,10 @@ def paper():
 
 
 @pytest.fixture(scope="module")
-def workdir(tmp_path_factory, paper):
+def workdir(tmp_path_factory, paper, paper_placeholders):
     """A run directory laid out as config/paper.yaml expects: datasets/ and models/."""
     root = tmp_path_factory.mktemp("paper")
-    summaries = write_paper_placeholders(root / "datasets", seed=0)
+    summaries = copy_paper_placeholders(paper_placeholders, root / "datasets")
     # A dry run reads no weights; `all` only checks that the learned local features' files
     # exist (a missing one is left out with a warning).
     for entry in paper["features"].values():

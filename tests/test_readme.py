@@ -22,8 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import REPO, SHARED, require
-from helpers.placeholder import write_paper_placeholders
+from conftest import REPO, SHARED, copy_paper_placeholders, require
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow
@@ -70,7 +69,7 @@ def test_the_readme_has_the_two_quickstart_commands():
 
 
 @pytest.fixture(scope="module")
-def repo_copy(tmp_path_factory):
+def repo_copy(tmp_path_factory, paper_placeholders):
     """The tracked files in a fresh folder beside a link to ../shared, with the paper's
     datasets as placeholders under datasets/ and empty checkpoints under models/."""
     root = tmp_path_factory.mktemp("readme")
@@ -84,7 +83,7 @@ def repo_copy(tmp_path_factory):
             shutil.copy2(source, copy / name)
     require(SHARED)
     (root / "shared").symlink_to(SHARED)
-    write_paper_placeholders(copy / "datasets", seed=0)
+    copy_paper_placeholders(paper_placeholders, copy / "datasets")
     paper = yaml.safe_load((copy / "config" / "paper.yaml").read_text())
     for entry in [*paper["features"].values(), *paper["descriptors"].values()]:
         weights = entry.get("weights")
