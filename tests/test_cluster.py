@@ -19,8 +19,10 @@ pytestmark = pytest.mark.slow
 PROFILES = REPO / "profiles"
 SUBMIT = PROFILES / "cluster-generic" / "submit.sh"
 STATUS = PROFILES / "cluster-generic" / "status.sh"
+# The tiny dataset's scene: the corridor (0.7 s to build; the handheld squares take 6 s in
+# the scene job), whose kind none of these tests depends on.
 TINY = {
-    "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 1, "n_mapping": 4,
+    "datasets": {"tiny": {"format": "synthetic", "scene": "indoor", "seed": 3, "n_mapping": 4,
                           "n_query": 2, "width": 96, "height": 64}},
     "grid": {"datasets": ["tiny"], "descriptors": ["random"], "features": ["sift"]},
 }
