@@ -22,8 +22,10 @@ from conftest import REPO
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow
 
+# The corridor (0.7 s to build, the handheld squares 6 s): the first run reaches its writing
+# sooner; what it writes, and how, does not depend on the scene kind.
 TINY = {
-    "datasets": {"tiny": {"format": "synthetic", "scene": "handheld", "seed": 1, "n_mapping": 4,
+    "datasets": {"tiny": {"format": "synthetic", "scene": "indoor", "seed": 3, "n_mapping": 4,
                           "n_query": 2, "width": 96, "height": 64}},
     "grid": {"datasets": ["tiny"], "descriptors": ["random"], "features": ["sift"]},
 }
