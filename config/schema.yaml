@@ -587,8 +587,10 @@ properties:
     default: {}
     description: >-
       Capacities that size the shard counts a dataset's `shards` section leaves out (for
-      datasets whose size the config knows). Chosen so that a job of the paper's grid stays
-      within one cluster node's memory and a working day's time (README, Scale).
+      datasets whose size the config knows). A starting point: what a job costs depends on
+      the keypoints, the database and k, so the paper's datasets set their counts from the
+      scale benchmark (README, "What the paper grid costs": RobotCar needs about 57 queries
+      per localization shard at 20k R2D2 keypoints and k up to 50).
     properties:
       images_per_feature_shard:
         type: integer

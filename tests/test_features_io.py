@@ -15,7 +15,8 @@ import pytest
 
 from locbench.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
                                   LocalFeatureWriter, MatchStore, build_pair_matches,
-                                  link_local_features, merge_matches, read_matches,
+                                  link_local_features, link_match_parts, merge_matches,
+                                  read_matches,
                                   write_local_features, write_matches)
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
@@ -378,6 +379,30 @@ def test_store_gives_what_the_merged_matches_give(tmp_path, verified):
     with MatchStore([write_empty(tmp_path / "empty.2.h5", verified)]) as store:
         assert len(store) == 0 and ("db/000.jpg", "db/001.jpg") not in store
         assert store.verified == verified
+
+
+def test_store_reads_the_parts_of_an_index_as_the_parts_themselves(tmp_path):
+    """An index of links to match parts (a rule's one input for hundreds of parts) gives the
+    store what its parts give; beside plain files, and from a moved folder."""
+    folder = tmp_path / "matches"
+    folder.mkdir()
+    paths, pairs = write_parts(folder, True, n_parts=4)
+    link_match_parts(folder / "index.h5", paths[:3])
+    with MatchStore([folder / "index.h5", paths[3]]) as store:
+        assert_same_as_merged(store, paths, pairs)
+        assert [str(p).rsplit(":", 1)[-1] for p in store.paths[:3]] == \
+            [p.name for p in paths[:3]]
+    moved = tmp_path / "moved"
+    shutil.move(folder, moved)
+    with MatchStore([moved / "index.h5", moved / paths[3].name]) as store:
+        assert len(store) == len(pairs)
+    with pytest.raises(FeatureFileError, match="is an index of match parts"):
+        link_match_parts(moved / "index2.h5", [moved / "index.h5"])
+    with pytest.raises(FeatureFileError, match="not a readable matches file"):
+        link_match_parts(moved / "index3.h5", [moved / "absent.h5"])
+    (moved / paths[1].name).unlink()
+    with pytest.raises(FeatureFileError, match=paths[1].name):
+        MatchStore([moved / "index.h5"])
 
 
 def test_store_rows_are_read_on_demand_and_cached_within_bounds(tmp_path):

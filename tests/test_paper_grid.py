@@ -136,6 +136,9 @@ def test_paper_grid_dag_builds(workdir, paper):
                                         + shards["baidu"]["matching"])
     assert counts["extract_local_features"] == sum(s["features"] for s in shards.values()) * n_feat
     assert counts["link_local_feature_shards"] == n_data * n_feat
+    # One index per list of match parts a job reads: the map's, each descriptor's database
+    # pairs, and Baidu's ground truth.
+    assert counts["link_match_parts"] == n_data * n_feat * (1 + n_desc) + 1
     assert counts["import_dataset"] == n_data
     # Retrieval metrics and the covisibility model need query poses: Baidu only.
     assert counts["retrieval_metrics"] == n_desc
@@ -146,7 +149,7 @@ def test_paper_grid_dag_builds(workdir, paper):
     runs_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
                            + n_feat * (len(k["task2a"]) + len(k["task2b"])))
     assert counts["write_submission"] == len(without_poses) * n_desc * runs_per_descriptor == 528
-    assert counts["total"] == 3217  # the grid is the paper's, not a toy
+    assert counts["total"] == 9567  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"
 

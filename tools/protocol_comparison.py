@@ -80,7 +80,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                         index = f"{tmp}/index.npz"
                         stages.build_global_map(
                             dataset=str(run.dataset_path), features=run.features_path(feature),
-                            pairs=run.pairs_path("map"), matches=[run.matches_path("map", feature)],
+                            pairs=run.pairs_path("map"), matches=run.matches_path("map", feature),
                             model=f"{tmp}/model", stats=f"{tmp}/stats.json", index=index,
                             feature=feature, options=filters, seed=cfg["seed"])
                     else:

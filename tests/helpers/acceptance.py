@@ -136,7 +136,7 @@ class Run:
             stage, index = ((stages.build_global_map, {"index": folder + "_index.npz"})
                             if shard == "map" else (stages.ground_truth_model, {}))
             stage(dataset=str(self.dataset_path), features=self.features_path(feature),
-                  pairs=self.pairs_path(shard), matches=[self.matches_path(shard, feature)],
+                  pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
                   model=folder, stats=stats, feature=feature,
                   options=TriangulationOptions.from_config(self.global_map_section),
                   seed=config()["seed"], threads=THREADS, **index)

@@ -329,7 +329,7 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
                           verify_queries_with_poses=False, threads=threads)
     t2 = time.perf_counter()
     stages.build_global_map(dataset=dataset_path, features=features, pairs=pairs,
-                            matches=[matches], model=model, stats=stats, index=index,
+                            matches=matches, model=model, stats=stats, index=index,
                             feature="sift",
                             options=TriangulationOptions.from_config(config["global_map"]),
                             seed=config["seed"], threads=threads)

@@ -113,7 +113,7 @@ rule ground_truth_model:
         dataset=dataset_json,
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
-        matches=lambda w: match_parts(w.dataset, w.feature, "groundtruth"),
+        matches=lambda w: match_index(w.dataset, w.feature, "groundtruth"),
     output:
         model=directory(f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}"),
         stats=f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}_stats.json",

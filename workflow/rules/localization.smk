@@ -68,7 +68,7 @@ rule localize_local_sfm:
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         matches=lambda w: (query_match_parts(w.dataset, w.feature, w.descriptor, w.part)
-                           + database_match_parts(w.dataset, w.feature, w.descriptor)),
+                           + database_match_indexes(w.dataset, w.feature, w.descriptor)),
     output:
         poses=localization_shard("task2a"),
     params:

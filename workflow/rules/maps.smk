@@ -6,7 +6,7 @@ rule build_global_map:
         dataset=dataset_json,
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
-        matches=lambda w: match_parts(w.dataset, w.feature, "map"),
+        matches=lambda w: match_index(w.dataset, w.feature, "map"),
     output:
         model=directory(f"{RESULTS}/{{dataset}}/maps/{{feature}}/model"),
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",

@@ -35,6 +35,20 @@ def retrieval_matches(dataset, feature, descriptor, side, part):
     return f"{RESULTS}/{dataset}/matches/{feature}/retrieval-{descriptor}/{side}-{part}.h5"
 
 
+def match_index(dataset, feature, pairs):
+    """The one file that links a list of match parts (`map`, `groundtruth`, or
+    `retrieval-<descriptor>/database`): a job that reads hundreds of parts names one input."""
+    return f"{RESULTS}/{dataset}/matches/{feature}/{pairs}.h5"
+
+
+def indexed_parts(dataset, feature, pairs):
+    if pairs.endswith("/database"):
+        descriptor = pairs[len("retrieval-"):-len("/database")]
+        return [retrieval_matches(dataset, feature, descriptor, "database", part)
+                for part in part_names(shard_counts(dataset).localization)]
+    return match_parts(dataset, feature, pairs)
+
+
 def query_match_parts(dataset, feature, descriptor, part):
     """The matches of one query shard's query pairs under a descriptor (its own and those
     earlier descriptors of the chain matched first): all that Task 2b reads."""
@@ -42,13 +56,12 @@ def query_match_parts(dataset, feature, descriptor, part):
             for d in descriptor_chain(descriptor)]
 
 
-def database_match_parts(dataset, feature, descriptor):
-    """Every database pair's matches a descriptor's local models may use: the map's, and the
-    parts each descriptor of the chain added."""
-    return match_parts(dataset, feature, "map") + [
-        retrieval_matches(dataset, feature, d, "database", part)
-        for d in descriptor_chain(descriptor)
-        for part in part_names(shard_counts(dataset).localization)]
+def database_match_indexes(dataset, feature, descriptor):
+    """Every database pair's matches a descriptor's local models may use, one index per list of
+    parts: the map's, and those each descriptor of the chain added."""
+    return [match_index(dataset, feature, "map")] + [
+        match_index(dataset, feature, f"retrieval-{d}/database")
+        for d in descriptor_chain(descriptor)]
 
 
 rule map_pairs:
@@ -145,3 +158,21 @@ rule match_retrieval_pairs:
         runtime=120,
     script:
         "../scripts/match_retrieval_pairs.py"
+
+
+rule link_match_parts:
+    """Link a list of match parts into one file that every reader of them names."""
+    input:
+        parts=lambda w: indexed_parts(w.dataset, w.feature, w.pairs),
+    output:
+        index=match_index("{dataset}", "{feature}", "{pairs}"),
+    wildcard_constraints:
+        pairs="map|groundtruth|retrieval-(" + wildcard_pattern(DESCRIPTORS) + ")/database",
+    log:
+        f"{LOGS}/{{dataset}}/link_match_parts_{{feature}}_{{pairs}}.log",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/link_match_parts.py"

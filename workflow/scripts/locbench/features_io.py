@@ -347,6 +347,40 @@ class PairMatches:
         return self.scores[self.offsets[p]:self.offsets[p + 1]]
 
 
+MATCH_PARTS = "parts"  # the group of a match index: one external link per part, in order
+
+
+def link_match_parts(path: str | os.PathLike, parts: list[str | os.PathLike]) -> None:
+    """Write (atomically) an index match file: a group ``parts`` of external links, one per
+    part file (``0``, ``1``, ... in order) to its root. A MatchStore over the index reads every
+    part, so that a job needing hundreds of parts (a Task 2a shard: the map's and every
+    descriptor's database pairs) names one file, and its rule one input, per list of parts.
+    Links are relative to the index's folder. A part that cannot be read as a match file, or
+    is itself an index, is a FeatureFileError naming it."""
+    path = Path(path)
+    if not parts:
+        raise ValueError(f"{path}: an index of match parts needs at least one part")
+    folder = os.path.abspath(path.parent)
+    targets = []
+    for part in map(Path, parts):
+        if os.path.abspath(part) == os.path.abspath(path):
+            raise ValueError(f"{path}: the index cannot be one of its own parts")
+        try:
+            with h5py.File(part, "r") as h5:
+                if MATCH_PARTS in h5:
+                    raise FeatureFileError(f"{part}: is an index of match parts, not a part")
+                if not all(key in h5 for key in ("names0", "names1", "offsets", "matches")):
+                    raise FeatureFileError(f"{part}: not a matches file (no names0, names1, "
+                                           "offsets, matches)")
+        except OSError as error:
+            raise FeatureFileError(f"{part}: not a readable matches file: {error}") from error
+        targets.append(Path(os.path.relpath(os.path.abspath(part), folder)).as_posix())
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        group = h5.create_group(MATCH_PARTS)
+        for i, target in enumerate(targets):
+            group[str(i)] = h5py.ExternalLink(target, "/")
+
+
 class MatchStore:
     """Read-only, on-demand access to the pairs of several match files, with PairMatches'
     lookup interface (``pair in store``, ``get``, ``get_scores``, ``len``, ``verified``).
@@ -393,15 +427,35 @@ class MatchStore:
             ids[lo:lo + len(block)] = distinct_ids[inverse.reshape(-1)]
         return ids
 
-    def _build_index(self) -> None:
-        keys, starts, counts, files, flipped = [], [], [], [], []
-        file_dtype = np.int16 if len(self.paths) <= np.iinfo(np.int16).max else np.int32
-        for f, path in enumerate(self.paths):
+    def _sources(self) -> list[tuple[str, "h5py.Group"]]:
+        """(name, group holding names0 ...) of every match file, an index's parts expanded in
+        order (named ``index:part``); the files stay open until close()."""
+        sources = []
+        for path in self.paths:
             try:
                 h5 = h5py.File(path, "r")
             except OSError as error:
                 raise FeatureFileError(f"{path}: not a readable matches file: {error}") from error
             self._files.append(h5)
+            if MATCH_PARTS not in h5:
+                sources.append((path, h5))
+                continue
+            for i in range(len(h5[MATCH_PARTS])):
+                link = h5[MATCH_PARTS].get(str(i), getlink=True)
+                label = f"{path}:{getattr(link, 'filename', i)}"
+                try:
+                    sources.append((label, h5[MATCH_PARTS][str(i)]))
+                except (KeyError, OSError) as error:
+                    raise FeatureFileError(f"{label}: a part of the index cannot be read: "
+                                           f"{error}") from error
+        return sources
+
+    def _build_index(self) -> None:
+        keys, starts, counts, files, flipped = [], [], [], [], []
+        sources = self._sources()
+        file_dtype = np.int16 if len(sources) <= np.iinfo(np.int16).max else np.int32
+        self.paths = [path for path, _ in sources]
+        for f, (path, h5) in enumerate(sources):
             try:
                 names0, names1, offsets = h5["names0"], h5["names1"], h5["offsets"][()]
                 rows = len(h5["matches"])

@@ -66,7 +66,7 @@ def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> 
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
 
 
-def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: list[str],
+def ground_truth_model(*, dataset: str, features: str, pairs: str, matches: str,
                        model: str,
                        stats: str, feature: str, options: TriangulationOptions, seed: int,
                        threads: int = 1) -> None:

@@ -14,14 +14,14 @@ from ..options import TriangulationOptions
 log = logging.getLogger("locbench")
 
 
-def _triangulate(dataset: str, features: str, pairs: str, matches: list[str], model: str,
+def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: str,
                  stats: str,
                  feature: str, options: TriangulationOptions, seed: int, threads: int):
     from ..sfm import model_statistics, triangulate_known_poses, write_model
 
     data = Dataset.read(dataset)
     pair_list = read_pairs(pairs)
-    with MatchStore(matches) as verified, LocalFeatureReader(features) as reader, \
+    with MatchStore([matches]) as verified, LocalFeatureReader(features) as reader, \
             tempfile.TemporaryDirectory() as work_dir:
         reconstruction = triangulate_known_poses(data, None, reader, verified, pair_list,
                                                  options, work_dir, seed=seed,
@@ -34,12 +34,12 @@ def _triangulate(dataset: str, features: str, pairs: str, matches: list[str], mo
     return reconstruction
 
 
-def build_global_map(*, dataset: str, features: str, pairs: str, matches: list[str], model: str,
+def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, model: str,
                      stats: str, index: str, feature: str, options: TriangulationOptions,
                      seed: int, threads: int = 1) -> None:
     """Triangulate the database images' matches with known poses and bundle-adjust the points
     (Task 2b's map: the COLMAP model, and the index localization reads); ``matches``: the
-    parts of the map pairs' matches."""
+    map pairs' matches (the index of their parts, or one file)."""
     from ..sfm import MapIndex
 
     reconstruction = _triangulate(dataset, features, pairs, matches, model, stats, feature,

@@ -4,8 +4,8 @@ from __future__ import annotations
 import logging
 
 from ..dataset import Dataset
-from ..features_io import (LocalFeatureReader, canonical_pair, iter_pairs, write_matches,
-                           write_pairs)
+from ..features_io import (LocalFeatureReader, canonical_pair, iter_pairs,
+                           link_match_parts as link_parts, write_matches, write_pairs)
 from ..logs import Progress
 from ..options import FrustumOptions, LightGlueOptions, MatchingOptions
 from ..retrieval import read_retrieval
@@ -122,3 +122,10 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
     log.info("%d pairs, %d matches, %d pairs verified with known poses (%.1f%% inliers)",
              len(pair_list), len(inlier), n_verified,
              100.0 * inlier.mean() if len(inlier) else 0.0)
+
+
+def link_match_parts(*, parts: list[str], index: str) -> None:
+    """Link a list of match parts into one file that every reader of them names (a Task 2a
+    shard reads the map's and every descriptor's database parts: hundreds on RobotCar)."""
+    link_parts(index, parts)
+    log.info("%s: %d parts linked", index, len(parts))
