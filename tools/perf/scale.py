@@ -679,6 +679,25 @@ def run_scale(out: str | os.PathLike, plan: ScalePlan = FULL, threads: int = 1,
     return result
 
 
+def dry_run(out: str | os.PathLike, plan: ScalePlan, stages: tuple, refit: bool) -> str:
+    """What a run would do: the stages and the plan's sizes, or the refit's input, and the
+    files it writes (the paper's per-job sizes come from config/paper.yaml, checked here)."""
+    out = Path(out)
+    _config(paper=True)  # config/paper.yaml must load and validate
+    lines = [f"python -m tools.perf.scale (dry run, plan {plan.name!r})"]
+    if refit:
+        source = out / "scale.json"
+        lines.append(f"refit from {source}" + ("" if source.is_file() else
+                                               " (absent: run the benchmark first)"))
+    else:
+        lines += [f"  measure {stage}" for stage in stages]
+        lines.append(f"  sizes: {plan}")
+    outputs = ("scale.json", "scale_fits.csv", "scale_jobs.csv", "scale_jobs.md") if refit \
+        else ("scale.csv", "scale.json", "scale_fits.csv", "scale_jobs.csv", "scale_jobs.md")
+    lines.append(f"would write {', '.join(str(out / name) for name in outputs)}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.perf.scale",
                                      description="One job of each heavy stage at three sizes: "
@@ -691,7 +710,15 @@ def main(argv=None) -> int:
     parser.add_argument("--refit", action="store_true",
                         help="recompute the fits and tables from --out's scale.json, measure "
                              "nothing")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print what would be measured or refitted and written; measure "
+                             "and write nothing")
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
+    if args.dry_run:
+        print(dry_run(args.out, QUICK if args.quick else FULL, tuple(args.stages), args.refit))
+        return 0
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(args.threads)
     if args.refit:

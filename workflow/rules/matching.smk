@@ -35,10 +35,16 @@ def retrieval_matches(dataset, feature, descriptor, side, part):
     return f"{RESULTS}/{dataset}/matches/{feature}/retrieval-{descriptor}/{side}-{part}.h5"
 
 
+def match_index_file(dataset, feature, pairs):
+    return f"{RESULTS}/{dataset}/matches/{feature}/{pairs}.h5"
+
+
 def match_index(dataset, feature, pairs):
     """The one file that links a list of match parts (`map`, `groundtruth`, or
-    `retrieval-<descriptor>/database`): a job that reads hundreds of parts names one input."""
-    return f"{RESULTS}/{dataset}/matches/{feature}/{pairs}.h5"
+    `retrieval-<descriptor>/database`): a job that reads hundreds of parts names one input.
+    A list of one part is its own index (no job to link it)."""
+    parts = indexed_parts(dataset, feature, pairs)
+    return parts[0] if len(parts) == 1 else match_index_file(dataset, feature, pairs)
 
 
 def indexed_parts(dataset, feature, pairs):
@@ -165,7 +171,7 @@ rule link_match_parts:
     input:
         parts=lambda w: indexed_parts(w.dataset, w.feature, w.pairs),
     output:
-        index=match_index("{dataset}", "{feature}", "{pairs}"),
+        index=match_index_file("{dataset}", "{feature}", "{pairs}"),
     wildcard_constraints:
         pairs="map|groundtruth|retrieval-(" + wildcard_pattern(DESCRIPTORS) + ")/database",
     log:
