@@ -10,8 +10,10 @@ tests check what a user of ``snakemake all`` gets. What is deliberately differen
 - the retrieval shards hold only the pairs the tested k needs (the workflow matches those of
   the grid's largest k). Each pair is matched independently of the others, so the matches of
   those pairs, and every result at that k, are the same;
-- compute threads default to 1 (LOCBENCH_TEST_THREADS overrides): the CI machine has two cores
-  and is shared.
+- compute threads default to 2, or fewer where the machine has fewer cores
+  (LOCBENCH_TEST_THREADS overrides): the tests run one at a time, and on the 2-core CI machine
+  a one-thread stage left the second core idle (results do not depend on it: the acceptance
+  tests passed with 1 and with 2 threads).
 """
 from __future__ import annotations
 
@@ -42,7 +44,8 @@ from locbench.sfm import read_model
 from .defaults import config
 
 REPO = Path(__file__).resolve().parents[2]
-THREADS = max(1, int(os.environ.get("LOCBENCH_TEST_THREADS", "1")))
+THREADS = max(1, int(os.environ.get("LOCBENCH_TEST_THREADS",
+                                    min(2, len(os.sched_getaffinity(0))))))
 RETRIEVAL_KS = (1, 2, 3, 5, 10)
 
 
