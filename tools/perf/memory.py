@@ -92,13 +92,19 @@ def _map_building(dataset, features, config, threads, folder) -> None:
 
 
 def _task2(task, inputs, config, ks, folder) -> None:
-    from locbench import stages
-    from locbench.options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
-
     # The job of one query shard holding every query (its gathering is a job of its own).
     common = dict(dataset=inputs.dataset, features=inputs.features, ranking=inputs.ranking,
                   matches=inputs.matches, ks=ks, descriptor="oracle-pose", feature="sift",
                   poses=f"{folder}/poses.csv")
+    localize_shard(task, config, inputs.index, **common)
+
+
+def localize_shard(task, config, index, **common) -> None:
+    """One query shard of Task 2a or 2b through its stage, with the options its rule builds
+    from ``config`` (``common``: the stage's paths and run keys)."""
+    from locbench import stages
+    from locbench.options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
+
     seed = config["seed"]
     if task == "task2a":
         stages.localize_local_sfm(
@@ -107,8 +113,8 @@ def _task2(task, inputs, config, ks, folder) -> None:
             triangulation=TriangulationOptions.from_config(config["global_map"]), **common)
     else:
         stages.localize_global_map(
-            index=inputs.index,
-            options=PoseEstimationOptions.from_config(config["task2b"], seed=seed), **common)
+            index=index, options=PoseEstimationOptions.from_config(config["task2b"], seed=seed),
+            **common)
 
 
 WORK = {"baseline": _baseline, "descriptors": _descriptors, "local_features": _local_features,

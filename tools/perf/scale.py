@@ -265,23 +265,11 @@ def work_ransac(dataset, features, matches) -> None:
 
 
 def work_task2(task, dataset, features, ranking, matches, ks, part, folder, index=None) -> None:
-    from locbench import stages
-    from locbench.options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
+    from .memory import localize_shard
 
-    config = _config()
-    seed = config["seed"]
-    common = dict(dataset=dataset, features=features, ranking=ranking, matches=matches,
-                  ks=list(ks), descriptor="generated", feature="generated",
-                  poses=f"{folder}/poses-{task}.csv", part=part)
-    if task == "task2a":
-        stages.localize_local_sfm(
-            pose=PoseEstimationOptions.from_config(config["task2a"], seed=seed),
-            model=LocalModelOptions.from_config(config["task2a"]),
-            triangulation=TriangulationOptions.from_config(config["global_map"]), **common)
-    else:
-        stages.localize_global_map(
-            index=index, options=PoseEstimationOptions.from_config(config["task2b"], seed=seed),
-            **common)
+    localize_shard(task, _config(), index, dataset=dataset, features=features, ranking=ranking,
+                   matches=matches, ks=list(ks), descriptor="generated", feature="generated",
+                   poses=f"{folder}/poses-{task}.csv", part=part)
 
 
 def work_map_index(index) -> None:
