@@ -3,11 +3,9 @@ from locbench import logs
 from locbench.options import LightGlueOptions, MatchingOptions
 from locbench.stages import match_retrieval_pairs
 
-p = snakemake.params
+p, w = snakemake.params, snakemake.wildcards
 logs.setup(snakemake.log[0], snakemake.threads)
-lightglue = (LightGlueOptions.from_config(p.matching["lightglue"])
-             if p.matcher == "lightglue" else None)
-match_retrieval_pairs(**snakemake.input, **snakemake.output, feature=snakemake.wildcards.feature,
-                      options=MatchingOptions.from_config(p.matching), lightglue=lightglue,
-                      lightglue_weights=p.kind, part=snakemake.wildcards.part,
-                      threads=snakemake.threads)
+match_retrieval_pairs(**snakemake.input, **snakemake.output, feature=w.feature, part=w.part,
+                      options=MatchingOptions.from_config(p.matching),
+                      lightglue=LightGlueOptions.of_matcher(p.matching, p.matcher),
+                      lightglue_weights=p.kind, threads=snakemake.threads)

@@ -111,6 +111,12 @@ class LightGlueOptions(_FromConfig):
     width_confidence: float
     filter_threshold: float
 
+    @classmethod
+    def of_matcher(cls, matching: Mapping, matcher: str) -> "LightGlueOptions | None":
+        """The options when a feature's matcher (``matching.matchers``) is LightGlue, else None
+        (mutual nearest neighbours): what every matching rule hands its stage."""
+        return cls.from_config(matching["lightglue"]) if matcher == "lightglue" else None
+
 
 @dataclass(frozen=True)
 class RetrievalOptions(_FromConfig):
