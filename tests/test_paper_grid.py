@@ -151,7 +151,10 @@ def test_paper_grid_dag_builds(workdir, paper):
     assert counts["write_submission"] == len(without_poses) * n_desc * runs_per_descriptor == 528
     assert counts["total"] == 9567  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
-    assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"
+    # A guard against planning that grows out of bounds (it took over 600 s before the match
+    # parts got link indexes), not a speed goal: 60-80 s alone on a 2-core machine, and the
+    # suite runs it beside another test worker.
+    assert seconds < 240, f"the dry run of the paper grid took {seconds:.0f} s"
 
 
 def test_paper_config_is_the_authors_benchmark(paper):
