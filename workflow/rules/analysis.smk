@@ -57,9 +57,7 @@ rule predictiveness_table:
         rankings=ranking_files(),
         relevance=relevance_files(),
         bounds=BOUNDS,
-        evaluation=config["evaluation"],
-        correlation=config["correlation"],
-        seed=config["seed"],
+        options=stage_options("predictiveness_table", config),
     log:
         f"{LOGS}/tables/predictiveness.log",
     benchmark:
@@ -87,13 +85,10 @@ rule descriptor_comparison_table:
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
-        retrieval_ks=GRID.k["retrieval"],
         bounds=BOUNDS,
         oracles=ORACLES,
         order=GRID.descriptors,
-        evaluation=config["evaluation"],
-        correlation=config["correlation"],
-        seed=config["seed"],
+        options=stage_options("descriptor_comparison_table", config),
     log:
         f"{LOGS}/tables/descriptor_comparison.log",
     benchmark:
@@ -120,9 +115,7 @@ rule failures_table:
         relevance=relevance_files(),
         relevance_kind="covisibility",
         oracle=ORACLES[0] if ORACLES else None,
-        evaluation=config["evaluation"],
-        correlation=config["correlation"],
-        seed=config["seed"],
+        options=stage_options("failures_table", config),
     log:
         f"{LOGS}/tables/failures.log",
     threads: 1
@@ -149,7 +142,7 @@ rule gallery:
         relevance=lambda w: relevance_files()[w.dataset],
         threshold="5m,10deg",
         relevance_kind="covisibility",
-        queries=config["gallery"]["queries"],
+        options=stage_options("gallery", config),
     log:
         f"{LOGS}/{{dataset}}/gallery_k{{k}}.log",
     threads: 1

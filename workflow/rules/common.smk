@@ -3,6 +3,7 @@ import os
 
 from locbench.evaluation import run_labels
 from locbench.sharding import PART_PATTERN, ShardCounts, part_names
+from locbench.wiring.options import stage_options
 
 RESULTS = "results"
 # What summarises a run (its tables, figures and galleries) lands in a folder of its own, so
@@ -80,25 +81,6 @@ def evaluated_datasets():
     return [d for d in GRID.datasets if has_query_ground_truth(d)]
 
 
-def global_map_section(dataset):
-    """The global_map section with the dataset's own overrides (RobotCar: top-N pairs)."""
-    return {**config["global_map"], **DATASETS[dataset].get("global_map", {})}
-
-
-def with_dataset_paths(entry, dataset):
-    """An entry with `{dataset}` and `{dataset_path}` replaced in its string values."""
-    path = DATASETS[dataset].get("path", "")
-
-    def fill(value):
-        if isinstance(value, str):
-            return value.replace("{dataset_path}", path).replace("{dataset}", dataset)
-        if isinstance(value, list):
-            return [fill(v) for v in value]
-        return value
-
-    return {key: fill(value) for key, value in entry.items()}
-
-
 def descriptor_kind(name):
     return DESCRIPTORS[name]["kind"]
 
@@ -165,13 +147,6 @@ def localization_targets(task):
     submissions = [f"{run_dir(*run)}/submission.txt" for run in runs
                    if not has_query_ground_truth(run[0])]
     return list(dict.fromkeys(jobs)) + submissions
-
-
-def naming_section(wildcards):
-    """The keys of a dataset entry that name queries in the submission file."""
-    entry = DATASETS[wildcards.dataset]
-    return {key: entry[key] for key in ("submission_prefix", "submission_basename",
-                                        "submission_components")}
 
 
 def cost_measurements():

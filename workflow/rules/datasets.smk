@@ -24,7 +24,7 @@ rule generate_synthetic_scene:
     wildcard_constraints:
         dataset=wildcard_pattern(SYNTHETIC),
     params:
-        scene=lambda w: {k: v for k, v in DATASETS[w.dataset].items() if k != "format"},
+        options=lambda w: stage_options("generate_synthetic_scene", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/generate_synthetic_scene.log",
     benchmark:
@@ -44,7 +44,7 @@ rule import_dataset:
     output:
         dataset=f"{RESULTS}/{{dataset}}/dataset.json",
     params:
-        entry=lambda w: DATASETS[w.dataset],
+        options=lambda w: stage_options("import_dataset", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/import_dataset.log",
     threads: 1

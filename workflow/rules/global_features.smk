@@ -5,10 +5,6 @@
 FITTED_DESCRIPTORS = [n for n in IMAGE_DESCRIPTORS if n not in TRAINED]
 
 
-def descriptor_entry(wildcards):
-    return with_dataset_paths(DESCRIPTORS[wildcards.descriptor], wildcards.dataset)
-
-
 def descriptor_model(wildcards):
     """What an encoding reads: the fit on the training split, the model trained on it, or
     that model fine-tuned on the dataset's own mapping images."""
@@ -30,8 +26,7 @@ rule fit_global_descriptor:
     wildcard_constraints:
         descriptor=wildcard_pattern(FITTED_DESCRIPTORS),
     params:
-        entry=lambda w: DESCRIPTORS[w.descriptor],
-        seed=config["seed"],
+        options=lambda w: stage_options("fit_global_descriptor", config, descriptor=w.descriptor),
     log:
         f"{LOGS}/training/fit_global_descriptor_{{descriptor}}.log",
     benchmark:
@@ -55,8 +50,7 @@ rule encode_global_descriptors:
     wildcard_constraints:
         descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
     params:
-        entry=descriptor_entry,
-        seed=config["seed"],
+        options=lambda w: stage_options("encode_global_descriptors", config, w.dataset, descriptor=w.descriptor),
     log:
         f"{LOGS}/{{dataset}}/encode_global_descriptors_{{descriptor}}.log",
     benchmark:
@@ -79,8 +73,7 @@ rule import_precomputed_descriptors:
         descriptor=wildcard_pattern([n for n, d in DESCRIPTORS.items()
                                      if d["kind"] == "precomputed"]),
     params:
-        entry=descriptor_entry,
-        seed=config["seed"],
+        options=lambda w: stage_options("import_precomputed_descriptors", config, w.dataset, descriptor=w.descriptor),
     log:
         f"{LOGS}/{{dataset}}/import_precomputed_descriptors_{{descriptor}}.log",
     threads: 1

@@ -58,7 +58,7 @@ rule pose_relevance:
     output:
         relevance=f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
     params:
-        relevance=config["relevance"],
+        options=stage_options("pose_relevance", config),
     log:
         f"{LOGS}/{{dataset}}/pose_relevance.log",
     threads: 1
@@ -96,7 +96,7 @@ rule ground_truth_pairs:
     output:
         pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        options=lambda w: stage_options("ground_truth_pairs", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/ground_truth_pairs.log",
     threads: 1
@@ -118,8 +118,7 @@ rule ground_truth_model:
         model=directory(f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}"),
         stats=f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}_stats.json",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
-        seed=config["seed"],
+        options=lambda w: stage_options("ground_truth_model", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/ground_truth_model_{{feature}}.log",
     benchmark:

@@ -15,7 +15,7 @@ rule extract_local_features:
     output:
         features=f"{RESULTS}/{{dataset}}/features/{{feature}}/{{part}}.h5",
     params:
-        entry=lambda w: with_dataset_paths(FEATURES[w.feature], w.dataset),
+        options=lambda w: stage_options("extract_local_features", config, w.dataset, feature=w.feature),
     log:
         f"{LOGS}/{{dataset}}/extract_local_features_{{feature}}_{{part}}.log",
     benchmark:

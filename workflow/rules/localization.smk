@@ -18,10 +18,7 @@ rule approximate_poses:
     wildcard_constraints:
         descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
     params:
-        methods=GRID.task1_methods,
-        ks=GRID.k["task1"],
-        task1=config["task1"],
-        evaluation=config["evaluation"],
+        options=stage_options("approximate_poses", config),
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1
@@ -42,10 +39,7 @@ rule approximate_poses_of_bound:
     wildcard_constraints:
         descriptor=wildcard_pattern(BOUNDS),
     params:
-        methods=["ewb"],
-        ks=GRID.k["task1"],
-        task1=config["task1"],
-        evaluation=config["evaluation"],
+        options=stage_options("approximate_poses_of_bound", config),
     log:
         f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
     threads: 1
@@ -72,10 +66,7 @@ rule localize_local_sfm:
     output:
         poses=localization_shard("task2a"),
     params:
-        ks=GRID.k["task2a"],
-        task2a=config["task2a"],
-        global_map=lambda w: global_map_section(w.dataset),
-        seed=config["seed"],
+        options=lambda w: stage_options("localize_local_sfm", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.log",
     benchmark:
@@ -104,9 +95,7 @@ rule localize_global_map:
     output:
         poses=localization_shard("task2b"),
     params:
-        ks=GRID.k["task2b"],
-        task2b=config["task2b"],
-        seed=config["seed"],
+        options=stage_options("localize_global_map", config),
     log:
         f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.log",
     benchmark:
@@ -130,7 +119,7 @@ rule gather_localization:
     wildcard_constraints:
         task="task2a|task2b",
     params:
-        evaluation=config["evaluation"],
+        options=stage_options("gather_localization", config),
     log:
         f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{feature}}_gather.log",
     threads: 1
@@ -161,7 +150,7 @@ rule write_submission:
         variant=wildcard_pattern([*GRID.task1_methods, *FEATURES]),
     params:
         method=submission_method,
-        naming=naming_section,
+        options=lambda w: stage_options("write_submission", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{variant}}_k{{k}}_submission.log",
     localrule: True

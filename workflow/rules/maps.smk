@@ -12,8 +12,7 @@ rule build_global_map:
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",
         index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
-        seed=config["seed"],
+        options=lambda w: stage_options("build_global_map", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/build_global_map_{{feature}}.log",
     benchmark:

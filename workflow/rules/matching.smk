@@ -7,14 +7,6 @@
 # dataset's `shards`).
 
 
-def query_k():
-    return max([max(GRID.k[t]) for t in TASK2], default=0)
-
-
-def local_sfm_k():
-    return max(GRID.k["task2a"]) if "task2a" in TASK2 else 0
-
-
 def descriptor_chain(descriptor):
     """The grid descriptors up to and including this one (the shards its pairs are spread over)."""
     order = list(GRID.descriptors)
@@ -77,7 +69,7 @@ rule map_pairs:
     output:
         pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        options=lambda w: stage_options("map_pairs", config, w.dataset),
     log:
         f"{LOGS}/{{dataset}}/map_pairs.log",
     threads: 1
@@ -98,8 +90,7 @@ rule retrieval_pairs:
         query_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-query.txt",
         database_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-database.txt",
     params:
-        query_k=query_k(),
-        local_sfm_k=local_sfm_k(),
+        options=stage_options("retrieval_pairs", config),
     log:
         f"{LOGS}/{{dataset}}/retrieval_pairs_{{descriptor}}.log",
     threads: 1
@@ -121,11 +112,9 @@ rule match_features:
     wildcard_constraints:
         pairs="map|groundtruth",
     params:
-        matching=config["matching"],
+        options=lambda w: stage_options("match_features", config, w.dataset, feature=w.feature),
         # The GT model may use query poses; localization shards must never see them.
         verify_queries_with_poses=lambda w: w.pairs == "groundtruth",
-        matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
-        kind=lambda w: FEATURES[w.feature]["kind"],
     log:
         f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.log",
     benchmark:
@@ -151,9 +140,7 @@ rule match_retrieval_pairs:
         database_matches=retrieval_matches("{dataset}", "{feature}", "{descriptor}",
                                            "database", "{part}"),
     params:
-        matching=config["matching"],
-        matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
-        kind=lambda w: FEATURES[w.feature]["kind"],
+        options=lambda w: stage_options("match_retrieval_pairs", config, w.dataset, feature=w.feature),
     log:
         f"{LOGS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.log",
     benchmark:

@@ -22,9 +22,7 @@ rule retrieve:
         ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
         pairs=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_pairs.txt",
     params:
-        entry=lambda w: DESCRIPTORS[w.descriptor],
-        seed=config["seed"],
-        retrieval=config["retrieval"],
+        options=lambda w: stage_options("retrieve", config, w.dataset, descriptor=w.descriptor),
     log:
         f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}.log",
     benchmark:
@@ -47,10 +45,7 @@ rule retrieve_for_task1:
     wildcard_constraints:
         descriptor=wildcard_pattern(TASK1_ORACLES),
     params:
-        entry=lambda w: DESCRIPTORS[w.descriptor],
-        seed=config["seed"],
-        retrieval=config["retrieval"],
-        thresholds=config["evaluation"]["thresholds"],
+        options=lambda w: stage_options("retrieve_for_task1", config, w.dataset, descriptor=w.descriptor),
     log:
         f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}@task1.log",
     benchmark:
@@ -73,7 +68,7 @@ rule retrieval_metrics:
     output:
         metrics=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_metrics.csv",
     params:
-        ks=GRID.k["retrieval"],
+        options=stage_options("retrieval_metrics", config),
     log:
         f"{LOGS}/{{dataset}}/retrieval_metrics_{{descriptor}}.log",
     threads: 1

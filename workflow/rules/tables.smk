@@ -113,9 +113,7 @@ rule correlation_table:
         rankings=ranking_files(),
         relevance=relevance_files(),
         bounds=BOUNDS,
-        evaluation=config["evaluation"],
-        correlation=config["correlation"],
-        seed=config["seed"],
+        options=stage_options("correlation_table", config),
     log:
         f"{LOGS}/tables/correlation.log",
     benchmark:

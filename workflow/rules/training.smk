@@ -107,9 +107,7 @@ rule train_global_descriptor:
         datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
         features=training_inputs(GRID.training)["features"],
         observations=[observations_of(d) for d in GRID.training],
-        entry=lambda w: {k: v for k, v in DESCRIPTORS[w.descriptor].items()
-                         if k != "fine_tune"},
-        seed=config["seed"],
+        options=lambda w: stage_options("train_global_descriptor", config, descriptor=w.descriptor),
     log:
         f"{LOGS}/training/train_global_descriptor_{{descriptor}}.log",
     benchmark:
@@ -138,8 +136,7 @@ rule fine_tune_global_descriptor:
         descriptor=wildcard_pattern(FINE_TUNED),
     params:
         observations=lambda w: observations_of(w.dataset),
-        entry=lambda w: DESCRIPTORS[w.descriptor],
-        seed=config["seed"],
+        options=lambda w: stage_options("fine_tune_global_descriptor", config, w.dataset, descriptor=w.descriptor),
     log:
         f"{LOGS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.log",
     benchmark:

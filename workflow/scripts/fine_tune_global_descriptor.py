@@ -1,11 +1,8 @@
 """Rule fine_tune_global_descriptor: locbench.stages.fine_tune_global_descriptor."""
 from locbench import logs
-from locbench.options import DescriptorSpec
 from locbench.stages import fine_tune_global_descriptor
 
 p, i = snakemake.params, snakemake.input
 logs.setup(snakemake.log[0], snakemake.threads)
 fine_tune_global_descriptor(**snakemake.output, base=i.base, dataset=i.dataset,
-                            features=i.features, observations=p.observations,
-                            descriptor=DescriptorSpec.from_config(snakemake.wildcards.descriptor,
-                                                                  p.entry, p.seed))
+                            features=i.features, observations=p.observations, **p.options)

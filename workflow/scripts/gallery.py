@@ -7,4 +7,4 @@ logs.setup(snakemake.log[0], snakemake.threads)
 gallery(**snakemake.output, dataset=snakemake.input.dataset, outcomes=snakemake.input.outcomes,
         runs=p.runs, pages=p.pages,
         rankings=p.rankings, relevance=p.relevance, threshold=p.threshold,
-        relevance_kind=p.relevance_kind, queries=p.queries)
+        relevance_kind=p.relevance_kind, **p.options)

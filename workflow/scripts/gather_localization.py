@@ -1,10 +1,9 @@
 """Rule gather_localization: locbench.stages.gather_localization."""
 from locbench import logs
-from locbench.options import thresholds_from_config
 from locbench.stages import gather_localization
 
 w = snakemake.wildcards
 logs.setup(snakemake.log[0], snakemake.threads)
 gather_localization(dataset=snakemake.input.dataset, shards=list(snakemake.input.shards),
-                    **snakemake.output, task=w.task, descriptor=w.descriptor, feature=w.feature,
-                    thresholds=thresholds_from_config(snakemake.params.evaluation))
+                    **snakemake.output, **snakemake.params.options, task=w.task,
+                    descriptor=w.descriptor, feature=w.feature)

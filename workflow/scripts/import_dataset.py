@@ -3,5 +3,5 @@ from locbench import logs
 from locbench.stages import import_dataset
 
 logs.setup(snakemake.log[0], snakemake.threads)
-import_dataset(**snakemake.input, **snakemake.output, name=snakemake.wildcards.dataset,
-               entry=snakemake.params.entry, threads=snakemake.threads)
+import_dataset(**snakemake.input, **snakemake.output, **snakemake.params.options,
+               name=snakemake.wildcards.dataset, threads=snakemake.threads)

@@ -3,5 +3,5 @@ from locbench import logs
 from locbench.stages import retrieval_metrics
 
 logs.setup(snakemake.log[0], snakemake.threads)
-retrieval_metrics(**snakemake.input, **snakemake.output,
-                  descriptor=snakemake.wildcards.descriptor, ks=snakemake.params.ks)
+retrieval_metrics(**snakemake.input, **snakemake.output, **snakemake.params.options,
+                  descriptor=snakemake.wildcards.descriptor)

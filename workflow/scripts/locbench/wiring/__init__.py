@@ -1,0 +1,1 @@
+"""How the configuration, the file layout and the stages are wired together."""
