@@ -21,11 +21,8 @@ sys.path.insert(0, str(REPO / "tests"))
 import pandas as pd  # noqa: E402
 
 from helpers import acceptance as wf  # noqa: E402
-from helpers.defaults import config  # noqa: E402
 from locbench import stages  # noqa: E402
 from locbench.features_io import read_matches, write_matches  # noqa: E402
-from locbench.options import (LocalModelOptions, PoseEstimationOptions,  # noqa: E402
-                              TriangulationOptions)
 from locbench.verification import verify_query_pairs_by_ransac  # noqa: E402
 
 K = 5
@@ -44,28 +41,30 @@ def ransac_verified(run: "wf.Run", shard: str, feature: str) -> str:
     from locbench.dataset import Dataset
     from locbench.features_io import LocalFeatureReader
 
-    matching = config()["matching"]
+    matching = run.options("match_features", feature=feature)["options"]
     matches = read_matches(shard)
     with LocalFeatureReader(run.features_path(feature)) as reader:
         verify_query_pairs_by_ransac(Dataset.read(run.dataset_path), reader, matches,
-                                     matches.inlier, matching["query_ransac_threshold_px"],
-                                     matching["query_min_inliers"])
+                                     matches.inlier, matching.query_ransac_threshold_px,
+                                     matching.query_min_inliers)
     out = shard.replace(".h5", "-ransac.h5")
     write_matches(out, matches, {"feature": feature})
     return out
 
 
 def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]:
-    cfg = config()
     rows = []
     query_shard, database_shard = run.retrieval_shard(descriptor, K, feature)
     verified = ransac_verified(run, query_shard, feature)
     for variant, (pose_changes, triangulation_changes, ransac) in VARIANTS.items():
         for task in ("task2a", "task2b"):
-            pose = dataclasses.replace(
-                PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"]), **pose_changes)
-            filters = dataclasses.replace(TriangulationOptions.from_config(run.global_map_section),
-                                          **triangulation_changes)
+            # The rules' options of this dataset, with the variant's changes.
+            local_sfm = run.options("localize_local_sfm")
+            pose = dataclasses.replace(local_sfm["pose"] if task == "task2a" else
+                                       run.options("localize_global_map")["options"],
+                                       **pose_changes)
+            map_options = run.options("build_global_map")
+            filters = dataclasses.replace(map_options["options"], **triangulation_changes)
             with tempfile.TemporaryDirectory() as tmp:
                 files = {part: f"{tmp}/{part}.csv" for part in ("poses", "errors", "accuracy")}
                 shard = f"{tmp}/shard-1of1.csv"
@@ -82,17 +81,16 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                             dataset=str(run.dataset_path), features=run.features_path(feature),
                             pairs=run.pairs_path("map"), matches=run.matches_path("map", feature),
                             model=f"{tmp}/model", stats=f"{tmp}/stats.json", index=index,
-                            feature=feature, options=filters, seed=cfg["seed"])
+                            feature=feature, options=filters, seed=map_options["seed"])
                     else:
                         index = run.model_path("map", feature)[0] + "_index.npz"
                     stages.localize_global_map(index=index, options=pose, **common)
                 else:
-                    stages.localize_local_sfm(pose=pose,
-                                              model=LocalModelOptions.from_config(cfg["task2a"]),
+                    stages.localize_local_sfm(pose=pose, model=local_sfm["model"],
                                               triangulation=filters, **common)
                 stages.gather_localization(dataset=str(run.dataset_path), shards=[shard],
                                            task=task, descriptor=descriptor, feature=feature,
-                                           thresholds=wf.thresholds(), **files)
+                                           **run.options("gather_localization"), **files)
                 accuracy = pd.read_csv(files["accuracy"])
             for _, row in accuracy[accuracy.subset == "all"].iterrows():
                 rows.append({"dataset": run.name, "descriptor": descriptor, "task": task,
@@ -124,11 +122,11 @@ def main() -> int:
     from locbench.relevance import dataset_pose_relevance
 
     for run in runs:
-        r = config()["relevance"]
-        axis, _ = dataset_pose_relevance(run.dataset, r["max_distance_m"], r["max_angle_deg"],
+        r = run.options("pose_relevance")["options"]
+        axis, _ = dataset_pose_relevance(run.dataset, r.max_distance_m, r.max_angle_deg,
                                          "optical_axis")
-        rotation, _ = dataset_pose_relevance(run.dataset, r["max_distance_m"],
-                                             r["max_angle_deg"], "rotation")
+        rotation, _ = dataset_pose_relevance(run.dataset, r.max_distance_m, r.max_angle_deg,
+                                             "rotation")
         print(f"{run.name}: pose relevance by optical axes and by rotation disagree on "
               f"{int((axis != rotation).sum())} of {axis.size} (query, database) pairs; "
               f"{axis.sum()} vs {rotation.sum()} relevant")

@@ -1,14 +1,17 @@
 """The workflow's stages, run in-process on one dataset, for the acceptance tests.
 
 Each method of ``Run`` calls the stage function of one rule (locbench.stages) with the options
-of config/config.yaml, validated against config/schema.yaml as the Snakefile does, so that the
-tests check what a user of ``snakemake all`` gets. What is deliberately different:
+the rule passes (locbench.wiring.options.stage_options) for config/config.yaml, validated
+against config/schema.yaml as the Snakefile does, so that the tests check what a user of
+``snakemake all`` gets. What is deliberately different:
 
 - a run keeps its outputs in a per-session temporary folder and computes each one once
   (``functools.lru_cache`` on the constructors), so that test_acceptance_retrieval, _maps and
   _localization share SIFT, DenseVLAD, the matches and the maps when they run in one session;
-- the retrieval shards hold only the pairs the tested k needs (the workflow matches those of
-  the grid's largest k). Each pair is matched independently of the others, so the matches of
+- a run's dataset is added to the configuration (``defaults.config_with_dataset``) at the
+  size a test asks for;
+- a localization run computes the tested method and k only, and the retrieval shards hold only
+  the pairs that k needs (the workflow matches those of the grid's largest k). Each pair is matched independently of the others, so the matches of
   those pairs, and every result at that k, are the same;
 - compute threads default to 2, or fewer where the machine has fewer cores
   (LOCBENCH_TEST_THREADS overrides): the tests run one at a time, and on the 2-core CI machine
@@ -32,16 +35,14 @@ from locbench import stages
 from locbench.dataset import Dataset
 from locbench.evaluation import run_labels
 from locbench.features_io import read_pairs
-from locbench.options import (DescriptorSpec, FeatureSpec, FrustumOptions, LocalModelOptions,
-                              MatchingOptions, PoseEstimationOptions, PoseRelevanceOptions,
-                              RetrievalOptions, SubmissionNaming, SyntheticSceneOptions,
-                              TriangulationOptions, thresholds_from_config)
+from locbench.options import DescriptorSpec
 from locbench.query_results import read_query_poses
 from locbench.relevance import read_relevance
 from locbench.retrieval import ORACLE_RELEVANCE, read_retrieval
 from locbench.sfm import read_model
+from locbench.wiring.options import stage_options
 
-from .defaults import config
+from .defaults import config, config_with_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 THREADS = max(1, int(os.environ.get("LOCBENCH_TEST_THREADS",
@@ -57,7 +58,7 @@ def session_dir() -> Path:
 
 
 def thresholds() -> list[tuple[float, float]]:
-    return thresholds_from_config(config()["evaluation"])
+    return stage_options("gather_localization", config())["thresholds"]
 
 
 class Run:
@@ -67,11 +68,13 @@ class Run:
         self.name = name
         self.entry = entry
         self.kapture_root = kapture_root  # synthetic scenes: the generator's kapture (exact GT)
+        self.config = config_with_dataset(name, entry)
         self.root = session_dir() / name
         self.root.mkdir(parents=True, exist_ok=True)
         self.dataset_path = self.root / "dataset.json"
-        stages.import_dataset(dataset=str(self.dataset_path), name=name, entry=entry,
-                              kapture=None if kapture_root is None else str(kapture_root))
+        stages.import_dataset(dataset=str(self.dataset_path), name=name,
+                              kapture=None if kapture_root is None else str(kapture_root),
+                              **self.options("import_dataset"))
         self.dataset = Dataset.read(self.dataset_path)
         self._cache: dict = {}
 
@@ -85,9 +88,9 @@ class Run:
         path.parent.mkdir(parents=True, exist_ok=True)
         return str(path)
 
-    @property
-    def global_map_section(self) -> dict:
-        return {**config()["global_map"], **self.entry.get("global_map", {})}
+    def options(self, rule: str, **wildcards) -> dict:
+        """What the rule passes its stage for this dataset (``wildcards``: descriptor, feature)."""
+        return stage_options(rule, self.config, self.name, **wildcards)
 
     # -- local features, pairs, matches, maps ---------------------------------------------------
 
@@ -97,7 +100,7 @@ class Run:
             path = self._path("features", f"{feature}.h5")
             stages.extract_local_features(
                 dataset=str(self.dataset_path), features=path, threads=THREADS,
-                feature=FeatureSpec.from_config(feature, config()["features"][feature]))
+                **self.options("extract_local_features", feature=feature))
             return path
         return self._once(("features", feature), compute)
 
@@ -105,9 +108,8 @@ class Run:
         """map_pairs (pairs/map.txt, database only) or ground_truth_pairs (pairs/groundtruth.txt)."""
         def compute():
             path = self._path("pairs", f"{shard}.txt")
-            stage = stages.ground_truth_pairs if shard == "groundtruth" else stages.map_pairs
-            stage(dataset=str(self.dataset_path), pairs=path,
-                  options=FrustumOptions.from_config(self.global_map_section))
+            rule = "ground_truth_pairs" if shard == "groundtruth" else "map_pairs"
+            getattr(stages, rule)(dataset=str(self.dataset_path), pairs=path, **self.options(rule))
             return path
         return self._once(("pairs", shard), compute)
 
@@ -119,7 +121,7 @@ class Run:
         path = self._path("matches", feature, f"{shard}.h5")
         stages.match_features(dataset=str(self.dataset_path), features=self.features_path(feature),
                               pairs=pairs_path, matches=path, feature=feature,
-                              options=MatchingOptions.from_config(config()["matching"]),
+                              **self.options("match_features", feature=feature),
                               verify_queries_with_poses=shard == "groundtruth", threads=THREADS)
         return path
 
@@ -136,13 +138,13 @@ class Run:
             folder = self._path("maps" if shard == "map" else "ground_truth",
                                 f"{shard}_{feature}_model")
             stats = folder + "_stats.json"
-            stage, index = ((stages.build_global_map, {"index": folder + "_index.npz"})
-                            if shard == "map" else (stages.ground_truth_model, {}))
-            stage(dataset=str(self.dataset_path), features=self.features_path(feature),
-                  pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
-                  model=folder, stats=stats, feature=feature,
-                  options=TriangulationOptions.from_config(self.global_map_section),
-                  seed=config()["seed"], threads=THREADS, **index)
+            rule, index = (("build_global_map", {"index": folder + "_index.npz"})
+                           if shard == "map" else ("ground_truth_model", {}))
+            getattr(stages, rule)(
+                dataset=str(self.dataset_path), features=self.features_path(feature),
+                pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
+                model=folder, stats=stats, feature=feature, threads=THREADS,
+                **self.options(rule), **index)
             with open(stats) as f:
                 return folder, json.load(f)
         return self._once(("model", shard, feature), compute)
@@ -168,16 +170,15 @@ class Run:
             path = self._path("ground_truth", f"{kind}{'_' + source if source else ''}.h5")
             if kind == "pose":
                 stages.pose_relevance(dataset=str(self.dataset_path), relevance=path,
-                                      options=PoseRelevanceOptions.from_config(
-                                          config()["relevance"]))
+                                      **self.options("pose_relevance"))
             elif source == "exact":
                 stages.covisibility_relevance(dataset=str(self.dataset_path), relevance=path,
                                               kapture=str(self.kapture_root))
             else:
                 # The workflow's choice for a dataset without observations of its own: the
                 # configured feature, else the grid's first (covisibility_source).
-                feature = (config()["relevance"]["covisibility_feature"]
-                           or config()["grid"]["features"][0])
+                feature = (self.config["relevance"]["covisibility_feature"]
+                           or self.config["grid"]["features"][0])
                 model, _ = self.model_path("groundtruth", feature)
                 stages.covisibility_relevance(dataset=str(self.dataset_path), relevance=path,
                                               model=model)
@@ -190,7 +191,7 @@ class Run:
     # -- global descriptors and retrieval -----------------------------------------------------
 
     def descriptor(self, name: str) -> DescriptorSpec:
-        return DescriptorSpec.from_config(name, config()["descriptors"][name], config()["seed"])
+        return self.options("retrieve", descriptor=name)["descriptor"]
 
     def descriptors_path(self, descriptor: str) -> str:
         """fit_global_descriptor (on the training split) + encode_global_descriptors"""
@@ -198,8 +199,9 @@ class Run:
             path = self._path("global", descriptor, "descriptors.h5")
             stages.encode_global_descriptors(dataset=str(self.dataset_path),
                                              model=fitted_model(descriptor), descriptors=path,
-                                             descriptor=self.descriptor(descriptor),
-                                             threads=THREADS)
+                                             threads=THREADS,
+                                             **self.options("encode_global_descriptors",
+                                                            descriptor=descriptor))
             return path
         return self._once(("descriptors", descriptor), compute)
 
@@ -215,8 +217,7 @@ class Run:
             path = self._path("retrieval", f"{descriptor}.h5")
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
                             pairs=self._path("retrieval", f"{descriptor}_pairs.txt"),
-                            descriptor=spec,
-                            options=RetrievalOptions.from_config(config()["retrieval"]), **inputs)
+                            **self.options("retrieve", descriptor=descriptor), **inputs)
             return path
         return self._once(("retrieval", descriptor), compute)
 
@@ -231,8 +232,7 @@ class Run:
             path = self._path("retrieval", f"{descriptor}@task1.h5")
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
                             pairs=self._path("retrieval", f"{descriptor}@task1_pairs.txt"),
-                            descriptor=spec, task1_thresholds=thresholds(),
-                            options=RetrievalOptions.from_config(config()["retrieval"]))
+                            **self.options("retrieve_for_task1", descriptor=descriptor))
             return path
         return self._once(("retrieval@task1", descriptor), compute)
 
@@ -283,18 +283,12 @@ class Run:
 
     def _write_submission(self, outputs) -> None:
         stages.write_submission(poses=outputs.poses, method=outputs.method, k=outputs.k,
-                                naming=self._naming(), submission=outputs.submission)
-
-    def _naming(self) -> SubmissionNaming:
-        return SubmissionNaming.from_config({"submission_prefix": "",
-                                             "submission_basename": False,
-                                             "submission_components": None, **self.entry})
+                                submission=outputs.submission, **self.options("write_submission"))
 
     def localize(self, task: str, descriptor: str, k: int, feature: str = "sift"):
         """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the run's
         outputs."""
         def compute():
-            cfg = config()
             outputs = self._run_outputs(task, descriptor, feature, k)
             # One query shard holding every query, gathered into the job files as the
             # workflow's gather_localization does.
@@ -303,19 +297,17 @@ class Run:
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
                                    *self.retrieval_shard(descriptor, k, feature)],
-                          ks=[k], descriptor=descriptor, feature=feature, poses=shard)
-            pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
+                          descriptor=descriptor, feature=feature, poses=shard)
             if task == "task2b":
                 folder, _ = self.model_path("map", feature)
-                stages.localize_global_map(index=folder + "_index.npz", options=pose, **common)
+                stages.localize_global_map(index=folder + "_index.npz", **common,
+                                           **{**self.options("localize_global_map"), "ks": [k]})
             else:
-                stages.localize_local_sfm(
-                    pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),
-                    triangulation=TriangulationOptions.from_config(self.global_map_section),
-                    **common)
+                stages.localize_local_sfm(**common,
+                                          **{**self.options("localize_local_sfm"), "ks": [k]})
             stages.gather_localization(dataset=str(self.dataset_path), shards=[shard], task=task,
                                        descriptor=descriptor, feature=feature,
-                                       thresholds=thresholds(), poses=outputs.poses,
+                                       **self.options("gather_localization"), poses=outputs.poses,
                                        errors=outputs.errors, accuracy=outputs.accuracy)
             self._write_submission(outputs)
             return outputs
@@ -325,14 +317,14 @@ class Run:
         """approximate_poses (Task 1); the run's outputs."""
         def compute():
             outputs = self._run_outputs("task1", descriptor, method, k)
-            spec = self.descriptor(descriptor)
-            inputs = ({} if spec.kind in ("oracle", "random")
-                      else {"descriptors": self.descriptors_path(descriptor)})
+            bound = self.descriptor(descriptor).kind in ("oracle", "random")
+            inputs = {} if bound else {"descriptors": self.descriptors_path(descriptor)}
+            rule = "approximate_poses_of_bound" if bound else "approximate_poses"
             stages.approximate_poses(
                 dataset=str(self.dataset_path), ranking=self.task1_ranking_path(descriptor),
-                methods=[method], ks=[k], alpha=config()["task1"]["alpha"],
-                thresholds=thresholds(), descriptor=descriptor, poses=outputs.poses,
-                errors=outputs.errors, accuracy=outputs.accuracy, **inputs)
+                descriptor=descriptor, poses=outputs.poses, errors=outputs.errors,
+                accuracy=outputs.accuracy, **inputs,
+                **{**self.options(rule), "methods": [method], "ks": [k]})
             self._write_submission(outputs)
             return outputs
         return self._once(("task1", descriptor, method, k), compute)
@@ -375,8 +367,8 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
     kapture_root = session_dir() / name / "kapture"
     entry = {"format": "synthetic", "scene": kind, "seed": seed, "n_mapping": n_mapping,
              "n_query": n_query, "width": width, "height": height, "layout": {}}
-    stages.generate_synthetic_scene(kapture=str(kapture_root),
-                                    scene=SyntheticSceneOptions.from_config(entry))
+    stages.generate_synthetic_scene(kapture=str(kapture_root), **stage_options(
+        "generate_synthetic_scene", config_with_dataset(name, entry), name))
     # The default config's own options for this scene (the corridor's shorter frusta).
     for defined in config()["datasets"].values():
         if defined.get("scene") == kind and "global_map" in defined:
@@ -396,10 +388,12 @@ def training_split() -> tuple[str, ...]:
     for name in config()["grid"]["training"]:
         entry = {**config()["datasets"][name], **TRAINING_SIZE}
         root = session_dir() / name
+        sized = config_with_dataset(name, entry)
         stages.generate_synthetic_scene(kapture=str(root / "kapture"),
-                                        scene=SyntheticSceneOptions.from_config(entry))
-        stages.import_dataset(dataset=str(root / "dataset.json"), name=name, entry=entry,
-                              kapture=str(root / "kapture"))
+                                        **stage_options("generate_synthetic_scene", sized, name))
+        stages.import_dataset(dataset=str(root / "dataset.json"), name=name,
+                              kapture=str(root / "kapture"),
+                              **stage_options("import_dataset", sized, name))
         paths.append(str(root / "dataset.json"))
     return tuple(paths)
 
@@ -408,10 +402,10 @@ def training_split() -> tuple[str, ...]:
 def fitted_model(descriptor: str) -> str:
     """fit_global_descriptor: what a descriptor learns, learned on the training split."""
     path = session_dir() / "training" / "global" / descriptor / "model.npz"
-    spec = DescriptorSpec.from_config(descriptor, config()["descriptors"][descriptor],
-                                      config()["seed"])
     stages.fit_global_descriptor(datasets=list(training_split()), model=str(path),
-                                 descriptor=spec, threads=THREADS)
+                                 threads=THREADS,
+                                 **stage_options("fit_global_descriptor", config(),
+                                                 descriptor=descriptor))
     return str(path)
 
 

@@ -1,6 +1,7 @@
 """The library's typed options as the embedded default configures them: config/config.yaml,
 validated against config/schema.yaml (which fills every default in) the way the Snakefile does,
-so that a test uses the one set of defaults a user gets."""
+and turned into options by the rules' own locbench.wiring.options, so that a test uses the one
+set of defaults a user gets."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,6 +12,7 @@ import yaml
 
 from locbench.options import (LocalModelOptions, MatchingOptions, PoseEstimationOptions,
                               TriangulationOptions)
+from locbench.wiring.options import stage_options, with_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -32,19 +34,32 @@ def config() -> dict:
     return copy.deepcopy(_config())
 
 
+def config_with_dataset(name: str, entry: dict) -> dict:
+    """The validated default configuration with one more dataset (a test's own scene), its
+    entry's defaults filled in by the schema as the workflow's are."""
+    from snakemake.utils import validate
+
+    extended = with_dataset(config(), name, entry)
+    validate(extended, str(REPO / "config" / "schema.yaml"))
+    return extended
+
+
 def triangulation(**changes) -> TriangulationOptions:
-    return dataclasses.replace(TriangulationOptions.from_config(_config()["global_map"]),
+    return dataclasses.replace(stage_options("build_global_map", _config())["options"],
                                **changes)
 
 
 def pose_estimation(task: str = "task2b", **changes) -> PoseEstimationOptions:
-    options = PoseEstimationOptions.from_config(_config()[task], seed=_config()["seed"])
+    rule, key = {"task2a": ("localize_local_sfm", "pose"),
+                 "task2b": ("localize_global_map", "options")}[task]
+    options = stage_options(rule, _config())[key]
     return dataclasses.replace(options, **changes)
 
 
 def local_model(**changes) -> LocalModelOptions:
-    return dataclasses.replace(LocalModelOptions.from_config(_config()["task2a"]), **changes)
+    return dataclasses.replace(stage_options("localize_local_sfm", _config())["model"], **changes)
 
 
 def matching(**changes) -> MatchingOptions:
-    return dataclasses.replace(MatchingOptions.from_config(_config()["matching"]), **changes)
+    return dataclasses.replace(stage_options("match_features", _config(), feature="sift")["options"],
+                               **changes)

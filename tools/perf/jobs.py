@@ -23,18 +23,18 @@ from locbench.dataset import Dataset
 
 from .measure import Recorder, measure
 
-# The import statements of each job, in the order the job runs them.
+# The import statements of each job, in the order the job runs them (the preamble's unpickling
+# of params.options imports locbench.options, whose classes the options are).
 JOB_IMPORTS = {
     "task2a": ("import snakemake.script",
+               "import locbench.options",
                "from locbench import logs",
-               ("from locbench.options import (LocalModelOptions, PoseEstimationOptions, "
-                "TriangulationOptions, thresholds_from_config)"),
                "from locbench.stages import localize_local_sfm",
                "import locbench.pose_estimation",
                "import pycolmap"),
     "task2b": ("import snakemake.script",
+               "import locbench.options",
                "from locbench import logs",
-               "from locbench.options import PoseEstimationOptions, thresholds_from_config",
                "from locbench.stages import localize_global_map",
                "import locbench.pose_estimation, locbench.sfm",
                "import pycolmap"),

@@ -101,20 +101,15 @@ def _task2(task, inputs, config, ks, folder) -> None:
 
 def localize_shard(task, config, index, **common) -> None:
     """One query shard of Task 2a or 2b through its stage, with the options its rule builds
-    from ``config`` (``common``: the stage's paths and run keys)."""
+    from ``config`` (``common``: the stage's paths and run keys, its ks the harness's own)."""
     from locbench import stages
-    from locbench.options import LocalModelOptions, PoseEstimationOptions, TriangulationOptions
+    from locbench.wiring.options import stage_options
 
-    seed = config["seed"]
     if task == "task2a":
-        stages.localize_local_sfm(
-            pose=PoseEstimationOptions.from_config(config["task2a"], seed=seed),
-            model=LocalModelOptions.from_config(config["task2a"]),
-            triangulation=TriangulationOptions.from_config(config["global_map"]), **common)
+        stages.localize_local_sfm(**{**stage_options("localize_local_sfm", config), **common})
     else:
-        stages.localize_global_map(
-            index=index, options=PoseEstimationOptions.from_config(config["task2b"], seed=seed),
-            **common)
+        stages.localize_global_map(index=index,
+                                   **{**stage_options("localize_global_map", config), **common})
 
 
 WORK = {"baseline": _baseline, "descriptors": _descriptors, "local_features": _local_features,

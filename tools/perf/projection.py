@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from locbench.io_utils import atomic_path, atomic_write_text
+from locbench.wiring.options import stage_options
 
 from .plan import PAPER_CONFIG, PAPER_DATASETS, PerfError
 
@@ -57,10 +58,6 @@ def load_paper_config(repo_root: Path, config: dict) -> dict:
         raise PerfError(f"{path}: grid.datasets names {unknown}, whose sizes the harness does "
                         f"not know (tools/perf/plan.py PAPER_DATASETS: {sorted(PAPER_DATASETS)})")
     return merged
-
-
-def global_map_section(paper: dict, dataset: str) -> dict:
-    return {**paper["global_map"], **paper["datasets"][dataset].get("global_map", {})}
 
 
 @dataclass
@@ -251,13 +248,13 @@ def project_paper_grid(paper: dict, measured: Measured) -> list[Row]:
     grid = paper["grid"]
     tasks = grid.get("tasks", ["task1", "task2a", "task2b"])
     task2 = [t for t in ("task2a", "task2b") if t in tasks]
-    query_k = max((max(grid["k"][t]) for t in task2), default=0)
-    local_k = max(grid["k"]["task2a"]) if "task2a" in task2 else 0
+    retrieval_pairs = stage_options("retrieval_pairs", paper)
+    query_k, local_k = retrieval_pairs["query_k"], retrieval_pairs["local_sfm_k"]
     rows: list[Row] = []
     for dataset in grid["datasets"]:
         size = PAPER_DATASETS[dataset]
         ppi = measured.pairs_per_image[dataset]
-        top_n = global_map_section(paper, dataset).get("top_n_per_image")
+        top_n = stage_options("map_pairs", paper, dataset)["options"].top_n_per_image
         if top_n:  # each image's top n pairs: n (all mutual) to 2n (none) per image
             ppi = max(ppi, float(top_n))
         g = _Grid(paper, measured, dataset, size.n_mapping, size.n_query, size,

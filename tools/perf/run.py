@@ -13,6 +13,7 @@ import numpy as np
 
 from locbench.features_io import LocalFeatureReader, read_matches
 from locbench.io_utils import atomic_write_text
+from locbench.wiring.options import stage_options
 
 from . import REPO
 from .jobs import bench_job_fixed_cost, write_job_inputs
@@ -20,8 +21,8 @@ from .machine import machine_info, set_compute_threads
 from .measure import Recorder
 from .memory import bench_memory
 from .plan import FULL_PLAN, QUICK_PLAN, PerfError, Plan
-from .projection import (Measured, global_map_section, load_paper_config, project_paper_grid,
-                         projection_summary, write_projection)
+from .projection import (Measured, load_paper_config, project_paper_grid, projection_summary,
+                         write_projection)
 from .report import check_targets, plot_performance, read_csv, summary_table, write_csv
 from .strecha import bench_r2d2_precision, strecha_entry
 from .timings import (bench_descriptors, bench_local_features, bench_localization,
@@ -81,7 +82,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
         log(f"scene: {plan.scene}, {plan.n_mapping} mapping + {plan.n_query} query images, "
             f"{plan.width}x{plan.height}")
         t0 = time.perf_counter()
-        dataset, dataset_path = make_scene(plan, tmp / "scene")
+        dataset, dataset_path = make_scene(plan, config, tmp / "scene")
         rec.add("setup", "generate_scene", "images", plan.n_mapping + plan.n_query, "seconds",
                 time.perf_counter() - t0, "s", note=f"{plan.scene} seed {plan.scene_seed}, one run")
 
@@ -103,10 +104,9 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
         with LocalFeatureReader(features_path) as features:
             phase("matching")
             from locbench.features_io import canonical_unique_pairs
-            from locbench.options import FrustumOptions
             from locbench.frustum import frustum_pairs
 
-            map_pairs = frustum_pairs(dataset, FrustumOptions.from_config(config["global_map"]),
+            map_pairs = frustum_pairs(dataset, stage_options("map_pairs", config)["options"],
                                       include_queries=False)
             matching = bench_matching(rec, plan, config, features, map_pairs, threads)
             matched = canonical_unique_pairs(map_pairs)[:plan.match_pairs[-1]]
@@ -151,7 +151,8 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             map={"images": n_map, "triangulation_s": triangulation[-1]["value"],
                  "matches": held[0], "keypoints": sift_kp},
             per_query=loc.per_query, job_cost=job_cost, memory=memory, drivers=drivers,
-            pairs_per_image={d: pairs_per_image(dataset, global_map_section(paper, d))
+            pairs_per_image={d: pairs_per_image(dataset,
+                                                stage_options("map_pairs", paper, d)["options"])
                              for d in paper["grid"]["datasets"]},
             r2d2_keypoints=uncapped,
             retrieval_unique_fraction=unique_query_pairs(dataset, loc, map_pairs))
@@ -223,12 +224,11 @@ def unique_query_pairs(dataset, loc, map_pairs) -> float:
     return new / max(1, asked)
 
 
-def pairs_per_image(dataset, section: dict) -> float:
-    """Frustum pairs per database image of the harness scene under a global_map section."""
-    from locbench.options import FrustumOptions
+def pairs_per_image(dataset, options) -> float:
+    """Frustum pairs per database image of the harness scene under a dataset's FrustumOptions."""
     from locbench.frustum import frustum_pairs
 
-    pairs = frustum_pairs(dataset, FrustumOptions.from_config(section), include_queries=False)
+    pairs = frustum_pairs(dataset, options, include_queries=False)
     return 2.0 * len(pairs) / max(1, len(dataset.mapping))
 
 

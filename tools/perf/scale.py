@@ -241,22 +241,21 @@ def work_extract(dataset, features, params, part, threads, batch) -> None:
 
 def work_match(dataset, features, pairs, matches, threads) -> None:
     from locbench import stages
-    from locbench.options import MatchingOptions
+    from locbench.wiring.options import stage_options
 
-    config = _config()
+    # The generated features are matched as SIFT is, by mutual nearest neighbours.
     stages.match_features(dataset=dataset, features=features, pairs=pairs, matches=matches,
-                          feature="generated",
-                          options=MatchingOptions.from_config(config["matching"]),
-                          verify_queries_with_poses=False, threads=threads)
+                          **stage_options("match_features", _config(), feature="sift"),
+                          feature="generated", verify_queries_with_poses=False, threads=threads)
 
 
 def work_ransac(dataset, features, matches) -> None:
     from locbench.dataset import Dataset
     from locbench.features_io import LocalFeatureReader, read_matches
-    from locbench.options import MatchingOptions
     from locbench.verification import verify_query_pairs_by_ransac
+    from locbench.wiring.options import stage_options
 
-    options = MatchingOptions.from_config(_config()["matching"])
+    options = stage_options("match_features", _config(), feature="sift")["options"]
     data, matched = Dataset.read(dataset), read_matches(matches)
     inlier = np.ones(len(matched.matches), bool)
     with LocalFeatureReader(features) as reader:
@@ -280,14 +279,12 @@ def work_map_index(index) -> None:
 
 def work_global_map(dataset, features, pairs, matches, folder, threads) -> None:
     from locbench import stages
-    from locbench.options import TriangulationOptions
+    from locbench.wiring.options import stage_options
 
-    config = _config()
     stages.build_global_map(dataset=dataset, features=features, pairs=pairs, matches=matches,
                             model=f"{folder}/model", stats=f"{folder}/stats.json",
                             index=f"{folder}/index.npz", feature="generated",
-                            options=TriangulationOptions.from_config(config["global_map"]),
-                            seed=config["seed"], threads=threads)
+                            **stage_options("build_global_map", _config()), threads=threads)
 
 
 def work_retrieval_pairs(map_pairs, rankings, query_pairs, database_pairs, query_k,

@@ -18,7 +18,7 @@ import numpy as np
 
 from locbench import stages
 from locbench.dataset import Dataset
-from locbench.options import FrustumOptions, MatchingOptions
+from locbench.wiring.options import stage_options
 
 from .measure import Recorder
 from .plan import Plan
@@ -101,14 +101,14 @@ def bench_r2d2_precision(rec: Recorder, plan: Plan, config: dict, repo_root: Pat
     dataset = Dataset.read(path)
     images = dataset.mapping[:plan.strecha_images] if plan.strecha_images else dataset.mapping
     subset = Dataset(dataset.name, dataset.cameras, images, dataset.subsets)
-    pairs = frustum_pairs(subset, FrustumOptions.from_config(config["global_map"]),
+    pairs = frustum_pairs(subset, stage_options("map_pairs", config)["options"],
                           include_queries=False)
     if not pairs:
         for variant, _ in PRECISIONS:
             rec.add("r2d2_precision", variant, "pairs", 0, "precision", None, "", 0,
                     note=f"skipped: no frustum pair among the {len(images)} Strecha images")
         return None
-    matching = MatchingOptions.from_config(config["matching"])
+    matching = stage_options("match_features", config, feature="sift")["options"]
     threshold = matching.max_sampson_error_px
     budget = int(base["max_keypoints"])
     wide = max(budget, int(uncapped_budget or budget))

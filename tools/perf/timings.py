@@ -1,6 +1,6 @@
 """Each stage's measurement: the library's functions and the workflow's stage functions,
-configured by the default configuration through locbench.options (the workflow's own
-translation), timed at the sizes of a Plan."""
+configured by the default configuration through locbench.wiring.options (the options the
+workflow's rules pass), timed at the sizes of a Plan."""
 from __future__ import annotations
 
 import importlib.util
@@ -18,8 +18,7 @@ import numpy as np
 
 from locbench import stages
 from locbench.dataset import Dataset
-from locbench.options import (FeatureSpec, FrustumOptions, LocalModelOptions, MatchingOptions,
-                              PoseEstimationOptions, SyntheticSceneOptions, TriangulationOptions)
+from locbench.wiring.options import stage_options, with_dataset
 
 from .machine import set_compute_threads
 from .measure import Measurement, Recorder, load_average, measure, measure_kernel
@@ -51,17 +50,19 @@ def _entry(config: dict, section: str, name: str, repo_root: Path) -> dict:
     return entry
 
 
-def make_scene(plan: Plan, folder: Path) -> tuple[Dataset, str]:
+def make_scene(plan: Plan, config: dict, folder: Path) -> tuple[Dataset, str]:
     """The plan's synthetic scene, generated and imported by the workflow's stages."""
+    name = f"perf-{plan.scene}"
     entry = {"format": "synthetic", "scene": plan.scene, "seed": plan.scene_seed,
              "n_mapping": plan.n_mapping, "n_query": plan.n_query, "width": plan.width,
              "height": plan.height, "layout": {}}
+    scene = with_dataset(config, name, entry)
     kapture = folder / "kapture"
     stages.generate_synthetic_scene(kapture=str(kapture),
-                                    scene=SyntheticSceneOptions.from_config(entry))
+                                    **stage_options("generate_synthetic_scene", scene, name))
     path = str(folder / "dataset.json")
-    stages.import_dataset(dataset=path, name=f"perf-{plan.scene}", entry=entry,
-                          kapture=str(kapture))
+    stages.import_dataset(dataset=path, name=name, kapture=str(kapture),
+                          **stage_options("import_dataset", scene, name))
     return Dataset.read(path), path
 
 
@@ -221,7 +222,7 @@ def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, thr
     from locbench.features_io import canonical_unique_pairs
     from locbench.matching import match_pairs, stack_partners
 
-    options = MatchingOptions.from_config(config["matching"])
+    options = stage_options("match_features", config, feature="sift")["options"]
     pairs = canonical_unique_pairs(pairs)
     if len(pairs) < plan.match_pairs[-1]:
         raise PerfError(f"matching: the scene has {len(pairs)} frustum pairs, the plan asks "
@@ -321,18 +322,16 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
     pairs, matches = str(folder / "map.txt"), str(folder / "map.h5")
     model, stats, index = str(folder / "model"), str(folder / "stats.json"), str(folder / "index.npz")
     t0 = time.perf_counter()
-    stages.map_pairs(dataset=dataset_path, pairs=pairs,
-                     options=FrustumOptions.from_config(config["global_map"]))
+    stages.map_pairs(dataset=dataset_path, pairs=pairs, **stage_options("map_pairs", config))
     t1 = time.perf_counter()
     stages.match_features(dataset=dataset_path, features=features, pairs=pairs, matches=matches,
-                          feature="sift", options=MatchingOptions.from_config(config["matching"]),
+                          feature="sift", **stage_options("match_features", config, feature="sift"),
                           verify_queries_with_poses=False, threads=threads)
     t2 = time.perf_counter()
     stages.build_global_map(dataset=dataset_path, features=features, pairs=pairs,
                             matches=matches, model=model, stats=stats, index=index,
-                            feature="sift",
-                            options=TriangulationOptions.from_config(config["global_map"]),
-                            seed=config["seed"], threads=threads)
+                            feature="sift", **stage_options("build_global_map", config),
+                            threads=threads)
     t3 = time.perf_counter()
     for key, value in (("pairs", t1 - t0), ("matching and verification", t2 - t1),
                        ("triangulation", t3 - t2)):
@@ -403,7 +402,7 @@ def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, feature
     from locbench.sfm import MapIndex
     from locbench.verification import verify_pairs_with_known_poses
 
-    matching = MatchingOptions.from_config(config["matching"])
+    matching = stage_options("match_features", config, feature="sift")["options"]
     k_max = max(plan.loc_ks + (plan.loc_queries_k,))
     n_max = max(plan.loc_queries + (plan.loc_k_queries,))
     queries = interleaved_queries(dataset)[:n_max]
@@ -438,10 +437,10 @@ def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, feature
     rec.add("task2b", "setup: map index", "database images", len(dataset.mapping), "seconds",
             time.perf_counter() - t0, "s", 1, note="one run per map")
 
-    pose = {task: PoseEstimationOptions.from_config(config[task], seed=config["seed"])
-            for task in ("task2a", "task2b")}
-    local_model = LocalModelOptions.from_config(config["task2a"])
-    triangulation = TriangulationOptions.from_config(config["global_map"])
+    local_sfm = stage_options("localize_local_sfm", config)
+    pose = {"task2a": local_sfm["pose"],
+            "task2b": stage_options("localize_global_map", config)["options"]}
+    local_model, triangulation = local_sfm["model"], local_sfm["triangulation"]
 
     def run(task, n, k):
         results = []
@@ -533,8 +532,8 @@ def bench_snakemake(rec: Recorder, repo_root: Path, repeats: int, warmup: int,
 def sift_features(config: dict, dataset_path: str, features: str, threads: int) -> None:
     """SIFT of every image by the workflow's extraction stage (the later stages' features)."""
     stages.extract_local_features(dataset=dataset_path, features=features, threads=threads,
-                                  feature=FeatureSpec.from_config("sift",
-                                                                  config["features"]["sift"]))
+                                  **stage_options("extract_local_features", config,
+                                                  feature="sift"))
 
 
 __all__ = ["LocalizationBench", "bench_descriptors", "bench_local_features",
