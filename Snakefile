@@ -45,9 +45,18 @@ if not RUN_NAMED:
         print(f"Run folder: results/runs/{config['run']}/ (named after the config files; "
               "set `run` in one to choose another name)", file=sys.stderr)
 
+from locbench.config import (ConfigError, check_renamed_keys, resolve_grid,  # noqa: E402
+                             wildcard_pattern)
+
+# A section's old name is refused with its new one, before the schema's validation would only
+# call it an unexpected key.
+try:
+    check_renamed_keys(config)
+except ConfigError as error:
+    raise WorkflowError(f"Invalid configuration: {error}")
+
 validate(config, os.path.join(workflow.basedir, "config", "schema.yaml"))
 
-from locbench.config import ConfigError, resolve_grid, wildcard_pattern  # noqa: E402
 from locbench.locks import guard_runs  # noqa: E402
 
 

@@ -46,8 +46,8 @@ datasets:
     query_ground_truth: false
     submission_components: 2
     # The paper's map of RobotCar: each image's 50 most overlapping pairs (a 10 m radius gives
-    # too many pairs on a driving sequence). Overrides the `global_map` keys below.
-    global_map:
+    # too many pairs on a driving sequence). Overrides the `map_pairs` keys below.
+    map_pairs:
       min_radius_m: null
       top_n_per_image: 50
     shards: {features: 17, matching: 42, localization: 210}   # ~57 queries per shard
@@ -127,15 +127,19 @@ relevance:
   angle: rotation             # the full relative rotation, as the authors' pairing code has it
   covisibility_feature: r2d2  # the paper's ground-truth model of database and query images
 
-# Frustum pairs of the global map (supplementary, Sec. 1.3): frusta cut at 50 m, pairs whose
-# overlap holds a sphere of radius 10 m or more (Aachen, Baidu; RobotCar overrides it above).
-global_map:
+# Frustum pairs of the global map and the ground-truth model (supplementary, Sec. 1.3): frusta
+# cut at 50 m, pairs whose overlap holds a sphere of radius 10 m or more (Aachen, Baidu;
+# RobotCar overrides it above).
+map_pairs:
   far_m: 50.0
   min_radius_m: 10.0
   top_n_per_image: null
-  # COLMAP point_triangulator as the authors ran it (kapture-localization --config 2): tracks
-  # seen in two images only are dropped (its default), observations beyond 12 px filtered
-  # (config 2's Mapper.filter_max_reproj_error). The local models of Task 2a use the same.
+
+# COLMAP point_triangulator as the authors ran it (kapture-localization --config 2): tracks
+# seen in two images only are dropped (its default), observations beyond 12 px filtered
+# (config 2's Mapper.filter_max_reproj_error). The local models of Task 2a and the
+# ground-truth model use the same.
+triangulation:
   ignore_two_view_tracks: true
   max_reprojection_error_px: 12.0
 

@@ -20,24 +20,28 @@ $defs:
     items: {type: integer, minimum: 1}
     minItems: 1
     uniqueItems: true
-  global_map_override:
+  map_pairs_override:
     type: object
     additionalProperties: false
     properties:
-      far_m: {type: number, exclusiveMinimum: 0, description: See global_map.far_m.}
-      min_radius_m: {type: [number, "null"], description: See global_map.min_radius_m.}
-      top_n_per_image: {type: [integer, "null"], description: See global_map.top_n_per_image.}
+      far_m: {type: number, exclusiveMinimum: 0, description: See map_pairs.far_m.}
+      min_radius_m: {type: [number, "null"], description: See map_pairs.min_radius_m.}
+      top_n_per_image: {type: [integer, "null"], description: See map_pairs.top_n_per_image.}
+  triangulation_override:
+    type: object
+    additionalProperties: false
+    properties:
       min_triangulation_angle_deg:
         type: number
         minimum: 0
-        description: See global_map.min_triangulation_angle_deg.
+        description: See triangulation.min_triangulation_angle_deg.
       max_reprojection_error_px:
         type: number
         exclusiveMinimum: 0
-        description: See global_map.max_reprojection_error_px.
+        description: See triangulation.max_reprojection_error_px.
       ignore_two_view_tracks:
         type: boolean
-        description: See global_map.ignore_two_view_tracks.
+        description: See triangulation.ignore_two_view_tracks.
   pose_estimation:
     type: object
     properties:
@@ -222,11 +226,14 @@ properties:
           description: >-
             Keep only the last N path components of each query name in the submission file
             (RobotCar: 2, for `<camera>/<timestamp>.jpg`).
-        global_map:
-          $ref: "#/$defs/global_map_override"
+        map_pairs:
+          $ref: "#/$defs/map_pairs_override"
           description: >-
-            Per-dataset override of the top-level `global_map` keys (RobotCar: the 50 most
+            Per-dataset override of the top-level `map_pairs` keys (RobotCar: the 50 most
             overlapping pairs per image instead of a radius threshold).
+        triangulation:
+          $ref: "#/$defs/triangulation_override"
+          description: Per-dataset override of the top-level `triangulation` keys.
         shards:
           type: object
           additionalProperties: false
@@ -610,13 +617,15 @@ properties:
         default: 250
         description: Queries per Task 2a / Task 2b job and per part of the query pairs.
 
-  global_map:
+  map_pairs:
     type: object
     additionalProperties: false
     default: {}
     description: >-
-      Task 2b's map: database pairs by viewing-frustum overlap (the paper's supplementary:
-      the radius of the largest sphere inside the overlap of two frusta cut by a far plane).
+      Which image pairs are matched for Task 2b's global map (database pairs) and for the
+      ground-truth model (database and query pairs): pairs by viewing-frustum overlap (the
+      paper's supplementary: the radius of the largest sphere inside the overlap of two frusta
+      cut by a far plane). A dataset's own `map_pairs` overrides these keys.
     properties:
       far_m:
         type: number
@@ -635,6 +644,15 @@ properties:
         description: >-
           Also cap each image's pairs to its N most overlapping (paper: 50 for RobotCar).
           null: no cap.
+
+  triangulation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: >-
+      Filters of every triangulation with known poses: Task 2b's global map, Task 2a's local
+      models and the ground-truth model. A dataset's own `triangulation` overrides these keys.
+    properties:
       min_triangulation_angle_deg:
         type: number
         minimum: 0

@@ -1,6 +1,6 @@
 """Acceptance of issue 4 (Task 2b's global map), as `snakemake all` builds it.
 
-Each synthetic scene's map (frustum pairs with the default global_map options, the default
+Each synthetic scene's map (frustum pairs with the default map_pairs options, the default
 SIFT, matching with known-pose verification, triangulate_known_poses) is not empty, reprojects
 its points within a pixel, puts them on the true surface (the rendered depth along each
 point's ray) and leaves every pose and intrinsic exactly as the dataset gives them. Strecha's

@@ -8,7 +8,7 @@ import yaml
 from snakemake.utils import validate
 
 from conftest import REPO
-from locbench.config import ConfigError, resolve_grid
+from locbench.config import ConfigError, check_renamed_keys, resolve_grid
 
 SCHEMA = str(REPO / "config" / "schema.yaml")
 
@@ -124,3 +124,33 @@ def test_a_missing_dataset_path_stops_snakemake_with_that_message(tmp_path):
     out = run.stdout + run.stderr
     assert "datasets.mine.path: no/such/folder does not exist" in out
     assert "records_camera.txt" not in out.replace("sensors/records_camera.txt is missing", "")
+
+
+def test_the_old_global_map_section_names_its_new_keys():
+    config = default_config()
+    check_renamed_keys(config)  # the embedded default uses the new names
+    config["global_map"] = {"far_m": 30.0, "ignore_two_view_tracks": True}
+    with pytest.raises(ConfigError) as raised:
+        check_renamed_keys(config)
+    message = str(raised.value)
+    assert message.startswith("global_map is no longer a section")
+    assert "global_map.far_m -> map_pairs.far_m" in message
+    assert "global_map.ignore_two_view_tracks -> triangulation.ignore_two_view_tracks" in message
+    # In a dataset entry (RobotCar's override in the paper's config), with the entry's path.
+    del config["global_map"]
+    config["datasets"]["synthetic-driving"]["global_map"] = {"top_n_per_image": 50}
+    moved = (r"datasets\.synthetic-driving\.global_map\.top_n_per_image -> "
+             r"datasets\.synthetic-driving\.map_pairs\.top_n_per_image")
+    with pytest.raises(ConfigError, match=moved):
+        check_renamed_keys(config)
+
+
+def test_an_old_section_stops_snakemake_before_the_schema(tmp_path):
+    # Before validate(): the schema alone would say only that global_map is unexpected.
+    (tmp_path / "old.yaml").write_text("global_map: {min_radius_m: 10.0}\n")
+    run = snakemake_dry_run("--configfile", str(tmp_path / "old.yaml"))
+    assert run.returncode != 0
+    assert ("Invalid configuration: global_map is no longer a section: its keys moved to "
+            "map_pairs (far_m, min_radius_m, top_n_per_image) and triangulation "
+            "(min_triangulation_angle_deg, max_reprojection_error_px, ignore_two_view_tracks); "
+            "rename global_map.min_radius_m -> map_pairs.min_radius_m") in run.stdout + run.stderr

@@ -167,7 +167,7 @@ def test_paper_config_is_the_authors_benchmark(paper):
     for task in ("task2a", "task2b"):
         assert paper[task] == {"ransac_threshold_px": 20.0, "min_inliers": 4,
                                "min_inlier_ratio": 0.05}
-    assert paper["global_map"]["ignore_two_view_tracks"] is True
-    assert paper["global_map"]["max_reprojection_error_px"] == 12.0
+    assert paper["triangulation"]["ignore_two_view_tracks"] is True
+    assert paper["triangulation"]["max_reprojection_error_px"] == 12.0
     assert paper["matching"]["verify_query_pairs"] is True
     assert paper["relevance"]["angle"] == "rotation"

@@ -184,7 +184,7 @@ def test_plot_files_are_real_and_hold_the_expected_panels(quick_run, tmp_path):
 def test_the_harness_reads_the_validated_default_config():
     config = load_config(REPO)
     assert config["matching"]["batch_size"] == 32 and config["task2a"]["min_inliers"] == 30
-    assert config["global_map"]["top_n_per_image"] == 20
+    assert config["map_pairs"]["top_n_per_image"] == 20
 
 
 def test_measure_and_plan_errors():

@@ -37,7 +37,7 @@ TINY = {
              "k": {"retrieval": [1, 3], "task1": [1, 3], "task2a": [3], "task2b": [3]}},
     "task2a": {"min_inliers": 12, "min_model_points": 12},
     "task2b": {"min_inliers": 12},
-    "global_map": {"min_radius_m": 1.0},
+    "map_pairs": {"min_radius_m": 1.0},
     "correlation": {"bootstrap": 50},
 }
 

@@ -64,8 +64,9 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
         for task in ("task2a", "task2b"):
             pose = dataclasses.replace(
                 PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"]), **pose_changes)
-            filters = dataclasses.replace(TriangulationOptions.from_config(run.global_map_section),
-                                          **triangulation_changes)
+            filters = dataclasses.replace(
+                TriangulationOptions.from_config(run.triangulation_section),
+                **triangulation_changes)
             with tempfile.TemporaryDirectory() as tmp:
                 files = {part: f"{tmp}/{part}.csv" for part in ("poses", "errors", "accuracy")}
                 shard = f"{tmp}/shard-1of1.csv"

@@ -93,7 +93,7 @@ def main():
     images = dataset.mapping
     cams = [(im.name, dataset.camera_of(im).calibration_matrix(), im.rotation, im.tvec,
              (dataset.camera_of(im).width, dataset.camera_of(im).height)) for im in images]
-    # The schema's defaults of global_map (far_m, min_radius_m, top_n_per_image).
+    # The schema's defaults of map_pairs (far_m, min_radius_m, top_n_per_image).
     pairs = [(a, b) for a, b, _ in select_pairs_by_frustum(cams, far=50.0, min_radius=2.0,
                                                            top_n_per_image=20)]
     if args.max_pairs and len(pairs) > args.max_pairs:

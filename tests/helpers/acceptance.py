@@ -86,8 +86,12 @@ class Run:
         return str(path)
 
     @property
-    def global_map_section(self) -> dict:
-        return {**config()["global_map"], **self.entry.get("global_map", {})}
+    def map_pairs_section(self) -> dict:
+        return {**config()["map_pairs"], **self.entry.get("map_pairs", {})}
+
+    @property
+    def triangulation_section(self) -> dict:
+        return {**config()["triangulation"], **self.entry.get("triangulation", {})}
 
     # -- local features, pairs, matches, maps ---------------------------------------------------
 
@@ -107,7 +111,7 @@ class Run:
             path = self._path("pairs", f"{shard}.txt")
             stage = stages.ground_truth_pairs if shard == "groundtruth" else stages.map_pairs
             stage(dataset=str(self.dataset_path), pairs=path,
-                  options=FrustumOptions.from_config(self.global_map_section))
+                  options=FrustumOptions.from_config(self.map_pairs_section))
             return path
         return self._once(("pairs", shard), compute)
 
@@ -141,7 +145,7 @@ class Run:
             stage(dataset=str(self.dataset_path), features=self.features_path(feature),
                   pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
                   model=folder, stats=stats, feature=feature,
-                  options=TriangulationOptions.from_config(self.global_map_section),
+                  options=TriangulationOptions.from_config(self.triangulation_section),
                   seed=config()["seed"], threads=THREADS, **index)
             with open(stats) as f:
                 return folder, json.load(f)
@@ -311,7 +315,7 @@ class Run:
             else:
                 stages.localize_local_sfm(
                     pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),
-                    triangulation=TriangulationOptions.from_config(self.global_map_section),
+                    triangulation=TriangulationOptions.from_config(self.triangulation_section),
                     **common)
             stages.gather_localization(dataset=str(self.dataset_path), shards=[shard], task=task,
                                        descriptor=descriptor, feature=feature,
@@ -379,8 +383,10 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
                                     scene=SyntheticSceneOptions.from_config(entry))
     # The default config's own options for this scene (the corridor's shorter frusta).
     for defined in config()["datasets"].values():
-        if defined.get("scene") == kind and "global_map" in defined:
-            entry["global_map"] = dict(defined["global_map"])
+        if defined.get("scene") == kind:
+            for section in ("map_pairs", "triangulation"):
+                if section in defined:
+                    entry[section] = dict(defined[section])
     return Run(name, entry, kapture_root)
 
 

@@ -33,7 +33,7 @@ def config() -> dict:
 
 
 def triangulation(**changes) -> TriangulationOptions:
-    return dataclasses.replace(TriangulationOptions.from_config(_config()["global_map"]),
+    return dataclasses.replace(TriangulationOptions.from_config(_config()["triangulation"]),
                                **changes)
 
 

@@ -110,7 +110,7 @@ def localize_shard(task, config, index, **common) -> None:
         stages.localize_local_sfm(
             pose=PoseEstimationOptions.from_config(config["task2a"], seed=seed),
             model=LocalModelOptions.from_config(config["task2a"]),
-            triangulation=TriangulationOptions.from_config(config["global_map"]), **common)
+            triangulation=TriangulationOptions.from_config(config["triangulation"]), **common)
     else:
         stages.localize_global_map(
             index=index, options=PoseEstimationOptions.from_config(config["task2b"], seed=seed),

@@ -59,8 +59,8 @@ def load_paper_config(repo_root: Path, config: dict) -> dict:
     return merged
 
 
-def global_map_section(paper: dict, dataset: str) -> dict:
-    return {**paper["global_map"], **paper["datasets"][dataset].get("global_map", {})}
+def map_pairs_section(paper: dict, dataset: str) -> dict:
+    return {**paper["map_pairs"], **paper["datasets"][dataset].get("map_pairs", {})}
 
 
 @dataclass
@@ -257,7 +257,7 @@ def project_paper_grid(paper: dict, measured: Measured) -> list[Row]:
     for dataset in grid["datasets"]:
         size = PAPER_DATASETS[dataset]
         ppi = measured.pairs_per_image[dataset]
-        top_n = global_map_section(paper, dataset).get("top_n_per_image")
+        top_n = map_pairs_section(paper, dataset).get("top_n_per_image")
         if top_n:  # each image's top n pairs: n (all mutual) to 2n (none) per image
             ppi = max(ppi, float(top_n))
         g = _Grid(paper, measured, dataset, size.n_mapping, size.n_query, size,
@@ -350,7 +350,7 @@ def _matching(g: _Grid) -> None:
     for stage, pairs, per_feature, how in (
             ("matching (map pairs)", g.map_pairs, 1,
              (f"{g.pairs_per_image:.1f} frustum pairs/image (the harness scene under this "
-              "dataset's global_map)")),
+              "dataset's map_pairs)")),
             ("matching (retrieval pairs)", g.shard_pairs, len(g.descriptors),
              (f"per descriptor {g.q} queries x ({g.query_k} + {g.local_k}x{g.local_k - 1}/2) "
               f"pairs x {g.measured.retrieval_unique_fraction:.2f}, the share of new pairs "

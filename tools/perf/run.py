@@ -20,7 +20,7 @@ from .machine import machine_info, set_compute_threads
 from .measure import Recorder
 from .memory import bench_memory
 from .plan import FULL_PLAN, QUICK_PLAN, PerfError, Plan
-from .projection import (Measured, global_map_section, load_paper_config, project_paper_grid,
+from .projection import (Measured, map_pairs_section, load_paper_config, project_paper_grid,
                          projection_summary, write_projection)
 from .report import check_targets, plot_performance, read_csv, summary_table, write_csv
 from .strecha import bench_r2d2_precision, strecha_entry
@@ -106,7 +106,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             from locbench.options import FrustumOptions
             from locbench.frustum import frustum_pairs
 
-            map_pairs = frustum_pairs(dataset, FrustumOptions.from_config(config["global_map"]),
+            map_pairs = frustum_pairs(dataset, FrustumOptions.from_config(config["map_pairs"]),
                                       include_queries=False)
             matching = bench_matching(rec, plan, config, features, map_pairs, threads)
             matched = canonical_unique_pairs(map_pairs)[:plan.match_pairs[-1]]
@@ -151,7 +151,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             map={"images": n_map, "triangulation_s": triangulation[-1]["value"],
                  "matches": held[0], "keypoints": sift_kp},
             per_query=loc.per_query, job_cost=job_cost, memory=memory, drivers=drivers,
-            pairs_per_image={d: pairs_per_image(dataset, global_map_section(paper, d))
+            pairs_per_image={d: pairs_per_image(dataset, map_pairs_section(paper, d))
                              for d in paper["grid"]["datasets"]},
             r2d2_keypoints=uncapped,
             retrieval_unique_fraction=unique_query_pairs(dataset, loc, map_pairs))
@@ -224,7 +224,7 @@ def unique_query_pairs(dataset, loc, map_pairs) -> float:
 
 
 def pairs_per_image(dataset, section: dict) -> float:
-    """Frustum pairs per database image of the harness scene under a global_map section."""
+    """Frustum pairs per database image of the harness scene under a map_pairs section."""
     from locbench.options import FrustumOptions
     from locbench.frustum import frustum_pairs
 

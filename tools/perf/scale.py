@@ -286,7 +286,7 @@ def work_global_map(dataset, features, pairs, matches, folder, threads) -> None:
     stages.build_global_map(dataset=dataset, features=features, pairs=pairs, matches=matches,
                             model=f"{folder}/model", stats=f"{folder}/stats.json",
                             index=f"{folder}/index.npz", feature="generated",
-                            options=TriangulationOptions.from_config(config["global_map"]),
+                            options=TriangulationOptions.from_config(config["triangulation"]),
                             seed=config["seed"], threads=threads)
 
 

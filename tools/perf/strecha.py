@@ -3,7 +3,7 @@ datasets.strecha, ../shared/data/strecha): the default's precision must not cost
 
 The dataset is imported by the workflow's stage (as rule import_dataset does); R2D2 is extracted
 on its mapping images at the default config's parameters in each precision; the frustum pairs of
-those images (rule map_pairs' selection, the config's global_map options) are matched by the
+those images (rule map_pairs' selection, the config's map_pairs options) are matched by the
 workflow's matcher (mutual nearest neighbours, the config's ratio); a match is right when its
 Sampson error under the ground-truth relative pose is below matching.max_sampson_error_px (the
 library's check of database pairs, verification.verify_pairs_with_known_poses).
@@ -101,7 +101,7 @@ def bench_r2d2_precision(rec: Recorder, plan: Plan, config: dict, repo_root: Pat
     dataset = Dataset.read(path)
     images = dataset.mapping[:plan.strecha_images] if plan.strecha_images else dataset.mapping
     subset = Dataset(dataset.name, dataset.cameras, images, dataset.subsets)
-    pairs = frustum_pairs(subset, FrustumOptions.from_config(config["global_map"]),
+    pairs = frustum_pairs(subset, FrustumOptions.from_config(config["map_pairs"]),
                           include_queries=False)
     if not pairs:
         for variant, _ in PRECISIONS:

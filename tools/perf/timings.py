@@ -322,7 +322,7 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
     model, stats, index = str(folder / "model"), str(folder / "stats.json"), str(folder / "index.npz")
     t0 = time.perf_counter()
     stages.map_pairs(dataset=dataset_path, pairs=pairs,
-                     options=FrustumOptions.from_config(config["global_map"]))
+                     options=FrustumOptions.from_config(config["map_pairs"]))
     t1 = time.perf_counter()
     stages.match_features(dataset=dataset_path, features=features, pairs=pairs, matches=matches,
                           feature="sift", options=MatchingOptions.from_config(config["matching"]),
@@ -331,7 +331,7 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
     stages.build_global_map(dataset=dataset_path, features=features, pairs=pairs,
                             matches=matches, model=model, stats=stats, index=index,
                             feature="sift",
-                            options=TriangulationOptions.from_config(config["global_map"]),
+                            options=TriangulationOptions.from_config(config["triangulation"]),
                             seed=config["seed"], threads=threads)
     t3 = time.perf_counter()
     for key, value in (("pairs", t1 - t0), ("matching and verification", t2 - t1),
@@ -441,7 +441,7 @@ def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, feature
     pose = {task: PoseEstimationOptions.from_config(config[task], seed=config["seed"])
             for task in ("task2a", "task2b")}
     local_model = LocalModelOptions.from_config(config["task2a"])
-    triangulation = TriangulationOptions.from_config(config["global_map"])
+    triangulation = TriangulationOptions.from_config(config["triangulation"])
 
     def run(task, n, k):
         results = []

@@ -80,9 +80,14 @@ def evaluated_datasets():
     return [d for d in GRID.datasets if has_query_ground_truth(d)]
 
 
-def global_map_section(dataset):
-    """The global_map section with the dataset's own overrides (RobotCar: top-N pairs)."""
-    return {**config["global_map"], **DATASETS[dataset].get("global_map", {})}
+def map_pairs_section(dataset):
+    """The map_pairs section with the dataset's own overrides (RobotCar: top-N pairs)."""
+    return {**config["map_pairs"], **DATASETS[dataset].get("map_pairs", {})}
+
+
+def triangulation_section(dataset):
+    """The triangulation section with the dataset's own overrides."""
+    return {**config["triangulation"], **DATASETS[dataset].get("triangulation", {})}
 
 
 def with_dataset_paths(entry, dataset):

@@ -96,7 +96,7 @@ rule ground_truth_pairs:
     output:
         pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        map_pairs=lambda w: map_pairs_section(w.dataset),
     log:
         f"{LOGS}/{{dataset}}/ground_truth_pairs.log",
     threads: 1
@@ -118,7 +118,7 @@ rule ground_truth_model:
         model=directory(f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}"),
         stats=f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}_stats.json",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        triangulation=lambda w: triangulation_section(w.dataset),
         seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/ground_truth_model_{{feature}}.log",

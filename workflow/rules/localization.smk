@@ -74,7 +74,7 @@ rule localize_local_sfm:
     params:
         ks=GRID.k["task2a"],
         task2a=config["task2a"],
-        global_map=lambda w: global_map_section(w.dataset),
+        triangulation=lambda w: triangulation_section(w.dataset),
         seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.log",

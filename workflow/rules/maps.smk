@@ -12,7 +12,7 @@ rule build_global_map:
         stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",
         index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        triangulation=lambda w: triangulation_section(w.dataset),
         seed=config["seed"],
     log:
         f"{LOGS}/{{dataset}}/build_global_map_{{feature}}.log",

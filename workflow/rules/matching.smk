@@ -77,7 +77,7 @@ rule map_pairs:
     output:
         pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
     params:
-        global_map=lambda w: global_map_section(w.dataset),
+        map_pairs=lambda w: map_pairs_section(w.dataset),
     log:
         f"{LOGS}/{{dataset}}/map_pairs.log",
     threads: 1

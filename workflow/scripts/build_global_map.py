@@ -6,4 +6,5 @@ from locbench.stages import build_global_map
 p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
 build_global_map(**snakemake.input, **snakemake.output, feature=snakemake.wildcards.feature,
-   options=TriangulationOptions.from_config(p.global_map), seed=p.seed, threads=snakemake.threads)
+   options=TriangulationOptions.from_config(p.triangulation), seed=p.seed,
+   threads=snakemake.threads)

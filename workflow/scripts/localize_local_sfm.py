@@ -9,5 +9,5 @@ logs.setup(snakemake.log[0], snakemake.threads)
 localize_local_sfm(**snakemake.input, **snakemake.output, ks=p.ks,
                    pose=PoseEstimationOptions.from_config(p.task2a, seed=p.seed),
                    model=LocalModelOptions.from_config(p.task2a),
-                   triangulation=TriangulationOptions.from_config(p.global_map),
+                   triangulation=TriangulationOptions.from_config(p.triangulation),
                    descriptor=w.descriptor, feature=w.feature, part=w.part)

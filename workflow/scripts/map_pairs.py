@@ -5,4 +5,4 @@ from locbench.stages import map_pairs
 
 logs.setup(snakemake.log[0], snakemake.threads)
 map_pairs(**snakemake.input, **snakemake.output,
-   options=FrustumOptions.from_config(snakemake.params.global_map))
+   options=FrustumOptions.from_config(snakemake.params.map_pairs))

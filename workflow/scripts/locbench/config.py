@@ -30,6 +30,42 @@ class ConfigError(ValueError):
     """The configuration is inconsistent; the message names the key and the value."""
 
 
+# Sections renamed or split: old section -> {its key: the section that now holds it}. A config
+# written for the old names would otherwise meet only the schema's "additional properties"
+# error, which does not say where the keys went.
+RENAMED_SECTIONS = {
+    "global_map": {"far_m": "map_pairs", "min_radius_m": "map_pairs",
+                   "top_n_per_image": "map_pairs",
+                   "min_triangulation_angle_deg": "triangulation",
+                   "max_reprojection_error_px": "triangulation",
+                   "ignore_two_view_tracks": "triangulation"},
+}
+
+
+def check_renamed_keys(config: dict) -> None:
+    """Refuse a configuration that uses a section's old name, at the top level or in a dataset
+    entry, naming the new key of each key it sets. Run before the schema's validation."""
+    places = [("", config)] + [(f"datasets.{name}.", entry)
+                               for name, entry in (config.get("datasets") or {}).items()
+                               if isinstance(entry, dict)]
+    for prefix, mapping in places:
+        for old, moved in RENAMED_SECTIONS.items():
+            if old not in mapping:
+                continue
+            sections = {}
+            for key, section in moved.items():
+                sections.setdefault(section, []).append(key)
+            homes = " and ".join(f"{prefix}{section} ({', '.join(keys)})"
+                                 for section, keys in sections.items())
+            message = f"{prefix}{old} is no longer a section: its keys moved to {homes}"
+            given = mapping[old] if isinstance(mapping[old], dict) else {}
+            moves = [f"{prefix}{old}.{key} -> {prefix}{moved[key]}.{key}"
+                     for key in given if key in moved]
+            if moves:
+                message += "; rename " + ", ".join(moves)
+            raise ConfigError(message)
+
+
 @dataclass(frozen=True)
 class Grid:
     datasets: list[str]

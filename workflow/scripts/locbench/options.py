@@ -52,8 +52,8 @@ def check_known(options: Mapping | None, known, where: str) -> dict:
 
 @dataclass(frozen=True)
 class FrustumOptions(_FromConfig):
-    """Pairs by viewing-frustum overlap (global_map section, or a dataset's override)."""
-    SECTION = "global_map"
+    """Pairs by viewing-frustum overlap (map_pairs section, or a dataset's override)."""
+    SECTION = "map_pairs"
     far_m: float
     min_radius_m: float | None
     top_n_per_image: int | None
@@ -62,8 +62,8 @@ class FrustumOptions(_FromConfig):
 @dataclass(frozen=True)
 class TriangulationOptions(_FromConfig):
     """Filters of a triangulation with known poses: the global map, the local models of Task
-    2a and the ground-truth model (global_map section, or a dataset's override)."""
-    SECTION = "global_map"
+    2a and the ground-truth model (triangulation section, or a dataset's override)."""
+    SECTION = "triangulation"
     min_triangulation_angle_deg: float
     max_reprojection_error_px: float
     ignore_two_view_tracks: bool
