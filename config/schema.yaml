@@ -758,6 +758,35 @@ properties:
         default: 0.95
         description: Level of the bootstrap percentile confidence intervals.
 
+  figures:
+    description: Which of the evaluation's thresholds the figures and the gallery show.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      threshold:
+        type: array
+        prefixItems: [{type: number, exclusiveMinimum: 0}, {type: number, exclusiveMinimum: 0}]
+        minItems: 2
+        maxItems: 2
+        default: [5.0, 10.0]
+        description: >-
+          (metres, degrees), one of `evaluation.thresholds`: the threshold of the Task 1,
+          correlation, predictiveness, failures and oracle-gap figures, and the one by which
+          the gallery ranks its worst queries (the paper's low accuracy, 5 m and 10 degrees).
+      task2_thresholds:
+        type: array
+        items:
+          type: array
+          prefixItems: [{type: number, exclusiveMinimum: 0}, {type: number, exclusiveMinimum: 0}]
+          minItems: 2
+          maxItems: 2
+        minItems: 1
+        default: [[0.25, 2.0], [5.0, 10.0]]
+        description: >-
+          (metres, degrees) pairs, each one of `evaluation.thresholds`: the rows of the Task 2a
+          and Task 2b figures (the paper's high and low accuracy).
+
   gallery:
     description: >-
       The gallery of the worst queries per dataset, one page per task, method or feature and

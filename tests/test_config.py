@@ -154,3 +154,19 @@ def test_an_old_section_stops_snakemake_before_the_schema(tmp_path):
             "map_pairs (far_m, min_radius_m, top_n_per_image) and triangulation "
             "(min_triangulation_angle_deg, max_reprojection_error_px, ignore_two_view_tracks); "
             "rename global_map.min_radius_m -> map_pairs.min_radius_m") in run.stdout + run.stderr
+
+
+def test_the_figures_threshold_must_be_an_evaluated_one():
+    config = default_config()
+    assert config["figures"]["threshold"] == [5.0, 10.0]  # the schema's default
+    resolve_grid(config)
+    config["figures"]["threshold"] = [1, 5]
+    with pytest.raises(ConfigError, match=r"figures\.threshold is \[1, 5\], not one of "
+                                          r"evaluation\.thresholds"):
+        resolve_grid(config)
+    # Integers and floats of the same value are the same threshold.
+    config["figures"]["threshold"] = [5, 10]
+    resolve_grid(config)
+    config["figures"]["task2_thresholds"] = [[0.25, 2.0], [2.0, 10.0]]
+    with pytest.raises(ConfigError, match=r"figures\.task2_thresholds\[1\] is \[2\.0, 10\.0\]"):
+        resolve_grid(config)

@@ -329,5 +329,5 @@ def test_oracle_gap_figure(tmp_path):
         assert len(totals) == 1
         np.testing.assert_allclose(sorted(totals[0].get_xdata()),
                                    sorted(here["gap"].to_numpy() * 100), atol=1e-4)
-    empty = figures_analysis.plot_oracle_gap(pd.DataFrame(), None, None)
+    empty = figures_analysis.plot_oracle_gap(pd.DataFrame(), None, None, threshold=HIGH)
     assert empty.axes[0].texts[0].get_text() == "no data"

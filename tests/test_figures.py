@@ -23,6 +23,9 @@ DESCRIPTORS = ["netvlad", "oracle", "random"]
 QUALITY = {"netvlad": 0.45, "oracle": 0.9, "random": 0.08}
 KS = [1, 2, 5, 10]
 THRESHOLDS = ["0.25m,2deg", "0.5m,5deg", "5m,10deg"]
+# What the workflow shows (config section figures' defaults); the library has no default.
+LOW = "5m,10deg"
+TASK2_ROWS = ("0.25m,2deg", "5m,10deg")
 # dataset -> (subset of each query); "indoor" has only the implicit "all"
 DATASETS = {"handheld": ["day"] * 14 + ["night"] * 10, "indoor": ["all"] * 16}
 TASKS = [("task1", "ewb", "none"), ("task1", "bdi", "none"), ("task1", "csi", "none"),
@@ -197,7 +200,7 @@ def test_relevance_figure(tables, tmp_path):
 def test_task1_figure(tables, tmp_path):
     _, loc, _ = tables
     pdf, png = tmp_path / "task1.pdf", tmp_path / "task1.png"
-    fig = figures.plot_task1(loc, pdf, png)
+    fig = figures.plot_task1(loc, pdf, png, threshold=LOW)
     cells = check_common(fig, (3, 3), TITLES, DESCRIPTORS)
     for r, method in enumerate(["ewb", "bdi", "csi"]):
         assert cells[(r, 0)].get_ylabel() == f"{method.upper()}\naccuracy (%)"
@@ -244,9 +247,11 @@ def test_task2_figure_per_feature(tables, tmp_path):
                                100 * rows.sort_values("k").accuracy.to_numpy())
         check_files(pdf, png)
     with pytest.raises(ValueError, match="several local features"):
-        figures.plot_task2(loc, "task2b", None, tmp_path / "x.pdf", tmp_path / "x.png")
+        figures.plot_task2(loc, "task2b", None, tmp_path / "x.pdf", tmp_path / "x.png",
+                           thresholds=TASK2_ROWS)
     with pytest.raises(ValueError, match="task must be"):
-        figures.plot_task2(loc, "task3", "r2d2", tmp_path / "x.pdf", tmp_path / "x.png")
+        figures.plot_task2(loc, "task3", "r2d2", tmp_path / "x.pdf", tmp_path / "x.png",
+                           thresholds=TASK2_ROWS)
 
 
 def test_correlation_points_join(tables):
@@ -271,7 +276,8 @@ def test_correlation_figure(tables, tmp_path):
     ret, loc, corr = tables
     pdf, png = tmp_path / "corr.pdf", tmp_path / "corr.png"
     tasks = [("task1", "ewb"), ("task2b", "global-sfm")]
-    fig = figures_correlation.plot_correlation(loc, ret, corr, pdf, png, tasks=tasks, feature="r2d2")
+    fig = figures_correlation.plot_correlation(loc, ret, corr, pdf, png, threshold=LOW,
+                                               tasks=tasks, feature="r2d2")
     cells = check_common(fig, (4, 3), TITLES, DESCRIPTORS)
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend[3:] == [f"k={k}" for k in KS]
@@ -321,7 +327,8 @@ def test_correlation_figure(tables, tmp_path):
 
 def test_correlation_defaults_pick_present_tasks(tables, tmp_path):
     ret, loc, corr = tables
-    fig = figures_correlation.plot_correlation(loc, ret, corr, None, None, feature="r2d2")
+    fig = figures_correlation.plot_correlation(loc, ret, corr, None, None, threshold=LOW,
+                                               feature="r2d2")
     cells, shape = grid(fig)
     # task1 CSI and task2b global-sfm are in the table, task2a is not
     assert shape == (4, 3)
@@ -336,9 +343,11 @@ def test_empty_tables_give_no_data_panels(tmp_path):
     calls = {
         "retrieval": lambda a, b: figures.plot_retrieval(empty, a, b),
         "relevance": lambda a, b: figures.plot_relevance(empty, a, b),
-        "task1": lambda a, b: figures.plot_task1(empty, a, b),
-        "task2": lambda a, b: figures.plot_task2(empty, "task2a", "r2d2", a, b),
-        "correlation": lambda a, b: figures_correlation.plot_correlation(empty, empty, empty, a, b),
+        "task1": lambda a, b: figures.plot_task1(empty, a, b, threshold=LOW),
+        "task2": lambda a, b: figures.plot_task2(empty, "task2a", "r2d2", a, b,
+                                                 thresholds=TASK2_ROWS),
+        "correlation": lambda a, b: figures_correlation.plot_correlation(empty, empty, empty, a, b,
+                                                                         threshold=LOW),
     }
     for name, call in calls.items():
         pdf, png = tmp_path / f"{name}.pdf", tmp_path / f"{name}.png"
@@ -353,7 +362,7 @@ def test_partial_data_marks_only_the_empty_panel(tables, tmp_path):
     _, loc, _ = tables
     # no Task 1 result for indoor with CSI: that panel says so, the others are drawn
     cut = loc[~((loc.dataset == "indoor") & (loc.method == "csi"))]
-    fig = figures.plot_task1(cut, None, None)
+    fig = figures.plot_task1(cut, None, None, threshold=LOW)
     cells, _ = grid(fig)
     assert [t.get_text() for t in cells[(2, 2)].texts] == ["no data"]
     assert not cells[(2, 2)].get_lines() and len(cells[(2, 1)].get_lines()) == 1
@@ -379,7 +388,7 @@ def test_bad_tables_are_named(tables, tmp_path):
         figures.plot_retrieval(ret.drop(columns="metric"), tmp_path / "a.pdf", tmp_path / "a.png")
     doubled = pd.concat([loc, loc[(loc.task == "task1") & (loc.threshold == "5m,10deg")].iloc[:1]])
     with pytest.raises(ValueError, match="several rows for"):
-        figures.plot_task1(doubled, tmp_path / "a.pdf", tmp_path / "a.png")
+        figures.plot_task1(doubled, tmp_path / "a.pdf", tmp_path / "a.png", threshold=LOW)
     with pytest.raises(ValueError, match="threshold '5m' is not"):
         figures.plot_task1(loc, tmp_path / "a.pdf", tmp_path / "a.png", threshold="5m")
     assert not (tmp_path / "a.pdf").exists()
@@ -391,7 +400,7 @@ def test_same_tables_same_bytes(tables, tmp_path):
     outputs = []
     for run in ("one", "two"):
         pdf, png = tmp_path / f"{run}.pdf", tmp_path / f"{run}.png"
-        figures.plot_task2(loc, "task2b", "r2d2", pdf, png)
+        figures.plot_task2(loc, "task2b", "r2d2", pdf, png, thresholds=TASK2_ROWS)
         outputs.append((pdf.read_bytes(), png.read_bytes()))
     assert outputs[0][0] == outputs[1][0]
     assert outputs[0][1] == outputs[1][1]

@@ -412,5 +412,5 @@ def test_predictiveness_figure(tmp_path):
     # the k legend covers the ks of the rows drawn, not Task 1's k = 1
     assert [t.get_text() for t in only.legends[0].get_texts()
             if t.get_text().startswith("k=")] == ["k=2", "k=3"]
-    empty = figures_analysis.plot_predictiveness(pd.DataFrame(), None, None)
+    empty = figures_analysis.plot_predictiveness(pd.DataFrame(), None, None, threshold=LOW)
     assert empty.axes[0].texts[0].get_text() == "no data"

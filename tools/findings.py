@@ -121,9 +121,8 @@ def retrieval_section(retrieval, focus, others, k, relevance) -> list[str]:
     return lines + [""]
 
 
-def findings(tables: Path, task1_threshold="5m,10deg", task2_threshold="0.5m,5deg",
-             task1_ks=(3, 5), task2_ks=(5, 10), focus="netvlad-loc",
-             place_recognition="netvlad-pr", untrained=("gem", "netvlad")) -> str:
+def findings(tables: Path, task1_threshold: str, task2_threshold: str, task1_ks, task2_ks,
+             focus: str, place_recognition: str, untrained) -> str:
     accuracy = pd.read_csv(tables / "accuracy_ci.csv")
     pairs = pd.read_csv(tables / "comparisons.csv")
     retrieval = pd.read_csv(tables / "retrieval_comparisons.csv")
@@ -159,6 +158,12 @@ def main(argv=None) -> int:
                         help="the descriptor whose R@5 is compared with the untrained heads")
     parser.add_argument("--untrained", nargs="+", default=["gem", "netvlad"],
                         help="the untrained heads")
+    # The thresholds of the README's Findings: Task 1 at the figures' default one, Tasks 2a and
+    # 2b at the medium one.
+    parser.add_argument("--task1-threshold", default="5m,10deg",
+                        help="threshold of the Task 1 section, as the tables spell it")
+    parser.add_argument("--task2-threshold", default="0.5m,5deg",
+                        help="threshold of the Task 2a and 2b sections, as the tables spell it")
     parser.add_argument("--task1-k", nargs="+", type=int, default=[3, 5])
     parser.add_argument("--task2-k", nargs="+", type=int, default=[5, 10])
     parser.add_argument("--dry-run", action="store_true",
@@ -177,7 +182,9 @@ def main(argv=None) -> int:
         print(f"error: {', '.join(missing)}: not built (snakemake --cores 2 "
               f"{tables}/comparisons.csv)", file=sys.stderr)
         return 1
-    text = findings(tables, task1_ks=args.task1_k, task2_ks=args.task2_k, focus=args.focus,
+    text = findings(tables, task1_threshold=args.task1_threshold,
+                    task2_threshold=args.task2_threshold, task1_ks=args.task1_k,
+                    task2_ks=args.task2_k, focus=args.focus,
                     place_recognition=args.place_recognition, untrained=tuple(args.untrained))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")

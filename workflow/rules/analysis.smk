@@ -147,7 +147,7 @@ rule gallery:
         pages=lambda w: gallery_pages(w.dataset, int(w.k)),
         rankings=lambda w: ranking_files()[w.dataset],
         relevance=lambda w: relevance_files()[w.dataset],
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
         relevance_kind="covisibility",
         queries=config["gallery"]["queries"],
     log:

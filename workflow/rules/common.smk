@@ -1,7 +1,7 @@
 # Paths, wildcard constraints, and what the grid asks of every stage.
 import os
 
-from locbench.evaluation import run_labels
+from locbench.evaluation import format_threshold, run_labels
 from locbench.sharding import PART_PATTERN, ShardCounts, part_names
 
 RESULTS = "results"
@@ -28,6 +28,9 @@ TASK1_ORACLES = [n for n, d in DESCRIPTORS.items()
                  if d["kind"] == "oracle" and d.get("task1", "within-thresholds") == "within-thresholds"]
 FINE_TUNED = [n for n in TRAINED if DESCRIPTORS[n].get("fine_tune")]
 FINE_TUNE_KEYS = ("fine_tune", "fine_tune_epochs", "fine_tune_learning_rate")
+# The tables' spelling of the thresholds the figures and the gallery show (section figures).
+FIGURE_THRESHOLD = format_threshold(*config["figures"]["threshold"])
+TASK2_FIGURE_THRESHOLDS = [format_threshold(*t) for t in config["figures"]["task2_thresholds"]]
 
 
 def base_model_of(name):

@@ -77,7 +77,7 @@ rule figure_task1:
     params:
         descriptors=FIGURE_DESCRIPTORS,
         methods=GRID.task1_methods,
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
     log:
         f"{LOGS}/figures/task1.log",
     threads: 1
@@ -102,7 +102,7 @@ for _task in ("task2a", "task2b"):
                 descriptors=FIGURE_DESCRIPTORS,
                 task=_task,
                 feature=_feature,
-                thresholds=["0.25m,2deg", "5m,10deg"],
+                thresholds=TASK2_FIGURE_THRESHOLDS,
             log:
                 f"{LOGS}/figures/{_task}_{_feature}.log",
             threads: 1
@@ -125,7 +125,7 @@ rule figure_correlation:
         descriptors=FIGURE_DESCRIPTORS,
         bounds=BOUNDS,
         relevance="covisibility",
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
         feature=GRID.features[0] if GRID.features else None,
     log:
         f"{LOGS}/figures/correlation.log",
@@ -144,7 +144,7 @@ rule figure_predictiveness:
     output:
         **figure_outputs("predictiveness", "../report/fig_predictiveness.rst"),
     params:
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
     log:
         f"{LOGS}/figures/predictiveness.log",
     threads: 1
@@ -162,7 +162,7 @@ rule figure_failures:
     output:
         **figure_outputs("failures", "../report/fig_failures.rst"),
     params:
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
         relevance="covisibility",
     log:
         f"{LOGS}/figures/failures.log",
@@ -181,7 +181,7 @@ rule figure_oracle_gap:
     output:
         **figure_outputs("oracle_gap", "../report/fig_oracle_gap.rst"),
     params:
-        threshold="5m,10deg",
+        threshold=FIGURE_THRESHOLD,
         relevance="covisibility",
     log:
         f"{LOGS}/figures/oracle_gap.log",

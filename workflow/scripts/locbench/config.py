@@ -136,6 +136,16 @@ def check_config(config: dict) -> None:
         if matcher == "lightglue" and kind not in ("aliked", "disk"):
             raise ConfigError(f"matching.matchers.{name}: LightGlue has weights for features of "
                               f"kind aliked and disk, not {kind}")
+    # A figure reads its threshold's rows of the tables, which hold only the evaluated ones.
+    evaluated = [list(map(float, t)) for t in config["evaluation"]["thresholds"]]
+    shown = [("figures.threshold", config["figures"]["threshold"])] + [
+        (f"figures.task2_thresholds[{i}]", t)
+        for i, t in enumerate(config["figures"]["task2_thresholds"])]
+    for key, threshold in shown:
+        if list(map(float, threshold)) not in evaluated:
+            raise ConfigError(f"{key} is {list(threshold)}, not one of evaluation.thresholds "
+                              f"{config['evaluation']['thresholds']}: a figure shows only a "
+                              "threshold the evaluation computes")
     for name, entry in config["features"].items():
         if entry["kind"] in LEARNED_FEATURE_SOURCES and "weights" not in entry:
             raise ConfigError(f"features.{name}: kind {entry['kind']} needs 'weights' (path of the "

@@ -415,7 +415,7 @@ def plot_relevance(retrieval_table, out_pdf, out_png, descriptors=None) -> Figur
                       out_pdf, out_png)
 
 
-def plot_task1(localization_table, out_pdf, out_png, threshold="5m,10deg",
+def plot_task1(localization_table, out_pdf, out_png, threshold,
                methods=TASK1_METHODS, descriptors=None) -> Figure:
     """Task 1, pose approximation (paper Fig. "pose_approximation").
 
@@ -438,7 +438,7 @@ def plot_task1(localization_table, out_pdf, out_png, threshold="5m,10deg",
 
 
 def plot_task2(localization_table, task: str, feature: str | None, out_pdf, out_png,
-               thresholds=("0.25m,2deg", "5m,10deg"), method: str | None = None,
+               thresholds, method: str | None = None,
                descriptors=None) -> Figure:
     """Task 2a / 2b for one local feature (paper Figs. "local_SFM", "global_SFM" and the
     supplementary per-feature figures).

@@ -293,7 +293,7 @@ def _bar_grid(rows, panels, descriptors, ks, universe, suptitle, draw, xlabel,
 
 # ----------------------------------------------------------------------------- failures
 
-def plot_failures(failures_table, out_pdf, out_png, threshold="5m,10deg",
+def plot_failures(failures_table, out_pdf, out_png, threshold,
                   relevance: str = "covisibility", tasks=None, feature=None, ks=None,
                   descriptors=None) -> Figure:
     """Stacked bars of failure causes (``failures.csv``), per task row and dataset/subset
@@ -350,7 +350,7 @@ def plot_failures(failures_table, out_pdf, out_png, threshold="5m,10deg",
 
 # ----------------------------------------------------------------------------- oracle gap
 
-def plot_oracle_gap(gap_table, out_pdf, out_png, threshold="5m,10deg",
+def plot_oracle_gap(gap_table, out_pdf, out_png, threshold,
                     relevance: str = "covisibility", tasks=None, feature=None, ks=None,
                     descriptors=None) -> Figure:
     """The gap to the oracle (``oracle_gap.csv``) per descriptor and k, split into the
@@ -448,7 +448,7 @@ def _k_colours(ks) -> dict[int, str]:
     return {k: matplotlib.colors.to_hex(cmap(0.85 * i / (len(ks) - 1))) for i, k in enumerate(ks)}
 
 
-def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold="5m,10deg",
+def plot_predictiveness(predictiveness_table, out_pdf, out_png, threshold,
                         tasks=None, feature=None, ks=None) -> Figure:
     """AUC (with CI) of each retrieval measure per task row and dataset/subset column
     (``predictiveness.csv``), one colour per k, the best measure per k a star."""

@@ -77,7 +77,7 @@ def coefficient_text(rows: pd.DataFrame) -> str:
 
 
 def plot_correlation(localization_table, retrieval_table, correlation_table, out_pdf, out_png,
-                     relevance: str = "covisibility", threshold="5m,10deg",
+                     threshold, relevance: str = "covisibility",
                      tasks=None, feature: str | None = None, descriptors=None,
                      bounds=("oracle", "random")) -> Figure:
     """Localization accuracy vs retrieval metric (the supplementary scatter plots).

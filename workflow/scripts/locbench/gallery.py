@@ -33,7 +33,6 @@ from .io_utils import atomic_path
 from .query_outcomes import QuerySet, Run, _bool_column
 
 DEFAULT_N = 20
-DEFAULT_THRESHOLD = "5m,10deg"
 # Small thumbnails: a page of 20 queries at k = 20 holds 420 of them (about 4 kB each here).
 THUMB_PX = 128  # longest side of a retrieved image's thumbnail
 QUERY_PX = 200  # longest side of the query's thumbnail
@@ -198,7 +197,7 @@ def _outcomes(runs: Sequence[Run], query_set: QuerySet, threshold: str, relevanc
 
 
 def gallery_page(query_set: QuerySet, run: Run, companions: Sequence[Run] = (),
-                 n: int = DEFAULT_N, threshold: str = DEFAULT_THRESHOLD,
+                 n: int = DEFAULT_N, *, threshold: str,
                  relevance: str = DEFAULT_RELEVANCE, thumb_px: int = THUMB_PX,
                  query_px: int = QUERY_PX, max_retrieved: int | None = None,
                  thumbnails: Thumbnails | None = None, index_link: str | None = None) -> str:
@@ -298,8 +297,8 @@ def gallery_page(query_set: QuerySet, run: Run, companions: Sequence[Run] = (),
 
 
 def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterable[Run],
-                  pages: Iterable[Run] | None = None, n: int = DEFAULT_N,
-                  threshold: str = DEFAULT_THRESHOLD, relevance: str = DEFAULT_RELEVANCE,
+                  pages: Iterable[Run] | None = None, n: int = DEFAULT_N, *,
+                  threshold: str, relevance: str = DEFAULT_RELEVANCE,
                   thumb_px: int = THUMB_PX, query_px: int = QUERY_PX,
                   max_retrieved: int | None = None) -> list[Path]:
     """Write one page per run of ``pages`` (default: every run) into ``out_dir``, named
@@ -319,8 +318,10 @@ def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterabl
     written, entries = [], []
     threshold = format_threshold(*parse_threshold(threshold))
     for run in order:
-        text = gallery_page(query_set, run, companion_runs(run, runs), n, threshold, relevance,
-                            thumb_px, query_px, max_retrieved, thumbnails, index_link=INDEX_NAME)
+        text = gallery_page(query_set, run, companion_runs(run, runs), n, threshold=threshold,
+                            relevance=relevance, thumb_px=thumb_px, query_px=query_px,
+                            max_retrieved=max_retrieved, thumbnails=thumbnails,
+                            index_link=INDEX_NAME)
         path = out_dir / page_name(run)
         with atomic_path(path) as tmp:
             tmp.write_text(text, encoding="utf-8")
