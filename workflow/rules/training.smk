@@ -7,8 +7,9 @@ TRAINING_SIDE = 480
 
 
 def backbone_file(dataset):
-    """The file of a dataset's backbone maps at the shared size (rule describe_images)."""
-    return f"{RESULTS}/{dataset}/training/backbone_{TRAINING_SIDE}.npz"
+    """The file of a dataset's backbone maps at the shared size (rule describe_images). Not
+    under training/: evaluated datasets have them too, for their encodings."""
+    return f"{RESULTS}/{dataset}/backbone_maps_{TRAINING_SIDE}.npz"
 
 
 def backbone_maps(descriptor, datasets):
@@ -76,7 +77,7 @@ rule describe_images:
     input:
         dataset=dataset_json,
     output:
-        features=f"{RESULTS}/{{dataset}}/training/backbone_{{side}}.npz",
+        features=f"{RESULTS}/{{dataset}}/backbone_maps_{{side}}.npz",
     wildcard_constraints:
         side=r"\d+",
     log:
