@@ -125,7 +125,9 @@ rule match_features:
         # The GT model may use query poses; localization shards must never see them.
         verify_queries_with_poses=lambda w: w.pairs == "groundtruth",
         matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
-        kind=lambda w: FEATURES[w.feature]["kind"],
+        # LightGlue's weights are named by the feature's kind (aliked, disk); read only when
+        # the matcher is lightglue.
+        lightglue_weights=lambda w: FEATURES[w.feature]["kind"],
     log:
         f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.log",
     benchmark:
@@ -153,7 +155,9 @@ rule match_retrieval_pairs:
     params:
         matching=config["matching"],
         matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
-        kind=lambda w: FEATURES[w.feature]["kind"],
+        # LightGlue's weights are named by the feature's kind (aliked, disk); read only when
+        # the matcher is lightglue.
+        lightglue_weights=lambda w: FEATURES[w.feature]["kind"],
     log:
         f"{LOGS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.log",
     benchmark:

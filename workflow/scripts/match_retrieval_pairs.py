@@ -8,4 +8,5 @@ logs.setup(snakemake.log[0], snakemake.threads)
 match_retrieval_pairs(**snakemake.input, **snakemake.output, feature=w.feature, part=w.part,
                       options=MatchingOptions.from_config(p.matching),
                       lightglue=LightGlueOptions.of_matcher(p.matching, p.matcher),
-                      lightglue_weights=p.kind, threads=snakemake.threads)
+                      lightglue_weights=p.lightglue_weights,
+                      threads=snakemake.threads)
