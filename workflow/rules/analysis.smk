@@ -1,4 +1,4 @@
-# Per-query analyses of the evaluated runs: does a query's retrieval outcome predict its
+# Per-query analyses of the evaluated cells: does a query's retrieval outcome predict its
 # localization (predictiveness), why each lost query was lost (failures, the oracle gap), and
 # a gallery of the worst queries per dataset.
 
@@ -15,7 +15,7 @@ ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
 
 
 def task2_records():
-    return [r for r in run_records() if r["task"] in TASK2]
+    return [r for r in cell_records() if r["task"] in TASK2]
 
 
 def gallery_k(task, k):
@@ -25,7 +25,7 @@ def gallery_k(task, k):
 
 def gallery_pages(dataset, k):
     """One page per task, method or feature and descriptor, at k (or the task's nearest k)."""
-    return [r for r in run_records(localization_runs([dataset]))
+    return [r for r in cell_records(localization_cells([dataset]))
             if r["k"] == gallery_k(r["task"], k)]
 
 
@@ -52,7 +52,7 @@ rule predictiveness_table:
                               caption="../report/predictiveness.rst"),
         best=PREDICTIVENESS_BEST,
     params:
-        runs=run_records(),
+        runs=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
@@ -83,7 +83,7 @@ rule descriptor_comparison_table:
         retrieval=RETRIEVAL_COMPARISONS_TABLE,
         bound_check=BOUND_CHECK_TABLE,
     params:
-        runs=run_records(),
+        runs=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
@@ -134,7 +134,7 @@ rule failures_table:
 
 
 rule gallery:
-    """Show the worst queries of each run of a dataset at k: the query, its top k, every outcome."""
+    """Show the worst queries of each cell of a dataset at k: the query, its top k, every outcome."""
     input:
         dataset=dataset_json,
         outcomes=QUERY_OUTCOMES_TABLE,
@@ -143,7 +143,7 @@ rule gallery:
     output:
         gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}/k{{k}}"),
     params:
-        runs=lambda w: run_records(localization_runs([w.dataset])),
+        runs=lambda w: cell_records(localization_cells([w.dataset])),
         pages=lambda w: gallery_pages(w.dataset, int(w.k)),
         rankings=lambda w: ranking_files()[w.dataset],
         relevance=lambda w: relevance_files()[w.dataset],

@@ -123,34 +123,34 @@ def task1_methods(descriptor):
 
 
 def job_dir(dataset, task, descriptor, variant):
-    """The folder of the localization job that serves a run: Task 1's one job per descriptor
+    """The folder of the localization job that serves a cell: Task 1's one job per descriptor
     (every method and k), Task 2's one per descriptor and feature (every k)."""
     base = f"{RESULTS}/{dataset}/{task}/{descriptor}"
     return base if task == "task1" else f"{base}/{variant}"
 
 
-def run_dir(dataset, task, descriptor, variant, k):
-    """The folder of one run's submission file."""
+def cell_dir(dataset, task, descriptor, variant, k):
+    """The folder of one cell's submission file."""
     return f"{RESULTS}/{dataset}/{task}/{descriptor}/{variant}/k{k}"
 
 
-def localization_runs(datasets=None):
-    """(dataset, task, descriptor, variant, k) of every localization run the grid asks for;
-    the variant is Task 1's method or Task 2's local feature."""
-    runs = []
+def localization_cells(datasets=None):
+    """(dataset, task, descriptor, variant, k) of every cell of the grid: one localization
+    result, the variant being Task 1's method or Task 2's local feature."""
+    cells = []
     for dataset in GRID.datasets if datasets is None else datasets:
         for descriptor in grid_descriptors(dataset):
             if "task1" in GRID.tasks:
-                runs += [(dataset, "task1", descriptor, method, k)
+                cells += [(dataset, "task1", descriptor, method, k)
                          for method in task1_methods(descriptor) for k in GRID.k["task1"]]
             for task in TASK2:
-                runs += [(dataset, task, descriptor, feature, k)
-                         for feature in GRID.features for k in GRID.k[task]]
-    return runs
+                cells += [(dataset, task, descriptor, feature, k)
+                          for feature in GRID.features for k in GRID.k[task]]
+    return cells
 
 
-# The files of one localization job, every run's rows keyed by method and k: one file per
-# job, not per run, since Snakemake's planning time grows with the files it tracks.
+# The files of one localization job, every cell's rows keyed by method and k: one file per
+# job, not per cell, since Snakemake's planning time grows with the files it tracks.
 JOB_FILES = ("poses", "errors", "accuracy")
 
 
@@ -167,11 +167,11 @@ def localization_shard(task):
 
 def localization_targets(task):
     """Every job's poses of a task; for a dataset without query ground truth (whose results
-    are the files it submits to visuallocalization.net) also every run's submission."""
-    runs = [run for run in localization_runs() if run[1] == task]
-    jobs = [f"{job_dir(*run[:4])}/poses.csv" for run in runs]
-    submissions = [f"{run_dir(*run)}/submission.txt" for run in runs
-                   if not has_query_ground_truth(run[0])]
+    are the files it submits to visuallocalization.net) also every cell's submission."""
+    cells = [cell for cell in localization_cells() if cell[1] == task]
+    jobs = [f"{job_dir(*cell[:4])}/poses.csv" for cell in cells]
+    submissions = [f"{cell_dir(*cell)}/submission.txt" for cell in cells
+                   if not has_query_ground_truth(cell[0])]
     return list(dict.fromkeys(jobs)) + submissions
 
 

@@ -1,5 +1,5 @@
 # Localization: Task 1 (pose approximation), Task 2a (local SfM) and Task 2b (global map), and
-# the submission file of one run, in that order.
+# the submission file of one cell, in that order.
 
 
 # Task 1, pose approximation: a weighted combination of the top-k database poses.
@@ -141,7 +141,7 @@ rule gather_localization:
         "../scripts/gather_localization.py"
 
 
-# The visuallocalization.net submission file of one run, from its job's poses. `all` asks for
+# The visuallocalization.net submission file of one cell, from its job's poses. `all` asks for
 # them where they are the results (datasets without query ground truth); elsewhere they are
 # made on request, by their path.
 
@@ -151,7 +151,7 @@ def submission_method(wildcards):
 
 
 rule write_submission:
-    """Write one run's visuallocalization.net submission file from its job's poses."""
+    """Write one cell's visuallocalization.net submission file from its job's poses."""
     input:
         poses=lambda w: f"{job_dir(w.dataset, w.task, w.descriptor, w.variant)}/poses.csv",
     output:

@@ -10,22 +10,22 @@ MAPS_TABLE = f"{TABLES}/maps.csv"
 COST_TABLE = f"{TABLES}/cost.csv"
 
 
-def evaluated_runs():
-    return localization_runs(evaluated_datasets())
+def evaluated_cells():
+    return localization_cells(evaluated_datasets())
 
 
-def run_records(runs=None):
-    """What the tables of evaluated runs need of each: its labels and its errors file."""
+def cell_records(cells=None):
+    """What the tables of evaluated cells need of each: its labels and its errors file."""
     return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
              "k": k, **dict(zip(("method", "feature"), run_labels(task, variant))),
              "errors": f"{job_dir(dataset, task, descriptor, variant)}/errors.csv"}
-            for dataset, task, descriptor, variant, k in (evaluated_runs() if runs is None
-                                                          else runs)]
+            for dataset, task, descriptor, variant, k in (evaluated_cells() if cells is None
+                                                          else cells)]
 
 
 def ranking_files():
     """dataset -> descriptor -> its ranking, and `<oracle>@task1` -> the oracle's ranking for
-    Task 1 where it has one (QuerySet.ranking picks it for Task 1's runs)."""
+    Task 1 where it has one (QuerySet.ranking picks it for Task 1's cells)."""
     files = {}
     for dataset in evaluated_datasets():
         files[dataset] = {d: ranking_file(dataset, d) for d in grid_descriptors(dataset)}
@@ -46,9 +46,10 @@ def table_targets():
 
 
 rule localization_table:
-    """Gather every run's accuracy into one table."""
+    """Gather every cell's accuracy into one table."""
     input:
-        parts=list(dict.fromkeys(f"{job_dir(*run[:4])}/accuracy.csv" for run in evaluated_runs())),
+        parts=list(dict.fromkeys(f"{job_dir(*cell[:4])}/accuracy.csv"
+                                 for cell in evaluated_cells())),
     output:
         table=report(LOCALIZATION_TABLE, category="Tables", caption="../report/localization.rst"),
     log:
@@ -62,13 +63,14 @@ rule localization_table:
 
 
 rule query_outcomes_table:
-    """Gather every run's per-query outcomes into one table, the input of the per-query analyses."""
+    """Gather every cell's per-query outcomes into one table, the input of the per-query
+    analyses."""
     input:
-        errors=list(dict.fromkeys(run["errors"] for run in run_records())),
+        errors=list(dict.fromkeys(cell["errors"] for cell in cell_records())),
     output:
         table=QUERY_OUTCOMES_TABLE,
     params:
-        runs=run_records(),
+        runs=cell_records(),
     log:
         f"{LOGS}/tables/query_outcomes.log",
     threads: 1
@@ -108,7 +110,7 @@ rule correlation_table:
         correlation=report(CORRELATION_TABLE, category="Tables",
                            caption="../report/correlation.rst"),
     params:
-        runs=run_records(),
+        runs=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
