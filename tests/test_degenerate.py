@@ -11,7 +11,7 @@ from locbench.local_features import extract_features
 from locbench.pose_estimation import FEW_CORRESPONDENCES, localize_with_global_map
 from locbench.matching import match_descriptors, match_pairs
 from locbench.options import SubmissionNaming
-from locbench.query_results import QueryPose, read_query_poses, write_job, write_run_submission
+from locbench.query_results import QueryPose, read_query_poses, write_cell_submission, write_job
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow
@@ -66,8 +66,8 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
     assert [r.name for r in rows] == [q.name for q in strecha.queries]
     assert [r.reason for r in rows if not r.localized] == ["too few inliers"] * 5
     submission = tmp_path / "submission.txt"
-    assert write_run_submission(Outputs.poses, "global-sfm", 5, SubmissionNaming("", False, None),
-                                submission) == 6
+    assert write_cell_submission(Outputs.poses, "global-sfm", 5, SubmissionNaming("", False, None),
+                                 submission) == 6
     assert len(submission.read_text().splitlines()) == 6
     import pandas as pd
     accuracy = pd.read_csv(Outputs.accuracy)
@@ -78,7 +78,7 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
 def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
     """One job's files hold all its runs; each run reads back alone, in dataset order, through
     the poses, the errors and the submission; a run the job did not make is an error."""
-    from locbench.query_outcomes import PredictivenessError, read_run
+    from locbench.query_outcomes import PredictivenessError, read_cell
 
     class Outputs:
         poses = tmp_path / "poses.csv"
@@ -101,17 +101,17 @@ def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
         rows = read_query_poses(Outputs.poses, "global-sfm", k)
         assert [r.name for r in rows] == names
         assert sum(not r.localized for r in rows) == n_failed
-        errors = read_run(Outputs.errors, "strecha", "task2b", "d", "sift", k).errors
+        errors = read_cell(Outputs.errors, "strecha", "task2b", "d", "sift", k).errors
         assert list(errors["query"]) == names and "k" not in errors.columns
         assert int((~errors["localized"]).sum()) == n_failed
         all_rows = accuracy[(accuracy.k == k) & (accuracy.subset == "all")]
         assert all_rows["n_localized"].item() == 11 - n_failed
-        assert write_run_submission(Outputs.poses, "global-sfm", k,
-                                    SubmissionNaming("", False, None),
-                                    tmp_path / f"k{k}.txt") == 11 - n_failed
-    with pytest.raises(ValueError, match=r"poses\.csv: no rows of run method='global-sfm', k=5"):
+        assert write_cell_submission(Outputs.poses, "global-sfm", k,
+                                     SubmissionNaming("", False, None),
+                                     tmp_path / f"k{k}.txt") == 11 - n_failed
+    with pytest.raises(ValueError, match=r"poses\.csv: no rows of cell method='global-sfm', k=5"):
         read_query_poses(Outputs.poses, "global-sfm", 5)
-    with pytest.raises(PredictivenessError, match=r"errors\.csv: no rows of run .*k=5"):
-        read_run(Outputs.errors, "strecha", "task2b", "d", "sift", 5)
+    with pytest.raises(PredictivenessError, match=r"errors\.csv: no rows of cell .*k=5"):
+        read_cell(Outputs.errors, "strecha", "task2b", "d", "sift", 5)
     with pytest.raises(ValueError, match=r"\(global-sfm, k=3\): query results do not cover"):
         write_job(Outputs, strecha, [(run(3, 2)[0], run(3, 2)[1][1:])], [[0.25, 2.0]])

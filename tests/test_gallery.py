@@ -25,7 +25,7 @@ import pytest
 from helpers.analysis import LOW, errors_frame, run_of
 
 from locbench.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, QUERY_PX, RELEVANT_COLOUR,
-                              THUMB_PX, GalleryError, companion_runs, gallery_page, page_name,
+                              THUMB_PX, GalleryError, companion_cells, gallery_page, page_name,
                               worst_queries, write_gallery)
 from locbench.predictiveness import query_set_from_dataset
 from locbench.relevance import dataset_pose_relevance
@@ -79,18 +79,18 @@ def test_companions_are_the_same_descriptor_at_the_closest_k():
                for k in (5, 20)]
             + [run_of("d", "task2b", "gem", "sift", 10, errors)])
     page = next(r for r in runs if r.task == "task2b" and r.k == 20)
-    shown = companion_runs(page, runs)
+    shown = companion_cells(page, runs)
     assert shown[0] is page
     assert [(r.task, r.method, r.feature, r.k) for r in shown[1:]] == [
         ("task1", "csi", "none", 20), ("task1", "ewb", "none", 20),
         ("task2a", "local-sfm", "sift", 20)]
     page = next(r for r in runs if r.task == "task2a" and r.k == 5)
     # k = 5 exists for Task 1; Task 2b's closest is 5 too. gem is another descriptor.
-    assert [(r.task, r.k) for r in companion_runs(page, runs)] == [
+    assert [(r.task, r.k) for r in companion_cells(page, runs)] == [
         ("task2a", 5), ("task1", 5), ("task1", 5), ("task2b", 5)]
     ten = run_of("d", "task2b", "netvlad", "sift", 12, errors)
     # 10 and 20 are not both present for task1 at distance 2 / 8: 10 wins; ties go to the smaller k
-    assert {r.k for r in companion_runs(ten, runs) if r.task == "task1"} == {10}
+    assert {r.k for r in companion_cells(ten, runs) if r.task == "task1"} == {10}
 
 
 # ----------------------------------------------------------------------------- real pages

@@ -145,7 +145,7 @@ def test_retrieval_measures_by_hand():
 def test_table_by_hand(tmp_path):
     scene = line_scene()
     qs = query_set(scene, RANKINGS)
-    runs = base_runs(scene, root=tmp_path)  # through errors.csv and read_run
+    runs = base_runs(scene, root=tmp_path)  # through errors.csv and read_cell
     rows = predictiveness_table(runs, {"line": qs}, n_boot=200, seed=0)
     assert set(rows[0]) == set(TABLE_COLUMNS)
     tested = rows_by(rows, points="descriptors", threshold=LOW, subset="all")
@@ -256,11 +256,11 @@ def test_errors_name_the_problem(tmp_path):
     path.parent.mkdir(parents=True)
     errors_frame(scene["query_names"], scene["query_centers"], outcomes_for(A_LOC)) \
         .drop(columns=["localized"]).to_csv(path, index=False)
-    from locbench.query_outcomes import read_run
+    from locbench.query_outcomes import read_cell
     with pytest.raises(PredictivenessError, match=r"errors\.csv: missing column\(s\) \['localized'\]"):
-        read_run(path, "line", "task2b", "a", "sift", 2)
+        read_cell(path, "line", "task2b", "a", "sift", 2)
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        read_run(tmp_path / "errors.csv", "line", "task2b", "a", "sift", 2)
+        read_cell(tmp_path / "errors.csv", "line", "task2b", "a", "sift", 2)
     short = scene_runs(scene, {"a": A_LOC})[0]
     short.errors = short.errors.iloc[1:]
     with pytest.raises(PredictivenessError, match=r"missing \['q0'\]"):

@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 from helpers.analysis import errors_frame, line_scene
 
-from locbench.query_outcomes import (OutcomesTable, PredictivenessError, read_run,
+from locbench.query_outcomes import (OutcomesTable, PredictivenessError, read_cell,
                                      write_outcomes_table)
 
 GOOD, COARSE, FAILED = (0.1, 0.5, ""), (3.0, 5.0, ""), (None, None, "too few inliers")
@@ -28,13 +28,13 @@ def test_gathered_table_reads_back_as_each_errors_file(tmp_path):
     assert write_outcomes_table(records, table_path) == 15
     table = OutcomesTable(table_path)
     for record in records:
-        gathered = table.run(record)
-        own = read_run(record["errors"], record["dataset"], record["task"],
-                       record["descriptor"], record["variant"], record["k"])
+        gathered = table.cell(record)
+        own = read_cell(record["errors"], record["dataset"], record["task"],
+                        record["descriptor"], record["variant"], record["k"])
         pd.testing.assert_frame_equal(gathered.errors, own.errors)
         assert (gathered.method, gathered.feature, gathered.k) == (own.method, own.feature,
                                                                    own.k)
-    with pytest.raises(PredictivenessError, match=r"query_outcomes\.csv: no rows of run .*'c'"):
-        table.run(dict(records[0], descriptor="c"))
+    with pytest.raises(PredictivenessError, match=r"query_outcomes\.csv: no rows of cell .*'c'"):
+        table.cell(dict(records[0], descriptor="c"))
     with pytest.raises(FileNotFoundError, match="absent.csv"):
         OutcomesTable(tmp_path / "absent.csv")

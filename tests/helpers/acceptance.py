@@ -30,7 +30,7 @@ import pandas as pd
 
 from locbench import stages
 from locbench.dataset import Dataset
-from locbench.evaluation import run_labels
+from locbench.evaluation import cell_labels
 from locbench.features_io import read_pairs
 from locbench.options import (DescriptorSpec, FeatureSpec, FrustumOptions, LocalModelOptions,
                               MatchingOptions, PoseEstimationOptions, PoseRelevanceOptions,
@@ -280,7 +280,7 @@ class Run:
         """The files of a job serving one run (the workflow's job files), its submission, and
         the run's method and k (the key of its rows)."""
         folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
-        method, _ = run_labels(task, variant)
+        method, _ = cell_labels(task, variant)
         return SimpleNamespace(**{part: str(folder / f"{part}.csv")
                                   for part in ("poses", "errors", "accuracy")},
                                submission=str(folder / "submission.txt"), method=method, k=k)

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from locbench.evaluation import evaluate_queries
-from locbench.query_outcomes import QuerySet, Run, read_run, run_labels
+from locbench.query_outcomes import Cell, QuerySet, cell_labels, read_cell
 
 THRESHOLDS = [(0.25, 2.0), (5.0, 10.0)]
 LOW, HIGH = "5m,10deg", "0.25m,2deg"
@@ -69,16 +69,16 @@ def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOL
 
 
 def run_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,
-           root: Path | None = None) -> Run:
-    """A Run; with ``root`` written to root/{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv
-    and read back through ``read_run`` (the workflow's path, the labels as the rule gives them)."""
+           root: Path | None = None) -> Cell:
+    """A Cell; with ``root`` written to root/{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv
+    and read back through ``read_cell`` (the workflow's path, the labels as the rule gives them)."""
     if root is None:
-        method, feature = run_labels(task, variant)
-        return Run(dataset, task, method, feature, descriptor, k, errors)
+        method, feature = cell_labels(task, variant)
+        return Cell(dataset, task, method, feature, descriptor, k, errors)
     path = Path(root) / dataset / task / descriptor / variant / f"k{k}" / "errors.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
     errors.to_csv(path, index=False)
-    return read_run(path, dataset, task, descriptor, variant, k)
+    return read_cell(path, dataset, task, descriptor, variant, k)
 
 
 def line_scene(n_queries: int = 6, n_db: int = 8, subsets=None) -> dict:

@@ -1,7 +1,7 @@
 # Paths, wildcard constraints, and what the grid asks of every stage.
 import os
 
-from locbench.evaluation import format_threshold, run_labels
+from locbench.evaluation import format_threshold, cell_labels
 from locbench.sharding import PART_PATTERN, ShardCounts, part_names
 
 RESULTS = "results"

@@ -147,7 +147,7 @@ rule gather_localization:
 
 
 def submission_method(wildcards):
-    return run_labels(wildcards.task, wildcards.variant)[0]
+    return cell_labels(wildcards.task, wildcards.variant)[0]
 
 
 rule write_submission:

@@ -17,7 +17,7 @@ def evaluated_cells():
 def cell_records(cells=None):
     """What the tables of evaluated cells need of each: its labels and its errors file."""
     return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
-             "k": k, **dict(zip(("method", "feature"), run_labels(task, variant))),
+             "k": k, **dict(zip(("method", "feature"), cell_labels(task, variant))),
              "errors": f"{job_dir(dataset, task, descriptor, variant)}/errors.csv"}
             for dataset, task, descriptor, variant, k in (evaluated_cells() if cells is None
                                                           else cells)]

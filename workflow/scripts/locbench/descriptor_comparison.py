@@ -26,7 +26,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .query_outcomes import QuerySet, Run, common_thresholds, group_runs
+from .query_outcomes import Cell, QuerySet, common_thresholds, group_cells
 
 ACCURACY_COLUMNS = ("dataset", "subset", "task", "method", "feature", "k", "threshold",
                     "descriptor", "is_bound", "accuracy", "ci_low", "ci_high", "confidence",
@@ -46,7 +46,7 @@ def _interval(samples: np.ndarray, confidence: float) -> tuple[np.ndarray, np.nd
     return (np.quantile(samples, tail, axis=-1), np.quantile(samples, 1.0 - tail, axis=-1))
 
 
-def comparison_tables(runs: Sequence[Run], query_sets: Mapping[str, QuerySet],
+def comparison_tables(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet],
                       thresholds: Sequence[str] | None = None, bounds: Sequence[str] = (),
                       order: Sequence[str] | None = None, n_boot: int = 1000, seed: int = 0,
                       confidence: float = 0.95) -> tuple[list[dict], list[dict]]:
@@ -58,7 +58,7 @@ def comparison_tables(runs: Sequence[Run], query_sets: Mapping[str, QuerySet],
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     bounds = set(bounds)
     accuracy_rows, comparison_rows = [], []
-    for group, by_descriptor in group_runs(runs).items():
+    for group, by_descriptor in group_cells(runs).items():
         dataset, task, method, feature, k = group
         queries = query_sets[dataset]
         rank = {d: i for i, d in enumerate(order or [])}
@@ -109,7 +109,7 @@ BOUND_COLUMNS = ("dataset", "subset", "task", "method", "feature", "threshold", 
                  "ci_high", "confidence", "beats_oracle", "n_queries", "n_boot")
 
 
-def _best_k(runs_by_k: Mapping[int, Run], names, mask, threshold) -> tuple[int, float]:
+def _best_k(runs_by_k: Mapping[int, Cell], names, mask, threshold) -> tuple[int, float]:
     """(k, accuracy) of the k with the highest accuracy (the smallest such k)."""
     best = None
     for k in sorted(runs_by_k):
@@ -121,7 +121,7 @@ def _best_k(runs_by_k: Mapping[int, Run], names, mask, threshold) -> tuple[int, 
     return best
 
 
-def bound_check_table(runs: Sequence[Run], query_sets: Mapping[str, QuerySet], oracle: str,
+def bound_check_table(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet], oracle: str,
                       thresholds: Sequence[str] | None = None, bounds: Sequence[str] = (),
                       n_boot: int = 1000, seed: int = 0, confidence: float = 0.95) -> list[dict]:
     """Rows of ``bounds.csv`` (columns :data:`BOUND_COLUMNS`): does any descriptor beat the
@@ -132,7 +132,7 @@ def bound_check_table(runs: Sequence[Run], query_sets: Mapping[str, QuerySet], o
     bound is a bug to fix (or a bound that is not one, to call what it is). The best k of each
     side is chosen on the point estimates, as a reader of the accuracy table would."""
     bounds = set(bounds) | {oracle}
-    grouped: dict[tuple, dict[tuple, dict[int, Run]]] = {}
+    grouped: dict[tuple, dict[tuple, dict[int, Cell]]] = {}
     for run in runs:
         key = (run.dataset, run.task, run.feature)
         grouped.setdefault(key, {}).setdefault((run.descriptor, run.method), {})[run.k] = run

@@ -26,9 +26,9 @@ ALL_SUBSET = "all"
 TASK2_METHODS = {"task2a": "local-sfm", "task2b": "global-sfm"}
 
 
-def run_labels(task: str, variant: str) -> tuple[str, str]:
-    """(method, feature) of a run's variant: Task 1's variant is its method, Task 2's its local
-    feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` run names)."""
+def cell_labels(task: str, variant: str) -> tuple[str, str]:
+    """(method, feature) of a cell's variant: Task 1's variant is its method, Task 2's its local
+    feature (the workflow's ``{task}/{descriptor}/{variant}/k{k}`` cell names)."""
     if task == "task1":
         return variant, "none"
     if task in TASK2_METHODS:

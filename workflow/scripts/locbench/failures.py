@@ -42,8 +42,8 @@ from .pose_estimation import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,
                               MODEL_TOO_SMALL, NOT_IN_MODEL, PNP_FAILED)
 from .precision_recall import relevant_in_top_k
 from .predictiveness import _resample_counts
-from .query_outcomes import (PredictivenessError, QuerySet, Run, _bool_column,
-                             common_thresholds, group_runs)
+from .query_outcomes import (Cell, PredictivenessError, QuerySet, _bool_column,
+                             common_thresholds, group_cells)
 
 RETRIEVAL, MATCHING, MODEL, REGISTRATION, WRONG_POSE = ("retrieval", "matching", "model",
                                                         "registration", "wrong pose")
@@ -76,7 +76,7 @@ def cause_column(cause: str) -> str:
     return cause.replace(" ", "_")
 
 
-def attribute_causes(run: Run, query_set: QuerySet, threshold: str,
+def attribute_causes(run: Cell, query_set: QuerySet, threshold: str,
                      relevance: str = DEFAULT_RELEVANCE) -> np.ndarray:
     """The cause of every query of the run, object (Q,) in the QuerySet's query order: one of
     :data:`CAUSES`, or "" when localized within ``threshold`` or without ground truth.
@@ -115,7 +115,7 @@ def attribute_causes(run: Run, query_set: QuerySet, threshold: str,
     return causes
 
 
-def _analysed_runs(runs: Iterable[Run], tasks) -> list[Run]:
+def _analysed_cells(runs: Iterable[Cell], tasks) -> list[Cell]:
     runs = list(runs)
     return runs if tasks is None else [r for r in runs if r.task in tuple(tasks)]
 
@@ -127,7 +127,7 @@ def _query_set(query_sets: Mapping[str, QuerySet], dataset: str) -> QuerySet:
     return query_sets[dataset]
 
 
-def failure_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet], thresholds=None,
+def failure_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
                   relevance: str = DEFAULT_RELEVANCE, tasks=DEFAULT_TASKS,
                   include_all: bool = True) -> list[dict]:
     """Rows of ``failures.csv`` (columns :data:`FAILURE_COLUMNS`): per run, subset and
@@ -137,10 +137,10 @@ def failure_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet], thres
 
     ``tasks``: which runs to attribute (default Tasks 2a and 2b; None = all given).
     """
-    runs = _analysed_runs(runs, tasks)
+    runs = _analysed_cells(runs, tasks)
     thresholds = common_thresholds(runs, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_runs(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
         qs = _query_set(query_sets, dataset)
         for descriptor in sorted(by_descriptor):
             run = by_descriptor[descriptor]
@@ -172,7 +172,7 @@ def _percentiles(values: np.ndarray, confidence: float) -> tuple[float, float]:
     return float(low), float(high)
 
 
-def oracle_gap_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet], thresholds=None,
+def oracle_gap_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
                      relevance: str = DEFAULT_RELEVANCE, oracle: str = DEFAULT_ORACLE,
                      tasks=DEFAULT_TASKS, n_boot: int = 1000, seed: int = 0,
                      confidence: float = 0.95, include_all: bool = True) -> list[dict]:
@@ -188,10 +188,10 @@ def oracle_gap_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet], th
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     if int(n_boot) < 0:
         raise ValueError(f"n_boot must be >= 0, got {n_boot}")
-    runs = _analysed_runs(runs, tasks)
+    runs = _analysed_cells(runs, tasks)
     thresholds = common_thresholds(runs, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_runs(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
         if oracle not in by_descriptor:
             continue
         qs = _query_set(query_sets, dataset)

@@ -30,7 +30,7 @@ import pandas as pd
 from .evaluation import format_threshold, parse_threshold
 from .failures import CAUSES, DEFAULT_RELEVANCE, attribute_causes
 from .io_utils import atomic_path
-from .query_outcomes import QuerySet, Run, _bool_column
+from .query_outcomes import Cell, QuerySet, _bool_column
 
 DEFAULT_N = 20
 # Small thumbnails: a page of 20 queries at k = 20 holds 420 of them (about 4 kB each here).
@@ -101,11 +101,11 @@ def worst_queries(errors: pd.DataFrame, n: int, where: str = "errors") -> list[s
     return [key[3] for key in keys[:int(n)]]
 
 
-def companion_runs(run: Run, runs: Iterable[Run]) -> list[Run]:
+def companion_cells(run: Cell, runs: Iterable[Cell]) -> list[Cell]:
     """The runs whose outcome is shown beside ``run``'s: the same dataset and descriptor, one
     per (task, method, feature), at the k closest to ``run.k`` (ties: the smaller k);
     ``run`` itself first, then by task, method, feature."""
-    best: dict[tuple, Run] = {}
+    best: dict[tuple, Cell] = {}
     for other in runs:
         if other.dataset != run.dataset or other.descriptor != run.descriptor:
             continue
@@ -164,7 +164,7 @@ def _e(text) -> str:
     return html.escape(str(text), quote=True)
 
 
-def task_title(run: Run) -> str:
+def task_title(run: Cell) -> str:
     label = TASK_LABELS.get(run.task, run.task)
     variant = run.method if run.task == "task1" else run.feature
     return f"{label} ({variant})"
@@ -181,12 +181,12 @@ def _error_text(value: float, unit: str) -> str:
     return f"{value:.2f} {unit}" if unit == "m" else f"{value:.2f}\u00b0"
 
 
-def page_name(run: Run) -> str:
+def page_name(run: Cell) -> str:
     stem = f"{run.task}_{run.method}_{run.feature}_{run.descriptor}_k{run.k}"
     return re.sub(r"[^A-Za-z0-9._-]", "_", stem) + ".html"
 
 
-def _outcomes(runs: Sequence[Run], query_set: QuerySet, threshold: str, relevance: str) -> dict:
+def _outcomes(runs: Sequence[Cell], query_set: QuerySet, threshold: str, relevance: str) -> dict:
     """run index -> (aligned errors, causes, within) for the outcome tables."""
     out = {}
     for i, run in enumerate(runs):
@@ -196,14 +196,14 @@ def _outcomes(runs: Sequence[Run], query_set: QuerySet, threshold: str, relevanc
     return out
 
 
-def gallery_page(query_set: QuerySet, run: Run, companions: Sequence[Run] = (),
+def gallery_page(query_set: QuerySet, run: Cell, companions: Sequence[Cell] = (),
                  n: int = DEFAULT_N, *, threshold: str,
                  relevance: str = DEFAULT_RELEVANCE, thumb_px: int = THUMB_PX,
                  query_px: int = QUERY_PX, max_retrieved: int | None = None,
                  thumbnails: Thumbnails | None = None, index_link: str | None = None) -> str:
     """The HTML of one run's page (see the module docstring).
 
-    ``companions``: runs whose outcomes are shown too (:func:`companion_runs`; ``run`` is added
+    ``companions``: runs whose outcomes are shown too (:func:`companion_cells`; ``run`` is added
     first if absent). ``max_retrieved``: thumbnails per query (default the run's k, limited by
     the ranking's length). ``index_link``: href of the index page, or None for no link.
     """
@@ -296,8 +296,8 @@ def gallery_page(query_set: QuerySet, run: Run, companions: Sequence[Run] = (),
     return "\n".join(parts)
 
 
-def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterable[Run],
-                  pages: Iterable[Run] | None = None, n: int = DEFAULT_N, *,
+def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterable[Cell],
+                  pages: Iterable[Cell] | None = None, n: int = DEFAULT_N, *,
                   threshold: str, relevance: str = DEFAULT_RELEVANCE,
                   thumb_px: int = THUMB_PX, query_px: int = QUERY_PX,
                   max_retrieved: int | None = None) -> list[Path]:
@@ -318,7 +318,7 @@ def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterabl
     written, entries = [], []
     threshold = format_threshold(*parse_threshold(threshold))
     for run in order:
-        text = gallery_page(query_set, run, companion_runs(run, runs), n, threshold=threshold,
+        text = gallery_page(query_set, run, companion_cells(run, runs), n, threshold=threshold,
                             relevance=relevance, thumb_px=thumb_px, query_px=query_px,
                             max_retrieved=max_retrieved, thumbnails=thumbnails,
                             index_link=INDEX_NAME)

@@ -39,8 +39,8 @@ which other rows are computed, and all measures (and bounds) of one (group, subs
 same resamples.
 
 Inputs (plain Python, no Snakemake): :class:`QuerySet` per dataset (query names, subsets,
-camera centres, relevance matrices, rankings) and :class:`Run` per localization run (its
-``errors.csv`` as a DataFrame). :func:`read_run` reads a run from its path in the workflow's
+camera centres, relevance matrices, rankings) and :class:`Cell` per localization run (its
+``errors.csv`` as a DataFrame). :func:`read_cell` reads a run from its path in the workflow's
 layout, :func:`query_set_from_dataset` builds a QuerySet from a ``Dataset``.
 """
 from __future__ import annotations
@@ -55,8 +55,8 @@ import pandas as pd
 import scipy.sparse as sp
 
 from .precision_recall import relevant_in_top_k
-from .query_outcomes import (PredictivenessError, QuerySet, Run, common_thresholds,  # noqa: F401
-                             group_runs, query_set_from_dataset, read_run, run_labels)
+from .query_outcomes import (Cell, PredictivenessError, QuerySet, cell_labels,  # noqa: F401
+                             common_thresholds, group_cells, query_set_from_dataset, read_cell)
 
 MEASURES = ("relevant_in_top_k", "precision_at_k", "top1_pose_distance_m")
 # +1: higher measure = better retrieval; -1: lower is better (scored as its negative).
@@ -195,7 +195,7 @@ def _measure_order(measure: str, relevance: str) -> tuple:
             kinds.index(relevance) if relevance in kinds else len(kinds), relevance)
 
 
-def predictiveness_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet],
+def predictiveness_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet],
                          thresholds=None, relevance_kinds=None, bounds=DEFAULT_BOUNDS,
                          n_boot: int = 1000, seed: int = 0, confidence: float = 0.95,
                          include_all: bool = True) -> list[dict]:
@@ -216,7 +216,7 @@ def predictiveness_table(runs: Iterable[Run], query_sets: Mapping[str, QuerySet]
     bounds = tuple(str(b) for b in bounds)
     thresholds = common_thresholds(runs, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_runs(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
         if dataset not in query_sets:
             raise PredictivenessError(f"runs of dataset {dataset!r} but no query set for it "
                                       f"(have {sorted(query_sets)})")

@@ -1,6 +1,6 @@
 """The per-query inputs of the analyses (predictiveness, failure attribution, the gallery):
 each dataset's queries with their relevance and rankings (QuerySet), and each localization
-run's per-query outcome (Run, from its errors.csv)."""
+cell's per-query outcome (Cell, from its errors.csv)."""
 from __future__ import annotations
 
 import os
@@ -12,14 +12,14 @@ import numpy as np
 import pandas as pd
 
 from .evaluation import ALL_SUBSET
-from .evaluation import run_labels as evaluation_run_labels
+from .evaluation import cell_labels as evaluation_cell_labels
 
 WITHIN_PREFIX = "within_"
 ERRORS_COLUMNS = ("query", "localized", "has_ground_truth", "position_error_m")
 
 
 class PredictivenessError(ValueError):
-    """Bad input to the per-query analyses; the message names the run / file and column."""
+    """Bad input to the per-query analyses; the message names the cell / file and column."""
 
 
 @dataclass
@@ -168,10 +168,10 @@ def load_query_set(dataset: str | os.PathLike, relevance: Mapping[str, str | os.
 
 
 @dataclass
-class Run:
-    """One localization run: its labels and its per-query ``errors.csv`` (a DataFrame with the
+class Cell:
+    """One localization cell: its labels and its per-query ``errors.csv`` (a DataFrame with the
     columns query, localized, has_ground_truth, position_error_m, rotation_error_deg,
-    within_<threshold>..., reason, as ``query_results.write_run`` writes it)."""
+    within_<threshold>..., reason, as ``query_results.write_job`` writes it)."""
     dataset: str
     task: str
     method: str
@@ -192,7 +192,7 @@ class Run:
 
     @property
     def where(self) -> str:
-        return self.source or (f"run {self.dataset}/{self.task}/{self.method}/{self.feature}/"
+        return self.source or (f"cell {self.dataset}/{self.task}/{self.method}/{self.feature}/"
                                f"{self.descriptor}/k{self.k}")
 
     @property
@@ -241,10 +241,10 @@ def _bool_column(frame: pd.DataFrame, column: str, where: str) -> np.ndarray:
     return text.isin(["true", "1", "1.0"]).to_numpy(bool)
 
 
-def run_labels(task: str, variant: str) -> tuple[str, str]:
-    """evaluation.run_labels, its error a PredictivenessError."""
+def cell_labels(task: str, variant: str) -> tuple[str, str]:
+    """evaluation.cell_labels, its error a PredictivenessError."""
     try:
-        return evaluation_run_labels(task, variant)
+        return evaluation_cell_labels(task, variant)
     except ValueError as error:
         raise PredictivenessError(str(error)) from None
 
@@ -255,10 +255,10 @@ _READ_OPTIONS = {"keep_default_na": False,
 
 
 def read_errors_file(path: str | os.PathLike) -> pd.DataFrame:
-    """A localization job's ``errors.csv`` as written (every run's rows; see read_run)."""
+    """A localization job's ``errors.csv`` as written (every cell's rows; see read_cell)."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: the run's errors file does not exist")
+        raise FileNotFoundError(f"{path}: the cell's errors file does not exist")
     try:
         errors = pd.read_csv(path, dtype={"query": str, "subsets": str, "reason": str,
                                           "method": str}, **_READ_OPTIONS)
@@ -270,93 +270,94 @@ def read_errors_file(path: str | os.PathLike) -> pd.DataFrame:
     return errors
 
 
-def run_of_errors(errors: pd.DataFrame, path, dataset: str, task: str, descriptor: str,
-                  variant: str, k: int) -> Run:
-    """The Run of one (task, variant, k) among the rows of an errors file read by
-    read_errors_file: a job's file keys its runs by its ``method`` and ``k`` columns; a file
-    without them holds one run."""
-    method, feature = run_labels(task, variant)
+def cell_of_errors(errors: pd.DataFrame, path, dataset: str, task: str, descriptor: str,
+                   variant: str, k: int) -> Cell:
+    """The Cell of one (task, variant, k) among the rows of an errors file read by
+    read_errors_file: a job's file keys its cells by its ``method`` and ``k`` columns; a file
+    without them holds one cell."""
+    method, feature = cell_labels(task, variant)
     if "method" in errors.columns and "k" in errors.columns:
         rows = errors[(errors["method"] == method) & (errors["k"] == int(k))]
         if rows.empty:
-            raise PredictivenessError(f"{path}: no rows of run method={method!r}, k={k} (it has "
+            raise PredictivenessError(f"{path}: no rows of cell method={method!r}, k={k} (it has "
                                       f"{sorted(set(zip(errors['method'], errors['k'])))})")
         errors = rows.drop(columns=["method", "k"]).reset_index(drop=True)
-    return Run(dataset, task, method, feature, descriptor, int(k), errors, str(path))
+    return Cell(dataset, task, method, feature, descriptor, int(k), errors, str(path))
 
 
-def read_run(path: str | os.PathLike, dataset: str, task: str, descriptor: str, variant: str,
-             k: int) -> Run:
-    """The Run of one (task, variant, k) in an ``errors.csv`` with the labels its rule gives it
+def read_cell(path: str | os.PathLike, dataset: str, task: str, descriptor: str, variant: str,
+              k: int) -> Cell:
+    """The Cell of one (task, variant, k) in an ``errors.csv`` with the labels its rule gives it
     (``variant``: Task 1's method or Task 2's local feature)."""
-    return run_of_errors(read_errors_file(path), path, dataset, task, descriptor, variant, k)
+    return cell_of_errors(read_errors_file(path), path, dataset, task, descriptor, variant, k)
 
 
-def group_runs(runs: Iterable[Run]) -> dict[tuple, dict[str, Run]]:
-    """(dataset, task, method, feature, k) -> {descriptor: run}, keys sorted."""
-    groups: dict[tuple, dict[str, Run]] = {}
-    for run in runs:
-        by_descriptor = groups.setdefault(run.group, {})
-        if run.descriptor in by_descriptor:
-            raise PredictivenessError(f"{run.where}: a second run of descriptor {run.descriptor!r} "
-                                      f"for {run.group} (first: {by_descriptor[run.descriptor].where})")
-        by_descriptor[run.descriptor] = run
+def group_cells(cells: Iterable[Cell]) -> dict[tuple, dict[str, Cell]]:
+    """(dataset, task, method, feature, k) -> {descriptor: cell}, keys sorted."""
+    groups: dict[tuple, dict[str, Cell]] = {}
+    for cell in cells:
+        by_descriptor = groups.setdefault(cell.group, {})
+        if cell.descriptor in by_descriptor:
+            raise PredictivenessError(f"{cell.where}: a second cell of descriptor "
+                                      f"{cell.descriptor!r} for {cell.group} "
+                                      f"(first: {by_descriptor[cell.descriptor].where})")
+        by_descriptor[cell.descriptor] = cell
     return {key: groups[key] for key in sorted(groups, key=lambda g: tuple(map(str, g)))}
 
 
-def common_thresholds(runs: Iterable[Run], thresholds=None) -> list[str]:
-    """The thresholds to analyse: those given (checked present in every run), else the
-    ``within_*`` columns that every run has, in the first run's order."""
-    runs = list(runs)
+def common_thresholds(cells: Iterable[Cell], thresholds=None) -> list[str]:
+    """The thresholds to analyse: those given (checked present in every cell), else the
+    ``within_*`` columns that every cell has, in the first cell's order."""
+    cells = list(cells)
     if thresholds is not None:
         wanted = [str(t) for t in thresholds]
-        for run in runs:
-            have = run.thresholds()
+        for cell in cells:
+            have = cell.thresholds()
             missing = [t for t in wanted if t not in have]
             if missing:
-                raise PredictivenessError(f"{run.where}: no column(s) "
+                raise PredictivenessError(f"{cell.where}: no column(s) "
                                           f"{[WITHIN_PREFIX + t for t in missing]} (has {have})")
         return wanted
-    if not runs:
+    if not cells:
         return []
-    common = runs[0].thresholds()
-    for run in runs[1:]:
-        common = [t for t in common if t in run.thresholds()]
+    common = cells[0].thresholds()
+    for cell in cells[1:]:
+        common = [t for t in common if t in cell.thresholds()]
     return common
 
 
-# -- every run's per-query outcomes in one table ----------------------------------------------
+# -- every cell's per-query outcomes in one table ---------------------------------------------
 # The per-query analyses (correlation, predictiveness, failures, comparisons, galleries) each
-# read every run; one gathered table is one input for each of them instead of hundreds of
+# read every cell; one gathered table is one input for each of them instead of hundreds of
 # errors files (fewer files for Snakemake to track, one read per analysis).
 
-RUN_LABELS = ("dataset", "task", "descriptor", "variant", "k")
+CELL_LABELS = ("dataset", "task", "descriptor", "variant", "k")
 
 
-def write_outcomes_table(runs: Sequence[Mapping], path: str | os.PathLike) -> int:
-    """Gather the errors.csv of every run record ({dataset, task, descriptor, variant, k,
-    errors}) into one CSV under the run's labels; returns the number of rows."""
+def write_outcomes_table(cells: Sequence[Mapping], path: str | os.PathLike) -> int:
+    """Gather the errors.csv of every cell record ({dataset, task, descriptor, variant, k,
+    errors}) into one CSV under the cell's labels; returns the number of rows."""
     from .io_utils import atomic_path
 
     frames, files = [], {}
-    for record in runs:
+    for record in cells:
         source = record["errors"]
-        if source not in files:  # a job's file holds several runs: read once
+        if source not in files:  # a job's file holds several cells: read once
             files[source] = read_errors_file(source)
-        run = run_of_errors(files[source], source, record["dataset"], record["task"],
-                            record["descriptor"], record["variant"], record["k"])
-        labels = pd.DataFrame({c: [record[c]] * len(run.errors) for c in RUN_LABELS})
-        frames.append(pd.concat([labels, run.errors], axis=1))
+        cell = cell_of_errors(files[source], source, record["dataset"], record["task"],
+                              record["descriptor"], record["variant"], record["k"])
+        labels = pd.DataFrame({c: [record[c]] * len(cell.errors) for c in CELL_LABELS})
+        frames.append(pd.concat([labels, cell.errors], axis=1))
     table = (pd.concat(frames, ignore_index=True) if frames
-             else pd.DataFrame(columns=[*RUN_LABELS, *ERRORS_COLUMNS]))
+             else pd.DataFrame(columns=[*CELL_LABELS, *ERRORS_COLUMNS]))
     with atomic_path(path) as tmp:
         table.to_csv(tmp, index=False)  # full precision: the analyses read the same floats
     return len(table)
 
 
 class OutcomesTable:
-    """The gathered table, read once; ``run(record)`` is the Run of one record, exactly as
-    ``read_run`` reads that run's own errors.csv."""
+    """The gathered table, read once; ``cell(record)`` is the Cell of one record, exactly as
+    ``read_cell`` reads that cell's own errors.csv."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
@@ -368,24 +369,24 @@ class OutcomesTable:
             table = pd.read_csv(self.path, dtype=dtypes, **_READ_OPTIONS)
         except pd.errors.EmptyDataError as error:
             raise PredictivenessError(f"{self.path}: empty outcomes table") from error
-        missing = [c for c in (*RUN_LABELS, *ERRORS_COLUMNS) if c not in table.columns]
+        missing = [c for c in (*CELL_LABELS, *ERRORS_COLUMNS) if c not in table.columns]
         if missing:
             raise PredictivenessError(f"{self.path}: missing column(s) {missing}")
         for column in ("position_error_m", "rotation_error_deg"):
             if column in table.columns:
                 table[column] = pd.to_numeric(table[column], errors="raise")
         self.frames = {}
-        for key, frame in table.groupby(list(RUN_LABELS), sort=False):
+        for key, frame in table.groupby(list(CELL_LABELS), sort=False):
             dataset, task, descriptor, variant, k = key
             self.frames[(dataset, task, descriptor, variant, int(k))] = (
-                frame.drop(columns=list(RUN_LABELS)).reset_index(drop=True))
+                frame.drop(columns=list(CELL_LABELS)).reset_index(drop=True))
 
-    def run(self, record: Mapping) -> Run:
+    def cell(self, record: Mapping) -> Cell:
         key = (record["dataset"], record["task"], record["descriptor"], record["variant"],
                int(record["k"]))
         if key not in self.frames:
-            raise PredictivenessError(f"{self.path}: no rows of run {dict(zip(RUN_LABELS, key))} "
+            raise PredictivenessError(f"{self.path}: no rows of cell {dict(zip(CELL_LABELS, key))} "
                                       "(stale table? rerun query_outcomes_table)")
-        method, feature = run_labels(key[1], key[3])
-        return Run(key[0], key[1], method, feature, key[2], key[4], self.frames[key],
-                   f"{self.path} run {'/'.join(map(str, key))}")
+        method, feature = cell_labels(key[1], key[3])
+        return Cell(key[0], key[1], method, feature, key[2], key[4], self.frames[key],
+                    f"{self.path} cell {'/'.join(map(str, key))}")

@@ -1,7 +1,7 @@
-"""Per-query localization output: one row per query of the dataset and run, localized or not.
+"""Per-query localization output: one row per query of the dataset and cell, localized or not.
 
-A localization job serves several runs (Task 1: every method and k; Task 2: every k) and writes
-three files for all of them, each row keyed by the run's ``method`` and ``k``:
+A localization job serves several cells (Task 1: every method and k; Task 2: every k) and writes
+three files for all of them, each row keyed by the cell's ``method`` and ``k``:
 
 - ``poses.csv``: method, k, name, subsets (``;``-joined), status (localized | failed), reason
   (empty when localized), qw, qx, qy, qz, tx, ty, tz (world-to-camera; empty when failed),
@@ -11,11 +11,11 @@ three files for all of them, each row keyed by the run's ``method`` and ``k``:
   failure reason;
 - ``accuracy.csv``: the accuracy per subset and threshold, under the table's key columns.
 
-One file per job, not per run, because Snakemake's cost in planning grows with the files it
-tracks: 4 files for each of the default's 648 runs made up 91% of them.
+One file per job, not per cell, because Snakemake's cost in planning grows with the files it
+tracks: 4 files for each of the default's 648 cells made up 91% of them.
 
-``submission.txt`` is the visuallocalization.net file of one run, written from the job's
-``poses.csv`` (``write_run_submission``): ``name qw qx qy qz tx ty tz`` per localized query.
+``submission.txt`` is the visuallocalization.net file of one cell, written from the job's
+``poses.csv`` (``write_cell_submission``): ``name qw qx qy qz tx ty tz`` per localized query.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from pathlib import PurePosixPath
 from .io_utils import atomic_path
 from .options import SubmissionNaming
 
-RUN_KEY = ["method", "k"]  # the leading columns of a job's poses.csv and errors.csv
+CELL_KEY = ["method", "k"]  # the leading columns of a job's poses.csv and errors.csv
 COLUMNS = ["name", "subsets", "status", "reason", "qw", "qx", "qy", "qz", "tx", "ty", "tz",
            "n_retrieved", "n_matches", "n_correspondences", "n_inliers", "n_model_points",
            "retrieved"]
@@ -71,15 +71,15 @@ def _check_covers(where, results: list[QueryPose], expected_names: list[str]) ->
                          f"(missing {missing[:3]}, extra {extra[:3]})")
 
 
-def write_query_poses(path: str | os.PathLike, runs: list[tuple[str, int, list[QueryPose]]],
+def write_query_poses(path: str | os.PathLike, cells: list[tuple[str, int, list[QueryPose]]],
                       expected_names: list[str]) -> None:
-    """Write every run's (method, k, results) rows, one per expected query in that order."""
-    for method, k, results in runs:
+    """Write every cell's (method, k, results) rows, one per expected query in that order."""
+    for method, k, results in cells:
         _check_covers(f"{path} ({method}, k={k})", results, expected_names)
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as out:
         writer = csv.writer(out)
-        writer.writerow(RUN_KEY + COLUMNS)
-        for method, k, results in runs:
+        writer.writerow(CELL_KEY + COLUMNS)
+        for method, k, results in cells:
             by_name = {r.name: r for r in results}
             for name in expected_names:
                 writer.writerow([method, k, *by_name[name].row()])
@@ -100,7 +100,7 @@ def _rows(path: str | os.PathLike):
     """(line number, method, k, QueryPose) of every row of a poses file, in file order."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        absent = [c for c in RUN_KEY + COLUMNS if c not in (reader.fieldnames or [])]
+        absent = [c for c in CELL_KEY + COLUMNS if c not in (reader.fieldnames or [])]
         if absent:
             raise ValueError(f"{path}: missing column(s) {absent}")
         for line, row in enumerate(reader, start=2):
@@ -111,20 +111,20 @@ def _rows(path: str | os.PathLike):
 
 
 def read_query_poses(path: str | os.PathLike, method: str, k: int) -> list[QueryPose]:
-    """The rows of one run (``method``, ``k``) of a job's poses.csv, in file order."""
+    """The rows of one cell (``method``, ``k``) of a job's poses.csv, in file order."""
     out = [pose for _, m, kk, pose in _rows(path) if m == method and kk == int(k)]
     if not out:
-        raise ValueError(f"{path}: no rows of run method={method!r}, k={k}")
+        raise ValueError(f"{path}: no rows of cell method={method!r}, k={k}")
     return out
 
 
 def read_job_poses(path: str | os.PathLike) -> dict[tuple[str, int], list[QueryPose]]:
-    """Every run's rows of a poses file (a job's, or one query shard's), by (method, k) in
-    the order the runs first appear; a shard without queries has none."""
-    runs: dict[tuple[str, int], list[QueryPose]] = {}
+    """Every cell's rows of a poses file (a job's, or one query shard's), by (method, k) in
+    the order the cells first appear; a shard without queries has none."""
+    cells: dict[tuple[str, int], list[QueryPose]] = {}
     for _, method, k, pose in _rows(path):
-        runs.setdefault((method, k), []).append(pose)
-    return runs
+        cells.setdefault((method, k), []).append(pose)
+    return cells
 
 
 def submission_name(name: str, prefix: str = "", basename: bool = False,
@@ -148,18 +148,18 @@ def write_submission(path: str | os.PathLike, results: list[QueryPose], prefix: 
                 out.write(f"{submission_name(r.name, prefix, basename, components)} {values}\n")
 
 
-def write_run_submission(poses: str | os.PathLike, method: str, k: int,
-                         naming: SubmissionNaming, submission: str | os.PathLike) -> int:
-    """One run's submission file from its job's poses.csv; returns the queries it lists."""
+def write_cell_submission(poses: str | os.PathLike, method: str, k: int,
+                          naming: SubmissionNaming, submission: str | os.PathLike) -> int:
+    """One cell's submission file from its job's poses.csv; returns the queries it lists."""
     results = read_query_poses(poses, method, k)
     write_submission(submission, results, naming.submission_prefix, naming.submission_basename,
                      naming.submission_components)
     return sum(r.localized for r in results)
 
 
-def write_job(outputs, dataset, runs: list[tuple[dict, list[QueryPose]]], thresholds) -> None:
+def write_job(outputs, dataset, cells: list[tuple[dict, list[QueryPose]]], thresholds) -> None:
     """Write the files of one localization job (``outputs``: poses, errors, accuracy) for its
-    runs, each a (labels, one QueryPose per query) pair; labels: dataset, descriptor, feature,
+    cells, each a (labels, one QueryPose per query) pair; labels: dataset, descriptor, feature,
     task, method, k (the accuracy table's key columns).
 
     The evaluation is part of the localization job (not a job of its own) because it costs
@@ -173,21 +173,21 @@ def write_job(outputs, dataset, runs: list[tuple[dict, list[QueryPose]]], thresh
     queries = dataset.queries
     names = [q.name for q in queries]
     write_query_poses(outputs.poses, [(labels["method"], labels["k"], results)
-                                      for labels, results in runs], names)
+                                      for labels, results in cells], names)
     ground_truth = {q.name: (q.qvec, q.tvec) for q in queries if q.pose is not None}
     errors, summaries = [], []
-    for labels, results in runs:
+    for labels, results in cells:
         estimated = {r.name: (r.qvec, r.tvec) if r.localized else None for r in results}
         per_query, summary = evaluate_queries(names, {q.name: list(q.subsets) for q in queries},
                                               estimated, ground_truth,
                                               [tuple(t) for t in thresholds],
                                               subsets=dataset.subsets)
         by_name = {r.name: r for r in results}
-        run_errors = pd.DataFrame(per_query)
-        run_errors["reason"] = [by_name[name].reason for name in names]
-        for position, column in enumerate(RUN_KEY):
-            run_errors.insert(position, column, labels[column])
-        errors.append(run_errors)
+        cell_errors = pd.DataFrame(per_query)
+        cell_errors["reason"] = [by_name[name].reason for name in names]
+        for position, column in enumerate(CELL_KEY):
+            cell_errors.insert(position, column, labels[column])
+        errors.append(cell_errors)
         summary = pd.DataFrame(summary)
         if not dataset.has_query_poses:
             summary = summary.iloc[0:0]

@@ -18,7 +18,7 @@ def _runs(outcomes: str, *record_lists: list[dict]):
     from ..query_outcomes import OutcomesTable
 
     table = OutcomesTable(outcomes)
-    found = [[table.run(r) for r in records] for records in record_lists]
+    found = [[table.cell(r) for r in records] for records in record_lists]
     return found[0] if len(found) == 1 else found
 
 

@@ -16,8 +16,8 @@ from ..features_io import LocalFeatureReader, MatchStore
 from ..logs import Progress
 from ..options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
                        TriangulationOptions)
-from ..query_results import (QueryPose, read_job_poses, write_job, write_query_poses,
-                             write_run_submission)
+from ..query_results import (QueryPose, read_job_poses, write_cell_submission, write_job,
+                             write_query_poses)
 from ..retrieval import read_retrieval
 from ..sharding import part_of
 
@@ -104,7 +104,7 @@ def gather_localization(*, dataset: str, shards: list[str], task: str, descripto
 def write_submission(*, poses: str, method: str, k: int, naming: SubmissionNaming,
                      submission: str) -> None:
     """One run's visuallocalization.net submission file, from its job's poses."""
-    n = write_run_submission(poses, method, k, naming, submission)
+    n = write_cell_submission(poses, method, k, naming, submission)
     log.info("%s (%s, k=%d): %d localized queries", submission, method, k, n)
 
 

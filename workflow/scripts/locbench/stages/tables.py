@@ -104,7 +104,7 @@ def correlation_table(*, correlation: str, outcomes: str, runs: list[dict],
         if run["descriptor"] not in ranked:
             ranked[run["descriptor"]] = read_retrieval(rankings[name][run["descriptor"]])
         ranking = ranked[run["descriptor"]]
-        errors = table.run(run).errors.set_index("query").loc[[q.name for q in data.queries]]
+        errors = table.cell(run).errors.set_index("query").loc[[q.name for q in data.queries]]
         for subset in data.subsets:
             mask = np.array([subset in q.subsets for q in data.queries])
             for kind, relevant in truth.items():
