@@ -16,7 +16,7 @@ difference between two descriptors is larger than the luck of the query draw. Fo
 The oracle and random bounds get their accuracy rows (references) but are never one side of a
 comparison (a statistic about descriptors under test never counts a bound). Resamples come
 from ``np.random.default_rng([seed, crc32(group)])`` afresh per (group, subset, threshold), so
-a row depends on neither the order of the runs nor which other rows are computed.
+a row depends on neither the order of the cells nor which other rows are computed.
 """
 from __future__ import annotations
 
@@ -46,11 +46,11 @@ def _interval(samples: np.ndarray, confidence: float) -> tuple[np.ndarray, np.nd
     return (np.quantile(samples, tail, axis=-1), np.quantile(samples, 1.0 - tail, axis=-1))
 
 
-def comparison_tables(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet],
+def comparison_tables(cells: Sequence[Cell], query_sets: Mapping[str, QuerySet],
                       thresholds: Sequence[str] | None = None, bounds: Sequence[str] = (),
                       order: Sequence[str] | None = None, n_boot: int = 1000, seed: int = 0,
                       confidence: float = 0.95) -> tuple[list[dict], list[dict]]:
-    """(accuracy rows, comparison rows) of the runs; ``order`` (the grid's descriptor order)
+    """(accuracy rows, comparison rows) of the cells; ``order`` (the grid's descriptor order)
     fixes which descriptor of a pair is ``first``."""
     if n_boot < 1:
         raise ValueError(f"n_boot must be >= 1, got {n_boot}")
@@ -58,7 +58,7 @@ def comparison_tables(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet],
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     bounds = set(bounds)
     accuracy_rows, comparison_rows = [], []
-    for group, by_descriptor in group_cells(runs).items():
+    for group, by_descriptor in group_cells(cells).items():
         dataset, task, method, feature, k = group
         queries = query_sets[dataset]
         rank = {d: i for i, d in enumerate(order or [])}
@@ -109,11 +109,11 @@ BOUND_COLUMNS = ("dataset", "subset", "task", "method", "feature", "threshold", 
                  "ci_high", "confidence", "beats_oracle", "n_queries", "n_boot")
 
 
-def _best_k(runs_by_k: Mapping[int, Cell], names, mask, threshold) -> tuple[int, float]:
+def _best_k(cells_by_k: Mapping[int, Cell], names, mask, threshold) -> tuple[int, float]:
     """(k, accuracy) of the k with the highest accuracy (the smallest such k)."""
     best = None
-    for k in sorted(runs_by_k):
-        within = runs_by_k[k].within(names, threshold)[mask]
+    for k in sorted(cells_by_k):
+        within = cells_by_k[k].within(names, threshold)[mask]
         truth = ~np.isnan(within)
         accuracy = float(within[truth].mean()) if truth.any() else math.nan
         if best is None or (not math.isnan(accuracy) and (math.isnan(best[1]) or accuracy > best[1])):
@@ -121,7 +121,7 @@ def _best_k(runs_by_k: Mapping[int, Cell], names, mask, threshold) -> tuple[int,
     return best
 
 
-def bound_check_table(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet], oracle: str,
+def bound_check_table(cells: Sequence[Cell], query_sets: Mapping[str, QuerySet], oracle: str,
                       thresholds: Sequence[str] | None = None, bounds: Sequence[str] = (),
                       n_boot: int = 1000, seed: int = 0, confidence: float = 0.95) -> list[dict]:
     """Rows of ``bounds.csv`` (columns :data:`BOUND_COLUMNS`): does any descriptor beat the
@@ -133,14 +133,14 @@ def bound_check_table(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet], 
     side is chosen on the point estimates, as a reader of the accuracy table would."""
     bounds = set(bounds) | {oracle}
     grouped: dict[tuple, dict[tuple, dict[int, Cell]]] = {}
-    for run in runs:
-        key = (run.dataset, run.task, run.feature)
-        grouped.setdefault(key, {}).setdefault((run.descriptor, run.method), {})[run.k] = run
+    for cell in cells:
+        key = (cell.dataset, cell.task, cell.feature)
+        grouped.setdefault(key, {}).setdefault((cell.descriptor, cell.method), {})[cell.k] = cell
     rows = []
     for (dataset, task, feature), by_side in sorted(grouped.items()):
-        oracle_runs = {k: r for (d, _), by_k in by_side.items() if d == oracle
-                       for k, r in by_k.items()}
-        if not oracle_runs:
+        oracle_cells = {k: r for (d, _), by_k in by_side.items() if d == oracle
+                        for k, r in by_k.items()}
+        if not oracle_cells:
             continue
         queries = query_sets[dataset]
         names = queries.query_names
@@ -149,8 +149,8 @@ def bound_check_table(runs: Sequence[Cell], query_sets: Mapping[str, QuerySet], 
         for subset in queries.analysis_subsets():
             mask = queries.subset_mask(subset)
             for threshold in labels:
-                oracle_k, oracle_accuracy = _best_k(oracle_runs, names, mask, threshold)
-                oracle_within = oracle_runs[oracle_k].within(names, threshold)[mask]
+                oracle_k, oracle_accuracy = _best_k(oracle_cells, names, mask, threshold)
+                oracle_within = oracle_cells[oracle_k].within(names, threshold)[mask]
                 for (descriptor, method), by_k in sorted(by_side.items()):
                     if descriptor in bounds:
                         continue

@@ -7,13 +7,13 @@ from :data:`CAUSES`, decided in this order (the first that applies):
 1. ``retrieval``: no relevant database image among its top k (relevance by covisibility by
    default, any relevance kind of the QuerySet on request). It takes precedence: with nothing
    relevant retrieved, whatever failed downstream had nothing to work with.
-2. the run's failure ``reason`` (``pose_estimation.FAILURE_REASONS``), for a query that was not
+2. the cell's failure ``reason`` (``pose_estimation.FAILURE_REASONS``), for a query that was not
    registered: ``matching`` (too few correspondences), ``model`` (model too small / no
    retrieved image in the model), ``registration`` (pnp failed / too few inliers);
 3. ``wrong pose``: registered, but outside the threshold.
 
 Localized-within queries and queries without ground truth get no cause (""); the latter are
-outside every denominator, as in the evaluation. Task 1 runs can be attributed too (they never
+outside every denominator, as in the evaluation. Task 1 cells can be attributed too (they never
 fail to produce a pose, so their causes are ``retrieval`` or ``wrong pose``); the tables are
 about Tasks 2a and 2b by default.
 
@@ -76,24 +76,24 @@ def cause_column(cause: str) -> str:
     return cause.replace(" ", "_")
 
 
-def attribute_causes(run: Cell, query_set: QuerySet, threshold: str,
+def attribute_causes(cell: Cell, query_set: QuerySet, threshold: str,
                      relevance: str = DEFAULT_RELEVANCE) -> np.ndarray:
-    """The cause of every query of the run, object (Q,) in the QuerySet's query order: one of
+    """The cause of every query of the cell, object (Q,) in the QuerySet's query order: one of
     :data:`CAUSES`, or "" when localized within ``threshold`` or without ground truth.
 
     A failed query whose ``reason`` is missing or not in ``pose_estimation.FAILURE_REASONS`` (and
-    that is not already a retrieval failure) is an error naming the run and the query.
+    that is not already a retrieval failure) is an error naming the cell and the query.
     """
     names = query_set.query_names
-    frame = run.aligned(names)
-    within = run.within(names, threshold)
+    frame = cell.aligned(names)
+    within = cell.within(names, threshold)
     has_gt = np.isfinite(within)
-    localized = _bool_column(frame, "localized", run.where)
+    localized = _bool_column(frame, "localized", cell.where)
     try:
-        hits = relevant_in_top_k(query_set.ranking(run.descriptor, run.task), query_set.relevant(relevance),
-                                 run.k)
+        hits = relevant_in_top_k(query_set.ranking(cell.descriptor, cell.task),
+                                 query_set.relevant(relevance), cell.k)
     except ValueError as error:
-        raise PredictivenessError(f"{run.where}: {error}") from error
+        raise PredictivenessError(f"{cell.where}: {error}") from error
     reasons = (frame["reason"].fillna("").astype(str).str.strip().to_numpy()
                if "reason" in frame.columns else np.full(len(names), ""))
     # Every failure's reason is checked, also where retrieval takes precedence: an unknown
@@ -102,7 +102,7 @@ def attribute_causes(run: Cell, query_set: QuerySet, threshold: str,
         if reasons[q] not in REASON_CAUSE:
             column = "column 'reason'" if "reason" in frame.columns else "no column 'reason'"
             raise PredictivenessError(
-                f"{run.where}: query {names[q]!r} failed with reason {reasons[q]!r} ({column}); "
+                f"{cell.where}: query {names[q]!r} failed with reason {reasons[q]!r} ({column}); "
                 f"expected one of {list(FAILURE_REASONS)}")
     causes = np.full(len(names), "", dtype=object)
     for q in np.nonzero(has_gt & (within < 0.5))[0]:
@@ -115,38 +115,38 @@ def attribute_causes(run: Cell, query_set: QuerySet, threshold: str,
     return causes
 
 
-def _analysed_cells(runs: Iterable[Cell], tasks) -> list[Cell]:
-    runs = list(runs)
-    return runs if tasks is None else [r for r in runs if r.task in tuple(tasks)]
+def _analysed_cells(cells: Iterable[Cell], tasks) -> list[Cell]:
+    cells = list(cells)
+    return cells if tasks is None else [r for r in cells if r.task in tuple(tasks)]
 
 
 def _query_set(query_sets: Mapping[str, QuerySet], dataset: str) -> QuerySet:
     if dataset not in query_sets:
-        raise PredictivenessError(f"runs of dataset {dataset!r} but no query set for it "
+        raise PredictivenessError(f"cells of dataset {dataset!r} but no query set for it "
                                   f"(have {sorted(query_sets)})")
     return query_sets[dataset]
 
 
-def failure_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
+def failure_table(cells: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
                   relevance: str = DEFAULT_RELEVANCE, tasks=DEFAULT_TASKS,
                   include_all: bool = True) -> list[dict]:
-    """Rows of ``failures.csv`` (columns :data:`FAILURE_COLUMNS`): per run, subset and
+    """Rows of ``failures.csv`` (columns :data:`FAILURE_COLUMNS`): per cell, subset and
     threshold one row per cause (zero counts included), ``share`` = count / n_queries (the
     subset's queries with ground truth, the accuracy's denominator), so that accuracy plus
     the shares of the five causes is 1; ``share_of_failures`` = count / n_failed.
 
-    ``tasks``: which runs to attribute (default Tasks 2a and 2b; None = all given).
+    ``tasks``: which cells to attribute (default Tasks 2a and 2b; None = all given).
     """
-    runs = _analysed_cells(runs, tasks)
-    thresholds = common_thresholds(runs, thresholds)
+    cells = _analysed_cells(cells, tasks)
+    thresholds = common_thresholds(cells, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(cells).items():
         qs = _query_set(query_sets, dataset)
         for descriptor in sorted(by_descriptor):
-            run = by_descriptor[descriptor]
+            cell = by_descriptor[descriptor]
             for threshold in thresholds:
-                causes = attribute_causes(run, qs, threshold, relevance)
-                has_gt = np.isfinite(run.within(qs.query_names, threshold))
+                causes = attribute_causes(cell, qs, threshold, relevance)
+                has_gt = np.isfinite(cell.within(qs.query_names, threshold))
                 for subset in qs.analysis_subsets(include_all):
                     mask = qs.subset_mask(subset) & has_gt
                     n = int(mask.sum())
@@ -172,7 +172,7 @@ def _percentiles(values: np.ndarray, confidence: float) -> tuple[float, float]:
     return float(low), float(high)
 
 
-def oracle_gap_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
+def oracle_gap_table(cells: Iterable[Cell], query_sets: Mapping[str, QuerySet], thresholds=None,
                      relevance: str = DEFAULT_RELEVANCE, oracle: str = DEFAULT_ORACLE,
                      tasks=DEFAULT_TASKS, n_boot: int = 1000, seed: int = 0,
                      confidence: float = 0.95, include_all: bool = True) -> list[dict]:
@@ -182,27 +182,28 @@ def oracle_gap_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet], t
     parts (shares of the subset's queries, oracle minus descriptor in accuracy), with
     bootstrap CIs, the integer query counts behind them, and the downstream part per cause.
 
-    Groups without an ``oracle`` run give no rows (there is nothing to compare with).
+    Groups without an ``oracle`` cell give no rows (there is nothing to compare with).
     """
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     if int(n_boot) < 0:
         raise ValueError(f"n_boot must be >= 0, got {n_boot}")
-    runs = _analysed_cells(runs, tasks)
-    thresholds = common_thresholds(runs, thresholds)
+    cells = _analysed_cells(cells, tasks)
+    thresholds = common_thresholds(cells, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(cells).items():
         if oracle not in by_descriptor:
             continue
         qs = _query_set(query_sets, dataset)
         for threshold in thresholds:
             has_gt = np.isfinite(by_descriptor[oracle].within(qs.query_names, threshold))
-            causes = {d: attribute_causes(run, qs, threshold, relevance)
-                      for d, run in by_descriptor.items()}
-            for descriptor, run in by_descriptor.items():
-                if not np.array_equal(np.isfinite(run.within(qs.query_names, threshold)), has_gt):
-                    raise PredictivenessError(f"{run.where}: other queries have ground truth "
-                                              f"than in the oracle's run {by_descriptor[oracle].where}")
+            causes = {d: attribute_causes(cell, qs, threshold, relevance)
+                      for d, cell in by_descriptor.items()}
+            for descriptor, cell in by_descriptor.items():
+                if not np.array_equal(np.isfinite(cell.within(qs.query_names, threshold)), has_gt):
+                    raise PredictivenessError(f"{cell.where}: other queries have ground truth "
+                                              "than in the oracle's cell "
+                                              f"{by_descriptor[oracle].where}")
             for subset in qs.analysis_subsets(include_all):
                 mask = qs.subset_mask(subset) & has_gt
                 n = int(mask.sum())

@@ -1,11 +1,11 @@
 """A gallery of the worst queries: what retrieval gave the queries that localization lost.
 
-One self-contained HTML page per localization run (task, method, feature, descriptor, k): the
+One self-contained HTML page per localization cell (task, method, feature, descriptor, k): the
 N worst queries, i.e. those not localized first (with their failure cause from
 ``failures.attribute_causes``), then the localized ones by decreasing position error. For each
 query: its image, the top k database images of the descriptor's ranking, each framed green
 with "✓ relevant" or red with "✗ not relevant" (and saying so in its alt text), and the
-outcome of every task run of the same descriptor for that query (localized or not, position
+outcome of every cell of the same descriptor for that query (localized or not, position
 and rotation error, cause), so that a Task 2b failure can be seen beside the same query's
 Task 1 and Task 2a results.
 
@@ -75,7 +75,7 @@ def worst_queries(errors: pd.DataFrame, n: int, where: str = "errors") -> list[s
     """Names of the ``n`` worst queries with ground truth: not localized first (by name), then
     localized by decreasing position error (ties: larger rotation error, then name).
 
-    ``errors``: a run's errors table (columns query, localized, has_ground_truth,
+    ``errors``: a cell's errors table (columns query, localized, has_ground_truth,
     position_error_m, rotation_error_deg).
     """
     if int(n) < 0:
@@ -101,21 +101,22 @@ def worst_queries(errors: pd.DataFrame, n: int, where: str = "errors") -> list[s
     return [key[3] for key in keys[:int(n)]]
 
 
-def companion_cells(run: Cell, runs: Iterable[Cell]) -> list[Cell]:
-    """The runs whose outcome is shown beside ``run``'s: the same dataset and descriptor, one
-    per (task, method, feature), at the k closest to ``run.k`` (ties: the smaller k);
-    ``run`` itself first, then by task, method, feature."""
+def companion_cells(cell: Cell, cells: Iterable[Cell]) -> list[Cell]:
+    """The cells whose outcome is shown beside ``cell``'s: the same dataset and descriptor, one
+    per (task, method, feature), at the k closest to ``cell.k`` (ties: the smaller k);
+    ``cell`` itself first, then by task, method, feature."""
     best: dict[tuple, Cell] = {}
-    for other in runs:
-        if other.dataset != run.dataset or other.descriptor != run.descriptor:
+    for other in cells:
+        if other.dataset != cell.dataset or other.descriptor != cell.descriptor:
             continue
         key = (other.task, other.method, other.feature)
         current = best.get(key)
-        if current is None or (abs(other.k - run.k), other.k) < (abs(current.k - run.k), current.k):
+        if current is None or ((abs(other.k - cell.k), other.k)
+                               < (abs(current.k - cell.k), current.k)):
             best[key] = other
-    own = (run.task, run.method, run.feature)
-    best[own] = run
-    return [run] + [best[key] for key in sorted(best) if key != own]
+    own = (cell.task, cell.method, cell.feature)
+    best[own] = cell
+    return [cell] + [best[key] for key in sorted(best) if key != own]
 
 
 # ----------------------------------------------------------------------------- images
@@ -164,9 +165,9 @@ def _e(text) -> str:
     return html.escape(str(text), quote=True)
 
 
-def task_title(run: Cell) -> str:
-    label = TASK_LABELS.get(run.task, run.task)
-    variant = run.method if run.task == "task1" else run.feature
+def task_title(cell: Cell) -> str:
+    label = TASK_LABELS.get(cell.task, cell.task)
+    variant = cell.method if cell.task == "task1" else cell.feature
     return f"{label} ({variant})"
 
 
@@ -181,53 +182,53 @@ def _error_text(value: float, unit: str) -> str:
     return f"{value:.2f} {unit}" if unit == "m" else f"{value:.2f}\u00b0"
 
 
-def page_name(run: Cell) -> str:
-    stem = f"{run.task}_{run.method}_{run.feature}_{run.descriptor}_k{run.k}"
+def page_name(cell: Cell) -> str:
+    stem = f"{cell.task}_{cell.method}_{cell.feature}_{cell.descriptor}_k{cell.k}"
     return re.sub(r"[^A-Za-z0-9._-]", "_", stem) + ".html"
 
 
-def _outcomes(runs: Sequence[Cell], query_set: QuerySet, threshold: str, relevance: str) -> dict:
-    """run index -> (aligned errors, causes, within) for the outcome tables."""
+def _outcomes(cells: Sequence[Cell], query_set: QuerySet, threshold: str, relevance: str) -> dict:
+    """cell index -> (aligned errors, causes, within) for the outcome tables."""
     out = {}
-    for i, run in enumerate(runs):
-        out[i] = (run.aligned(query_set.query_names),
-                  attribute_causes(run, query_set, threshold, relevance),
-                  run.within(query_set.query_names, threshold))
+    for i, cell in enumerate(cells):
+        out[i] = (cell.aligned(query_set.query_names),
+                  attribute_causes(cell, query_set, threshold, relevance),
+                  cell.within(query_set.query_names, threshold))
     return out
 
 
-def gallery_page(query_set: QuerySet, run: Cell, companions: Sequence[Cell] = (),
+def gallery_page(query_set: QuerySet, cell: Cell, companions: Sequence[Cell] = (),
                  n: int = DEFAULT_N, *, threshold: str,
                  relevance: str = DEFAULT_RELEVANCE, thumb_px: int = THUMB_PX,
                  query_px: int = QUERY_PX, max_retrieved: int | None = None,
                  thumbnails: Thumbnails | None = None, index_link: str | None = None) -> str:
-    """The HTML of one run's page (see the module docstring).
+    """The HTML of one cell's page (see the module docstring).
 
-    ``companions``: runs whose outcomes are shown too (:func:`companion_cells`; ``run`` is added
-    first if absent). ``max_retrieved``: thumbnails per query (default the run's k, limited by
-    the ranking's length). ``index_link``: href of the index page, or None for no link.
+    ``companions``: cells whose outcomes are shown too (:func:`companion_cells`; ``cell`` is
+    added first if absent). ``max_retrieved``: thumbnails per query (default the cell's k,
+    limited by the ranking's length). ``index_link``: href of the index page, or None for no link.
     """
     threshold = format_threshold(*parse_threshold(threshold))
-    if run.dataset != query_set.dataset:
-        raise GalleryError(f"{run.where}: run of dataset {run.dataset!r}, query set of "
+    if cell.dataset != query_set.dataset:
+        raise GalleryError(f"{cell.where}: cell of dataset {cell.dataset!r}, query set of "
                            f"{query_set.dataset!r}")
-    shown = [run] + [c for c in companions if c is not run]
+    shown = [cell] + [c for c in companions if c is not cell]
     thumbnails = thumbnails or Thumbnails()
     names = query_set.query_names
     row_of = {name: i for i, name in enumerate(names)}
-    ranking = query_set.ranking(run.descriptor, run.task)
+    ranking = query_set.ranking(cell.descriptor, cell.task)
     relevant = query_set.relevant(relevance)
-    n_show = min(run.k if max_retrieved is None else int(max_retrieved), ranking.shape[1])
+    n_show = min(cell.k if max_retrieved is None else int(max_retrieved), ranking.shape[1])
     outcomes = _outcomes(shown, query_set, threshold, relevance)
     _, causes, within = outcomes[0]
-    worst = worst_queries(run.aligned(names).reset_index(drop=True), n, run.where)
+    worst = worst_queries(cell.aligned(names).reset_index(drop=True), n, cell.where)
 
     has_gt = np.isfinite(within)
     n_gt = int(has_gt.sum())
     n_within = int(np.nansum(within))
     cause_counts = ", ".join(f"{c} {int((causes == c).sum())}" for c in CAUSES
                              if (causes == c).any()) or "none"
-    title = (f"Worst queries: {task_title(run)}, {run.descriptor}, k = {run.k} "
+    title = (f"Worst queries: {task_title(cell)}, {cell.descriptor}, k = {cell.k} "
              f"({query_set.dataset})")
     parts = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
              f"<title>{_e(title)}</title>", f"<style>{_STYLE}</style>", "</head>", "<body>",
@@ -276,7 +277,7 @@ def gallery_page(query_set: QuerySet, run: Cell, companions: Sequence[Cell] = ()
                          f"<td>{_e(_error_text(rotation, 'deg'))}</td>"
                          f"<td>{_e(other_causes[q] or chr(0x2014))}</td></tr>")
         parts += ["</table>", "</div>", (f'<ol class="retrieved" aria-label="top {n_show} '
-                                         f'retrieved by {_e(run.descriptor)}">')]
+                                         f'retrieved by {_e(cell.descriptor)}">')]
         for r, db in enumerate(ranking[q, :n_show], 1):
             db_name = (query_set.db_names[db] if query_set.db_names is not None else str(db))
             ok = bool(relevant[q, db])
@@ -296,38 +297,38 @@ def gallery_page(query_set: QuerySet, run: Cell, companions: Sequence[Cell] = ()
     return "\n".join(parts)
 
 
-def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterable[Cell],
+def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, cells: Iterable[Cell],
                   pages: Iterable[Cell] | None = None, n: int = DEFAULT_N, *,
                   threshold: str, relevance: str = DEFAULT_RELEVANCE,
                   thumb_px: int = THUMB_PX, query_px: int = QUERY_PX,
                   max_retrieved: int | None = None) -> list[Path]:
-    """Write one page per run of ``pages`` (default: every run) into ``out_dir``, named
+    """Write one page per cell of ``pages`` (default: every cell) into ``out_dir``, named
     :func:`page_name`, and ``index.html`` linking them; returns the paths, index last.
 
-    ``runs``: all runs of the dataset (the companions' outcomes come from them).
+    ``cells``: all cells of the dataset (the companions' outcomes come from them).
     """
-    runs = list(runs)
-    pages = runs if pages is None else list(pages)
-    for run in runs + pages:
-        if run.dataset != query_set.dataset:
-            raise GalleryError(f"{run.where}: run of dataset {run.dataset!r}, gallery of "
+    cells = list(cells)
+    pages = cells if pages is None else list(pages)
+    for cell in cells + pages:
+        if cell.dataset != query_set.dataset:
+            raise GalleryError(f"{cell.where}: cell of dataset {cell.dataset!r}, gallery of "
                                f"{query_set.dataset!r}")
     out_dir = Path(out_dir)
     thumbnails = Thumbnails()
     order = sorted(pages, key=lambda r: (r.task, r.method, r.feature, r.descriptor, r.k))
     written, entries = [], []
     threshold = format_threshold(*parse_threshold(threshold))
-    for run in order:
-        text = gallery_page(query_set, run, companion_cells(run, runs), n, threshold=threshold,
+    for cell in order:
+        text = gallery_page(query_set, cell, companion_cells(cell, cells), n, threshold=threshold,
                             relevance=relevance, thumb_px=thumb_px, query_px=query_px,
                             max_retrieved=max_retrieved, thumbnails=thumbnails,
                             index_link=INDEX_NAME)
-        path = out_dir / page_name(run)
+        path = out_dir / page_name(cell)
         with atomic_path(path) as tmp:
             tmp.write_text(text, encoding="utf-8")
         written.append(path)
-        within = run.within(query_set.query_names, threshold)
-        entries.append((run, path.name, int(np.nansum(within)), int(np.isfinite(within).sum())))
+        within = cell.within(query_set.query_names, threshold)
+        entries.append((cell, path.name, int(np.nansum(within)), int(np.isfinite(within).sum())))
     lines = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
              f"<title>Worst-query gallery ({_e(query_set.dataset)})</title>",
              f"<style>{_STYLE}</style>", "</head>", "<body>",
@@ -336,9 +337,9 @@ def write_gallery(out_dir: str | os.PathLike, query_set: QuerySet, runs: Iterabl
               f"shows the {int(n)} worst queries of one run.</p>"),
              ('<table class="index"><tr><th>task</th><th>descriptor</th><th>k</th>'
               "<th>localized within</th></tr>")]
-    for run, name, n_within, n_gt in entries:
-        lines.append(f'<tr><td>{_e(task_title(run))}</td><td><a href="{_e(name)}">'
-                     f"{_e(run.descriptor)}</a></td><td>{run.k}</td>"
+    for cell, name, n_within, n_gt in entries:
+        lines.append(f'<tr><td>{_e(task_title(cell))}</td><td><a href="{_e(name)}">'
+                     f"{_e(cell.descriptor)}</a></td><td>{cell.k}</td>"
                      f"<td>{n_within} / {n_gt}</td></tr>")
     lines += ["</table>", "</body>", "</html>", ""]
     index = out_dir / INDEX_NAME

@@ -11,7 +11,7 @@ every (query, descriptor) pair is a point with
   distance of the top-1 database image to the query; it needs no relevance definition, so its
   rows have ``relevance = "none"``);
 - a label: the query was localized within the threshold (the ``within_<threshold>`` column of
-  the run's ``errors.csv``; failures are never dropped, they are negatives).
+  the cell's ``errors.csv``; failures are never dropped, they are negatives).
 
 The statistic is the ROC AUC of the measure as a score for the label, i.e. the Mann-Whitney
 probability that a localized point scores higher than a non-localized one, ties counting 1/2.
@@ -39,8 +39,8 @@ which other rows are computed, and all measures (and bounds) of one (group, subs
 same resamples.
 
 Inputs (plain Python, no Snakemake): :class:`QuerySet` per dataset (query names, subsets,
-camera centres, relevance matrices, rankings) and :class:`Cell` per localization run (its
-``errors.csv`` as a DataFrame). :func:`read_cell` reads a run from its path in the workflow's
+camera centres, relevance matrices, rankings) and :class:`Cell` per localization cell (its
+``errors.csv`` as a DataFrame). :func:`read_cell` reads a cell from its path in the workflow's
 layout, :func:`query_set_from_dataset` builds a QuerySet from a ``Dataset``.
 """
 from __future__ import annotations
@@ -195,42 +195,42 @@ def _measure_order(measure: str, relevance: str) -> tuple:
             kinds.index(relevance) if relevance in kinds else len(kinds), relevance)
 
 
-def predictiveness_table(runs: Iterable[Cell], query_sets: Mapping[str, QuerySet],
+def predictiveness_table(cells: Iterable[Cell], query_sets: Mapping[str, QuerySet],
                          thresholds=None, relevance_kinds=None, bounds=DEFAULT_BOUNDS,
                          n_boot: int = 1000, seed: int = 0, confidence: float = 0.95,
                          include_all: bool = True) -> list[dict]:
     """Rows of ``predictiveness.csv`` (columns :data:`TABLE_COLUMNS`).
 
-    ``runs``: every localization run to analyse (any tasks); runs of one (dataset, task,
+    ``cells``: every localization cell to analyse (any tasks); cells of one (dataset, task,
     method, feature, k) form a group whose descriptors other than ``bounds`` are the points.
-    ``query_sets``: dataset name -> QuerySet (its rankings must include every run's
+    ``query_sets``: dataset name -> QuerySet (its rankings must include every cell's
     descriptor). ``thresholds``: threshold labels ("5m,10deg"; default: the ``within_*``
-    columns all runs share). ``relevance_kinds``: default every kind of the query set.
+    columns all cells share). ``relevance_kinds``: default every kind of the query set.
 
     One row per (group, subset, threshold, measure, relevance) with ``points`` =
     "descriptors" (the statistic) and, for each bound present in the group, a reference row
     with ``points`` = the bound's name. ``descriptors`` lists the descriptors whose points
     made the row (``;``-joined, sorted).
     """
-    runs = list(runs)
+    cells = list(cells)
     bounds = tuple(str(b) for b in bounds)
-    thresholds = common_thresholds(runs, thresholds)
+    thresholds = common_thresholds(cells, thresholds)
     rows = []
-    for (dataset, task, method, feature, k), by_descriptor in group_cells(runs).items():
+    for (dataset, task, method, feature, k), by_descriptor in group_cells(cells).items():
         if dataset not in query_sets:
-            raise PredictivenessError(f"runs of dataset {dataset!r} but no query set for it "
+            raise PredictivenessError(f"cells of dataset {dataset!r} but no query set for it "
                                       f"(have {sorted(query_sets)})")
         qs = query_sets[dataset]
         kinds = sorted(qs.relevance) if relevance_kinds is None else [str(r) for r in relevance_kinds]
         relevant = {kind: qs.relevant(kind) for kind in kinds}
         measures, labels = {}, {}
-        for descriptor, run in by_descriptor.items():
+        for descriptor, cell in by_descriptor.items():
             try:
                 measures[descriptor] = retrieval_measures(qs.ranking(descriptor), relevant, k,
                                                           qs.query_centers, qs.db_centers)
             except ValueError as error:
-                raise PredictivenessError(f"{run.where}: {error}") from error
-            labels[descriptor] = {t: run.within(qs.query_names, t) for t in thresholds}
+                raise PredictivenessError(f"{cell.where}: {error}") from error
+            labels[descriptor] = {t: cell.within(qs.query_names, t) for t in thresholds}
         tested = sorted(d for d in by_descriptor if d not in bounds)
         point_sets = [(DESCRIPTORS_UNDER_TEST, tested)] + [(b, [b]) for b in bounds
                                                            if b in by_descriptor]
