@@ -52,7 +52,7 @@ rule predictiveness_table:
                               caption="../report/predictiveness.rst"),
         best=PREDICTIVENESS_BEST,
     params:
-        runs=cell_records(),
+        cells=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
@@ -83,7 +83,7 @@ rule descriptor_comparison_table:
         retrieval=RETRIEVAL_COMPARISONS_TABLE,
         bound_check=BOUND_CHECK_TABLE,
     params:
-        runs=cell_records(),
+        cells=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
@@ -114,7 +114,7 @@ rule failures_table:
         failures=report(FAILURES_TABLE, category="Tables", caption="../report/failures.rst"),
         oracle_gap=ORACLE_GAP_TABLE,
     params:
-        runs=task2_records(),
+        cells=task2_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
@@ -143,7 +143,7 @@ rule gallery:
     output:
         gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}/k{{k}}"),
     params:
-        runs=lambda w: cell_records(localization_cells([w.dataset])),
+        cells=lambda w: cell_records(localization_cells([w.dataset])),
         pages=lambda w: gallery_pages(w.dataset, int(w.k)),
         rankings=lambda w: ranking_files()[w.dataset],
         relevance=lambda w: relevance_files()[w.dataset],

@@ -70,7 +70,7 @@ rule query_outcomes_table:
     output:
         table=QUERY_OUTCOMES_TABLE,
     params:
-        runs=cell_records(),
+        cells=cell_records(),
     log:
         f"{LOGS}/tables/query_outcomes.log",
     threads: 1
@@ -110,7 +110,7 @@ rule correlation_table:
         correlation=report(CORRELATION_TABLE, category="Tables",
                            caption="../report/correlation.rst"),
     params:
-        runs=cell_records(),
+        cells=cell_records(),
         datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),

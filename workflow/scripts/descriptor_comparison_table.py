@@ -6,7 +6,7 @@ from locbench.stages import descriptor_comparison_table
 p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
 descriptor_comparison_table(**snakemake.output, outcomes=snakemake.input.outcomes,
-                            runs=p.runs, datasets=p.datasets, rankings=p.rankings,
+                            cells=p.cells, datasets=p.datasets, rankings=p.rankings,
                             relevance=p.relevance,
                             thresholds=thresholds_from_config(p.evaluation),
                             retrieval_ks=p.retrieval_ks, bounds=p.bounds, order=p.order,

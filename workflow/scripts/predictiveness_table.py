@@ -6,7 +6,7 @@ from locbench.stages import predictiveness_table
 p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
 predictiveness_table(**snakemake.output, outcomes=snakemake.input.outcomes,
-                     runs=p.runs, datasets=p.datasets, rankings=p.rankings,
+                     cells=p.cells, datasets=p.datasets, rankings=p.rankings,
                      relevance=p.relevance, thresholds=thresholds_from_config(p.evaluation),
                      bounds=p.bounds,
                      options=BootstrapOptions.from_config(p.correlation, seed=p.seed))

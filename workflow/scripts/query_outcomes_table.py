@@ -3,4 +3,4 @@ from locbench import logs
 from locbench.stages import query_outcomes_table
 
 logs.setup(snakemake.log[0], snakemake.threads)
-query_outcomes_table(**snakemake.output, runs=snakemake.params.runs)
+query_outcomes_table(**snakemake.output, cells=snakemake.params.cells)

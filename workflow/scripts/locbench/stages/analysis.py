@@ -1,4 +1,4 @@
-"""Stages of workflow/rules/analysis.smk: the per-query analyses of every evaluated run."""
+"""Stages of workflow/rules/analysis.smk: the per-query analyses of every evaluated cell."""
 from __future__ import annotations
 
 import logging
@@ -12,8 +12,8 @@ from ..options import BootstrapOptions
 log = logging.getLogger("locbench")
 
 
-def _runs(outcomes: str, *record_lists: list[dict]):
-    """The Runs of each list of run records ({dataset, task, descriptor, variant, k}), from the
+def _cells(outcomes: str, *record_lists: list[dict]):
+    """The Cells of each list of cell records ({dataset, task, descriptor, variant, k}), from the
     gathered per-query outcomes table (read once)."""
     from ..query_outcomes import OutcomesTable
 
@@ -30,7 +30,7 @@ def _query_sets(datasets: dict, relevance: dict, rankings: dict) -> dict:
             for name, path in datasets.items()}
 
 
-def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, runs: list[dict],
+def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, cells: list[dict],
                          datasets: dict[str, str], rankings: dict[str, dict[str, str]],
                          relevance: dict[str, dict[str, str]], thresholds, bounds: list[str],
                          options: BootstrapOptions) -> None:
@@ -41,16 +41,16 @@ def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, runs:
     from ..predictiveness import BEST_COLUMNS, TABLE_COLUMNS, best_measures, write_table
     from ..predictiveness import predictiveness_table as auc_rows
 
-    rows = auc_rows(_runs(outcomes, runs), _query_sets(datasets, relevance, rankings),
+    rows = auc_rows(_cells(outcomes, cells), _query_sets(datasets, relevance, rankings),
                     [format_threshold(m, d) for m, d in thresholds], bounds=bounds,
                     n_boot=options.bootstrap, seed=options.seed, confidence=options.confidence)
     write_table(rows, predictiveness, TABLE_COLUMNS)
     write_table(best_measures(rows), best, BEST_COLUMNS)
-    log.info("%d predictiveness rows from %d runs", len(rows), len(runs))
+    log.info("%d predictiveness rows from %d cells", len(rows), len(cells))
 
 
 def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: str,
-                                bound_check: str, outcomes: str, runs: list[dict],
+                                bound_check: str, outcomes: str, cells: list[dict],
                                 datasets: dict[str, str], rankings: dict[str, dict[str, str]],
                                 relevance: dict[str, dict[str, str]], thresholds,
                                 retrieval_ks: list[int], bounds: list[str], order: list[str],
@@ -68,7 +68,7 @@ def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: s
     query_sets = _query_sets(datasets, relevance, rankings)
     bootstrap = {"n_boot": options.bootstrap, "seed": options.seed,
                  "confidence": options.confidence}
-    rows, pairs = comparison_tables(analysed := _runs(outcomes, runs), query_sets,
+    rows, pairs = comparison_tables(analysed := _cells(outcomes, cells), query_sets,
                                     [format_threshold(m, d) for m, d in thresholds],
                                     bounds=bounds, order=order, **bootstrap)
     retrieval_rows = retrieval_comparison_table(query_sets, retrieval_ks, bounds=bounds,
@@ -87,11 +87,11 @@ def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: s
     write_table(pairs, comparisons, COMPARISON_COLUMNS)
     write_table(retrieval_rows, retrieval, RETRIEVAL_COLUMNS)
     write_table(checked, bound_check, BOUND_COLUMNS)
-    log.info("%d accuracy rows, %d paired comparisons of runs, %d of retrieval", len(rows),
+    log.info("%d accuracy rows, %d paired comparisons of cells, %d of retrieval", len(rows),
              len(pairs), len(retrieval_rows))
 
 
-def failures_table(*, failures: str, oracle_gap: str, outcomes: str, runs: list[dict],
+def failures_table(*, failures: str, oracle_gap: str, outcomes: str, cells: list[dict],
                    datasets: dict[str, str],
                    rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
                    thresholds, relevance_kind: str, oracle: str | None,
@@ -102,7 +102,7 @@ def failures_table(*, failures: str, oracle_gap: str, outcomes: str, runs: list[
     from ..failures import FAILURE_COLUMNS, GAP_COLUMNS, failure_table, oracle_gap_table
     from ..predictiveness import write_table
 
-    analysed, query_sets = _runs(outcomes, runs), _query_sets(datasets, relevance, rankings)
+    analysed, query_sets = _cells(outcomes, cells), _query_sets(datasets, relevance, rankings)
     labels = [format_threshold(m, d) for m, d in thresholds]
     write_table(failure_table(analysed, query_sets, labels, relevance=relevance_kind),
                 failures, FAILURE_COLUMNS)
@@ -110,13 +110,13 @@ def failures_table(*, failures: str, oracle_gap: str, outcomes: str, runs: list[
                             oracle=oracle, n_boot=options.bootstrap, seed=options.seed,
                             confidence=options.confidence) if oracle else [])
     write_table(gap, oracle_gap, GAP_COLUMNS)
-    log.info("failure causes of %d runs; %d oracle-gap rows", len(analysed), len(gap))
+    log.info("failure causes of %d cells; %d oracle-gap rows", len(analysed), len(gap))
 
 
-def gallery(*, gallery: str, outcomes: str, runs: list[dict], pages: list[dict], dataset: str,
+def gallery(*, gallery: str, outcomes: str, cells: list[dict], pages: list[dict], dataset: str,
             rankings: dict[str, str], relevance: dict[str, str], threshold: str,
             relevance_kind: str, queries: int) -> None:
-    """The worst queries of each page's run (one page per task, method or feature and
+    """The worst queries of each page's cell (one page per task, method or feature and
     descriptor): the query, its top k with relevance marks, every task's outcome; the folder
     appears complete or not at all."""
     from ..gallery import write_gallery
@@ -124,12 +124,12 @@ def gallery(*, gallery: str, outcomes: str, runs: list[dict], pages: list[dict],
     from ..query_outcomes import load_query_set
 
     query_set = load_query_set(dataset, relevance, rankings)
-    all_runs, page_runs = _runs(outcomes, runs, pages)
+    all_cells, page_cells = _cells(outcomes, cells, pages)
     folder = Path(gallery)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".part", dir=folder.parent))
     try:
-        written = write_gallery(tmp, query_set, all_runs, page_runs, n=queries,
+        written = write_gallery(tmp, query_set, all_cells, page_cells, n=queries,
                                 threshold=threshold, relevance=relevance_kind)
         replace_directory(tmp, folder)
     except BaseException:

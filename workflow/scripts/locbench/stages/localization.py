@@ -1,6 +1,6 @@
-"""Stages of workflow/rules/localization.smk: the localization runs of one job (Task 1: every
+"""Stages of workflow/rules/localization.smk: the localization cells of one job (Task 1: every
 method and k, over every query, evaluated in the same job; Task 2: every k, over one query
-shard, gathered and evaluated by ``gather_localization``), and one run's submission file."""
+shard, gathered and evaluated by ``gather_localization``), and one cell's submission file."""
 from __future__ import annotations
 
 import logging
@@ -44,7 +44,7 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
     if descriptors is not None:
         desc = read_global_descriptors(descriptors)
         query_desc, db_desc = desc["query"][1], desc["mapping"][1]
-    runs = {}
+    cells = {}
     for k in ks:
         for method in methods:
             estimates = approximate(method, ranked.indices, query_desc, db_desc, db_poses, k,
@@ -56,11 +56,11 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
                                          n_retrieved=len(used), retrieved=used))
             labels = {"dataset": data.name, "descriptor": descriptor, "feature": "none",
                       "task": "task1", "method": method, "k": k}
-            runs[method, k] = (labels, results)
+            cells[method, k] = (labels, results)
             log.info("%s k=%d: %d queries approximated", method, k, len(results))
-    # Rows in the order of the job's runs as the tables list them: method, then k.
+    # Rows in the order of the job's cells as the tables list them: method, then k.
     write_job(_job_files(poses, errors, accuracy), data,
-              [runs[method, k] for method in methods for k in ks], thresholds)
+              [cells[method, k] for method in methods for k in ks], thresholds)
 
 
 def _localize_every_k(task, data, queries, ranked, ks, localize, poses, descriptor,
@@ -68,7 +68,7 @@ def _localize_every_k(task, data, queries, ranked, ks, localize, poses, descript
     """Each k of ``ks``: every query of the shard through ``localize(query, its top k)``, into
     the shard's poses file. A query that fails is a failed row, never dropped."""
     query_index = {query.name: qi for qi, query in enumerate(data.queries)}
-    runs = []
+    cells = []
     for k in ks:
         results = []
         progress = Progress(log, len(queries), f"{task} k={k} queries")
@@ -79,8 +79,8 @@ def _localize_every_k(task, data, queries, ranked, ks, localize, poses, descript
         failures = Counter(r.reason for r in results if not r.localized)
         log.info("%s %s/%s k=%d: %d of %d localized; failures %s", task, descriptor, feature, k,
                  sum(r.localized for r in results), len(results), dict(failures))
-        runs.append((TASK2_METHODS[task], k, results))
-    write_query_poses(poses, runs, [query.name for query in queries])
+        cells.append((TASK2_METHODS[task], k, results))
+    write_query_poses(poses, cells, [query.name for query in queries])
 
 
 def gather_localization(*, dataset: str, shards: list[str], task: str, descriptor: str,
@@ -89,21 +89,21 @@ def gather_localization(*, dataset: str, shards: list[str], task: str, descripto
     """Gather a Task 2 job's query shards (in order) into its poses, errors and accuracy
     files, the same bytes as one unsharded job would write."""
     data = Dataset.read(dataset)
-    runs: dict[tuple[str, int], list] = {}
+    cells: dict[tuple[str, int], list] = {}
     for shard in shards:
-        for run, results in read_job_poses(shard).items():
-            runs.setdefault(run, []).extend(results)
+        for cell, results in read_job_poses(shard).items():
+            cells.setdefault(cell, []).extend(results)
     labels = {"dataset": data.name, "descriptor": descriptor, "feature": feature, "task": task}
     write_job(_job_files(poses, errors, accuracy), data,
               [({**labels, "method": method, "k": k}, results)
-               for (method, k), results in runs.items()], thresholds)
-    log.info("%s %s/%s: %d shards, %d runs of %d queries", task, descriptor, feature,
-             len(shards), len(runs), len(data.queries))
+               for (method, k), results in cells.items()], thresholds)
+    log.info("%s %s/%s: %d shards, %d cells of %d queries", task, descriptor, feature,
+             len(shards), len(cells), len(data.queries))
 
 
 def write_submission(*, poses: str, method: str, k: int, naming: SubmissionNaming,
                      submission: str) -> None:
-    """One run's visuallocalization.net submission file, from its job's poses."""
+    """One cell's visuallocalization.net submission file, from its job's poses."""
     n = write_cell_submission(poses, method, k, naming, submission)
     log.info("%s (%s, k=%d): %d localized queries", submission, method, k, n)
 
@@ -114,7 +114,7 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
                        poses: str, part: str = "1of1") -> None:
     """Task 2a: localize one shard of the queries (``part``) against a local model of their
     top-k retrieved images, for each k of ``ks``, into the shard's poses file (``matches``:
-    the match parts holding every pair the shard's runs need, read pair by pair). One job
+    the match parts holding every pair the shard's cells need, read pair by pair). One job
     serves every k: the inputs are read once."""
     from ..pose_estimation import localize_with_local_model
 

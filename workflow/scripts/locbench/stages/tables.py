@@ -57,16 +57,16 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
     log.info("\n%s", totals.to_string(index=False))
 
 
-def query_outcomes_table(*, table: str, runs: list[dict]) -> None:
-    """Gather every run's per-query outcomes (its errors.csv) into one table under the run's
+def query_outcomes_table(*, table: str, cells: list[dict]) -> None:
+    """Gather every cell's per-query outcomes (its errors.csv) into one table under the cell's
     labels: the one input of the per-query analyses."""
     from ..query_outcomes import write_outcomes_table
 
-    rows = write_outcomes_table(runs, table)
-    log.info("%d per-query rows of %d runs", rows, len(runs))
+    rows = write_outcomes_table(cells, table)
+    log.info("%d per-query rows of %d cells", rows, len(cells))
 
 
-def correlation_table(*, correlation: str, outcomes: str, runs: list[dict],
+def correlation_table(*, correlation: str, outcomes: str, cells: list[dict],
                       datasets: dict[str, str],
                       rankings: dict[str, dict[str, str]], relevance: dict[str, dict[str, str]],
                       thresholds, bounds: list[str], options: BootstrapOptions) -> None:
@@ -75,8 +75,8 @@ def correlation_table(*, correlation: str, outcomes: str, runs: list[dict],
     paper's scatter plots) and over the descriptors at each k (scope "k=<k>", where k cannot
     stand in for descriptor quality). The ``bounds`` are references, never points.
 
-    ``runs``: one {dataset, task, method, feature, descriptor, variant, k} per localization
-    run, whose per-query outcomes are in ``outcomes`` (query_outcomes_table);
+    ``cells``: one {dataset, task, method, feature, descriptor, variant, k} per localization
+    cell, whose per-query outcomes are in ``outcomes`` (query_outcomes_table);
     ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
     the retrieval files; ``relevance[name][kind]`` the ground-truth relevance files.
     """
@@ -93,32 +93,32 @@ def correlation_table(*, correlation: str, outcomes: str, runs: list[dict],
     table = OutcomesTable(outcomes)
     records = []
     loaded: dict = {}
-    for run in (r for r in runs if r["descriptor"] not in bounds):
-        name = run["dataset"]
+    for cell in (r for r in cells if r["descriptor"] not in bounds):
+        name = cell["dataset"]
         if name not in loaded:
             data = Dataset.read(datasets[name])
             truth = {kind: read_relevance(path).relevant
                      for kind, path in relevance[name].items()}
             loaded = {name: (data, truth, {})}
         data, truth, ranked = loaded[name]
-        if run["descriptor"] not in ranked:
-            ranked[run["descriptor"]] = read_retrieval(rankings[name][run["descriptor"]])
-        ranking = ranked[run["descriptor"]]
-        errors = table.cell(run).errors.set_index("query").loc[[q.name for q in data.queries]]
+        if cell["descriptor"] not in ranked:
+            ranked[cell["descriptor"]] = read_retrieval(rankings[name][cell["descriptor"]])
+        ranking = ranked[cell["descriptor"]]
+        errors = table.cell(cell).errors.set_index("query").loc[[q.name for q in data.queries]]
         for subset in data.subsets:
             mask = np.array([subset in q.subsets for q in data.queries])
             for kind, relevant in truth.items():
                 contributions = per_query_retrieval(ranking.indices[mask], relevant[mask],
-                                                    run["k"])
+                                                    cell["k"])
                 for metric, values in contributions.items():
                     for threshold in labels:
                         localized = errors[f"within_{threshold}"].to_numpy(dtype=float)[mask]
-                        for scope in ("all k", f"k={run['k']}"):
+                        for scope in ("all k", f"k={cell['k']}"):
                             records.append({"dataset": name, "subset": subset,
-                                            "task": run["task"], "method": run["method"],
-                                            "feature": run["feature"], "threshold": threshold,
+                                            "task": cell["task"], "method": cell["method"],
+                                            "feature": cell["feature"], "threshold": threshold,
                                             "relevance": kind, "metric": metric, "scope": scope,
-                                            "descriptor": run["descriptor"], "k": run["k"],
+                                            "descriptor": cell["descriptor"], "k": cell["k"],
                                             "retrieval": values, "localized": localized})
     rows = coefficients(records, n_boot=options.bootstrap, seed=options.seed,
                         confidence=options.confidence)
