@@ -3,7 +3,8 @@
 Strecha with DenseVLAD and SIFT at k = 5: Task 2b localizes at least 9 of the 11 queries
 within (0.25 m, 2 deg); ``-s`` prints every task's accuracy there. The synthetic squares and
 street: the pose oracle's top 5 localize at least 90% of the day queries in Tasks 2a and 2b, a
-random top 5 far fewer. Every run writes exactly one row per query (query_results.write_run, read back).
+random top 5 far fewer. Every cell writes exactly one row per query (query_results.write_job,
+read back).
 """
 import pytest
 
@@ -35,14 +36,14 @@ def test_strecha_task2b_densevlad(strecha_run):
 
 def test_strecha_every_task(strecha_run):
     """Task 1 (EWB, BDI, CSI at k = 1 and 5), Task 2a and Task 2b (k = 5) with DenseVLAD."""
-    runs = [(f"task1 {method} k={k}", strecha_run.approximate("densevlad", method, k))
-            for method in ("ewb", "bdi", "csi") for k in (1, K)]
-    runs += [(f"{task} sift k={K}", strecha_run.localize(task, "densevlad", K))
-             for task in ("task2a", "task2b")]
+    cells = [(f"task1 {method} k={k}", strecha_run.approximate("densevlad", method, k))
+             for method in ("ewb", "bdi", "csi") for k in (1, K)]
+    cells += [(f"{task} sift k={K}", strecha_run.localize(task, "densevlad", K))
+              for task in ("task2a", "task2b")]
     thresholds = wf.thresholds()
     lines = ["Strecha, DenseVLAD: queries (of 11) within "
              + ", ".join(f"({m} m, {d} deg)" for m, d in thresholds)]
-    for label, outputs in runs:
+    for label, outputs in cells:
         wf.check_one_row_per_query(strecha_run, outputs)
         counts = [wf.accuracy_of(outputs, "all", t)[1] for t in thresholds]
         poses, _, _ = wf.read_outputs(outputs)
@@ -51,8 +52,8 @@ def test_strecha_every_task(strecha_run):
                      + (f"   failures: {failures}" if failures else ""))
     print("\n" + "\n".join(lines))
     # Pose approximation cannot be more precise than registering the query in a map.
-    task2b = wf.accuracy_of(runs[-1][1], "all", HIGH)[1]
-    assert task2b >= max(wf.accuracy_of(o, "all", HIGH)[1] for _, o in runs[:6])
+    task2b = wf.accuracy_of(cells[-1][1], "all", HIGH)[1]
+    assert task2b >= max(wf.accuracy_of(o, "all", HIGH)[1] for _, o in cells[:6])
 
 
 def synthetic_accuracy(scene, descriptor, task):
@@ -96,9 +97,9 @@ def test_synthetic_runs_of_every_kind():
             for task in ("task2a", "task2b"):
                 outputs = run.localize(task, descriptor, K)
                 wf.check_one_row_per_query(run, outputs)
-                cells = []
+                parts = []
                 for subset in run.dataset.subsets:
                     _, localized, n = wf.accuracy_of(outputs, subset, HIGH)
-                    cells.append(f"{subset} {localized}/{n}")
-                lines.append(f"  {run.name:<36s} {descriptor:<7s} {task}: " + ", ".join(cells))
+                    parts.append(f"{subset} {localized}/{n}")
+                lines.append(f"  {run.name:<36s} {descriptor:<7s} {task}: " + ", ".join(parts))
     print("\n" + "\n".join(lines))

@@ -75,9 +75,9 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
     assert abs(accuracy.loc[0, "accuracy"] - 6 / 11) < 1e-12
 
 
-def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
-    """One job's files hold all its runs; each run reads back alone, in dataset order, through
-    the poses, the errors and the submission; a run the job did not make is an error."""
+def test_a_job_writes_every_cell_keyed_by_method_and_k(strecha, tmp_path):
+    """One job's files hold all its cells; each cell reads back alone, in dataset order, through
+    the poses, the errors and the submission; a cell the job did not make is an error."""
     from locbench.query_outcomes import PredictivenessError, read_cell
 
     class Outputs:
@@ -85,14 +85,14 @@ def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
         errors = tmp_path / "errors.csv"
         accuracy = tmp_path / "accuracy.csv"
 
-    def run(k, failed_every):
+    def cell(k, failed_every):
         results = [QueryPose(q.name, q.subsets, reason="too few inliers") if i % failed_every == 0
                    else QueryPose(q.name, q.subsets, tuple(q.qvec), tuple(q.tvec))
                    for i, q in enumerate(strecha.queries)]
         return ({"dataset": "strecha", "descriptor": "d", "feature": "sift", "task": "task2b",
                  "method": "global-sfm", "k": k}, results)
 
-    write_job(Outputs, strecha, [run(3, 2), run(10, 3)], [[0.25, 2.0]])
+    write_job(Outputs, strecha, [cell(3, 2), cell(10, 3)], [[0.25, 2.0]])
     names = [q.name for q in strecha.queries]
     import pandas as pd
     accuracy = pd.read_csv(Outputs.accuracy)
@@ -114,4 +114,4 @@ def test_a_job_writes_every_run_keyed_by_method_and_k(strecha, tmp_path):
     with pytest.raises(PredictivenessError, match=r"errors\.csv: no rows of cell .*k=5"):
         read_cell(Outputs.errors, "strecha", "task2b", "d", "sift", 5)
     with pytest.raises(ValueError, match=r"\(global-sfm, k=3\): query results do not cover"):
-        write_job(Outputs, strecha, [(run(3, 2)[0], run(3, 2)[1][1:])], [[0.25, 2.0]])
+        write_job(Outputs, strecha, [(cell(3, 2)[0], cell(3, 2)[1][1:])], [[0.25, 2.0]])

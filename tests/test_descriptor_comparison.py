@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
+from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query_set
 
 from locbench.descriptor_comparison import comparison_tables
 
@@ -18,13 +18,13 @@ N = 20
 SUBSETS = [("day",)] * 10 + [("night",)] * 10
 
 
-def scene_and_runs(outcomes: dict, k=3):
+def scene_and_cells(outcomes: dict, k=3):
     scene = line_scene(n_queries=N, n_db=N + 1, subsets=SUBSETS)
-    runs = [run_of("line", "task1", d, "ewb", k,
-                   errors_frame(scene["query_names"], scene["query_centers"], o,
-                                scene["query_subsets"]))
-            for d, o in outcomes.items()]
-    return {"line": query_set(scene, {})}, runs
+    cells = [cell_of("line", "task1", d, "ewb", k,
+                     errors_frame(scene["query_names"], scene["query_centers"], o,
+                                  scene["query_subsets"]))
+             for d, o in outcomes.items()]
+    return {"line": query_set(scene, {})}, cells
 
 
 def one(rows, **match):
@@ -42,8 +42,8 @@ OUTCOMES = {
 
 
 def test_accuracies_differences_and_their_intervals():
-    sets, runs = scene_and_runs(OUTCOMES)
-    accuracy, pairs = comparison_tables(runs, sets, [LOW, HIGH], bounds=["oracle"],
+    sets, cells = scene_and_cells(OUTCOMES)
+    accuracy, pairs = comparison_tables(cells, sets, [LOW, HIGH], bounds=["oracle"],
                                         order=["loc", "pr", "same", "oracle"], n_boot=500)
     row = one(accuracy, descriptor="loc", subset="all", threshold=LOW)
     assert row["accuracy"] == 0.8 and row["n_queries"] == N and not row["is_bound"]
@@ -70,14 +70,14 @@ def test_accuracies_differences_and_their_intervals():
                                                           ("pr", "same")}
 
 
-def test_rows_do_not_depend_on_the_order_of_runs_and_are_seeded():
-    sets, runs = scene_and_runs(OUTCOMES)
-    first = comparison_tables(runs, sets, [LOW], bounds=["oracle"], order=list(OUTCOMES),
+def test_rows_do_not_depend_on_the_order_of_cells_and_are_seeded():
+    sets, cells = scene_and_cells(OUTCOMES)
+    first = comparison_tables(cells, sets, [LOW], bounds=["oracle"], order=list(OUTCOMES),
                               n_boot=200, seed=3)
-    shuffled = comparison_tables(runs[::-1], sets, [LOW], bounds=["oracle"],
+    shuffled = comparison_tables(cells[::-1], sets, [LOW], bounds=["oracle"],
                                  order=list(OUTCOMES), n_boot=200, seed=3)
     assert first == shuffled
-    other = comparison_tables(runs, sets, [LOW], bounds=["oracle"], order=list(OUTCOMES),
+    other = comparison_tables(cells, sets, [LOW], bounds=["oracle"], order=list(OUTCOMES),
                               n_boot=200, seed=4)
     assert [r["ci_low"] for r in first[0]] != [r["ci_low"] for r in other[0]]
 
@@ -85,13 +85,13 @@ def test_rows_do_not_depend_on_the_order_of_runs_and_are_seeded():
 def test_queries_without_ground_truth_are_left_out_and_failures_count():
     outcomes = {"a": [None] * 5 + [GOOD] * 5 + [FAILED] * 10,
                 "b": [None] * 5 + [FAILED] * 15}
-    sets, runs = scene_and_runs(outcomes)
-    accuracy, pairs = comparison_tables(runs, sets, [LOW], n_boot=100)
+    sets, cells = scene_and_cells(outcomes)
+    accuracy, pairs = comparison_tables(cells, sets, [LOW], n_boot=100)
     row = one(accuracy, descriptor="a", subset="all")
     assert row["n_queries"] == 15 and row["accuracy"] == pytest.approx(5 / 15)
     assert one(accuracy, descriptor="b", subset="all")["accuracy"] == 0.0
     with pytest.raises(ValueError, match="n_boot"):
-        comparison_tables(runs, sets, [LOW], n_boot=0)
+        comparison_tables(cells, sets, [LOW], n_boot=0)
     np.testing.assert_allclose(one(pairs, subset="all")["difference"], 5 / 15)
 
 
@@ -126,18 +126,18 @@ def test_bound_check_flags_a_descriptor_that_beats_the_oracle():
 
     scene = line_scene(n_queries=N, n_db=N + 1, subsets=SUBSETS)
 
-    def run(descriptor, k, outcomes):
-        return run_of("line", "task1", descriptor, "ewb", k,
-                      errors_frame(scene["query_names"], scene["query_centers"], outcomes,
-                                   scene["query_subsets"]))
+    def cell(descriptor, k, outcomes):
+        return cell_of("line", "task1", descriptor, "ewb", k,
+                       errors_frame(scene["query_names"], scene["query_centers"], outcomes,
+                                    scene["query_subsets"]))
 
-    runs = [run("oracle", 1, [GOOD] * 12 + [FAILED] * 8),   # the oracle's best: 12 / 20 at k=1
-            run("oracle", 3, [GOOD] * 8 + [FAILED] * 12),
-            run("loc", 1, [GOOD] * 10 + [FAILED] * 10),     # below the bound at every k
-            run("loc", 3, [GOOD] * 11 + [FAILED] * 9),
-            run("cheat", 1, [GOOD] * 20),                   # above it: 20 / 20
-            run("cheat", 3, [FAILED] * 20)]
-    rows = bound_check_table(runs, {"line": query_set(scene, {})}, "oracle", [LOW],
+    cells = [cell("oracle", 1, [GOOD] * 12 + [FAILED] * 8),   # the oracle's best: 12 / 20 at k=1
+             cell("oracle", 3, [GOOD] * 8 + [FAILED] * 12),
+             cell("loc", 1, [GOOD] * 10 + [FAILED] * 10),     # below the bound at every k
+             cell("loc", 3, [GOOD] * 11 + [FAILED] * 9),
+             cell("cheat", 1, [GOOD] * 20),                   # above it: 20 / 20
+             cell("cheat", 3, [FAILED] * 20)]
+    rows = bound_check_table(cells, {"line": query_set(scene, {})}, "oracle", [LOW],
                              bounds=["oracle", "random"], n_boot=500)
     loc = one(rows, descriptor="loc", subset="all")
     assert (loc["k"], loc["accuracy"], loc["oracle_k"], loc["oracle_accuracy"]) == \

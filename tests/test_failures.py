@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
+from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query_set
 from matplotlib.colors import to_hex, to_rgb
 
 from locbench import figures_analysis
@@ -39,10 +39,10 @@ A_HIGH = ["", "retrieval", "matching", "retrieval", "wrong pose", "retrieval"]
 ORACLE_CAUSES = ["", "model", "registration", "wrong pose", "", ""]
 
 
-def make_runs(scene, outcomes, task="task2b", variant="sift", k=2, root=None):
-    return [run_of("line", task, d, variant, k,
-                   errors_frame(scene["query_names"], scene["query_centers"], outs,
-                                scene["query_subsets"]), root)
+def make_cells(scene, outcomes, task="task2b", variant="sift", k=2, root=None):
+    return [cell_of("line", task, d, variant, k,
+                    errors_frame(scene["query_names"], scene["query_centers"], outs,
+                                 scene["query_subsets"]), root)
             for d, outs in outcomes.items()]
 
 
@@ -57,7 +57,7 @@ def qs(scene):
 
 
 def test_causes_by_hand(scene, qs, tmp_path):
-    a, oracle = make_runs(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
+    a, oracle = make_cells(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
     assert list(attribute_causes(a, qs, LOW)) == A_LOW
     assert list(attribute_causes(a, qs, HIGH)) == A_HIGH
     assert list(attribute_causes(oracle, qs, LOW)) == ORACLE_CAUSES
@@ -68,7 +68,7 @@ def test_retrieval_precedence_follows_the_relevance_definition(scene, qs):
     # b's top 2 for q2 are db0, db1: db1 is within 12 m (pose-relevant) but not covisible.
     outs = [GOOD] * 6
     outs[2] = (None, None, "too few inliers")
-    (b,) = make_runs(scene, {"b": outs})
+    (b,) = make_cells(scene, {"b": outs})
     assert attribute_causes(b, qs, LOW)[2] == "retrieval"
     assert attribute_causes(b, qs, LOW, relevance="pose")[2] == "registration"
 
@@ -80,7 +80,7 @@ def test_every_reason_has_its_cause(scene, qs):
                 "too few inliers": "registration"}
     for reason, cause in expected.items():
         outs = [(None, None, reason)] * 6
-        (oracle,) = make_runs(scene, {"oracle": outs})
+        (oracle,) = make_cells(scene, {"oracle": outs})
         assert set(attribute_causes(oracle, qs, LOW)) == {cause}
 
 
@@ -91,7 +91,7 @@ def test_every_failed_query_gets_exactly_one_cause():
     rankings = {d: np.stack([rng.permutation(n_db + n_q)[:5] for _ in range(n_q)])
                 for d in ("x", "y")}
     qs = query_set(scene, rankings)
-    runs = []
+    cells = []
     for d in rankings:
         outs = []
         for _ in range(n_q):
@@ -102,16 +102,16 @@ def test_every_failed_query_gets_exactly_one_cause():
                 outs.append((None, None, str(rng.choice(FAILURE_REASONS))))
             else:
                 outs.append((float(rng.choice([0.1, 1.0, 10.0])), float(rng.choice([1, 5, 20])), ""))
-        runs += make_runs(scene, {d: outs}, task="task2a", k=5)
-    rows = failure_table(runs, {"line": qs})
-    for run in runs:
+        cells += make_cells(scene, {d: outs}, task="task2a", k=5)
+    rows = failure_table(cells, {"line": qs})
+    for cell in cells:
         for threshold in (LOW, HIGH):
-            causes = attribute_causes(run, qs, threshold)
-            within = run.within(qs.query_names, threshold)
+            causes = attribute_causes(cell, qs, threshold)
+            within = cell.within(qs.query_names, threshold)
             lost = np.isfinite(within) & (within == 0)
             assert all(c in CAUSES for c in causes[lost])
             assert all(c == "" for c in causes[~lost])
-            mine = [r for r in rows if r["descriptor"] == run.descriptor
+            mine = [r for r in rows if r["descriptor"] == cell.descriptor
                     and r["threshold"] == threshold]
             assert [r["cause"] for r in mine] == list(CAUSES)
             assert sum(r["count"] for r in mine) == mine[0]["n_failed"] == int(lost.sum())
@@ -122,14 +122,14 @@ def test_every_failed_query_gets_exactly_one_cause():
 def test_unknown_reason_is_an_error(scene, qs):
     outs = list(A_OUT)
     outs[1] = (None, None, "exploded")  # q1 is a retrieval failure, still checked
-    (a,) = make_runs(scene, {"a": outs})
+    (a,) = make_cells(scene, {"a": outs})
     with pytest.raises(PredictivenessError, match=r"query 'q1' failed with reason 'exploded'"):
         attribute_causes(a, qs, LOW)
 
 
 def test_failure_table_by_hand(scene, qs, tmp_path):
-    runs = make_runs(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
-    rows = failure_table(runs, {"line": qs}, thresholds=[LOW])
+    cells = make_cells(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
+    rows = failure_table(cells, {"line": qs}, thresholds=[LOW])
     assert set(rows[0]) == set(FAILURE_COLUMNS)
     a = {r["cause"]: r for r in rows if r["descriptor"] == "a"}
     assert {c: a[c]["count"] for c in CAUSES} == {"retrieval": 2, "matching": 1, "model": 0,
@@ -138,9 +138,9 @@ def test_failure_table_by_hand(scene, qs, tmp_path):
     assert a["retrieval"]["share_of_failures"] == pytest.approx(2 / 3)
     assert (a["matching"]["n_failed"], a["matching"]["accuracy"]) == (3, 0.5)
     assert {r["task"] for r in rows} == {"task2b"} and {r["relevance"] for r in rows} == {"covisibility"}
-    # Task 1 runs are left out by default, attributed on request (retrieval / wrong pose only).
+    # Task 1 cells are left out by default, attributed on request (retrieval / wrong pose only).
     off = (3.0, 1.0, "")  # outside (0.25 m, 2 deg): q1, q3 retrieved nothing covisible, q4 did
-    task1 = make_runs(scene, {"a": [GOOD, off, GOOD, off, off, GOOD]}, task="task1", variant="ewb")
+    task1 = make_cells(scene, {"a": [GOOD, off, GOOD, off, off, GOOD]}, task="task1", variant="ewb")
     assert failure_table(task1, {"line": qs}) == []
     rows = failure_table(task1, {"line": qs}, thresholds=[HIGH], tasks=None)
     counts = {r["cause"]: r["count"] for r in rows}
@@ -148,8 +148,8 @@ def test_failure_table_by_hand(scene, qs, tmp_path):
 
 
 def test_oracle_gap_splits_exactly(scene, qs, tmp_path):
-    runs = make_runs(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
-    rows = oracle_gap_table(runs, {"line": qs}, n_boot=300, seed=1)
+    cells = make_cells(scene, {"a": A_OUT, "oracle": ORACLE_OUT}, root=tmp_path)
+    rows = oracle_gap_table(cells, {"line": qs}, n_boot=300, seed=1)
     assert set(rows[0]) == set(GAP_COLUMNS)
     by = {r["threshold"]: r for r in rows}
     assert {r["descriptor"] for r in rows} == {"a"}  # the oracle is not compared with itself
@@ -175,8 +175,8 @@ def test_oracle_gap_splits_exactly(scene, qs, tmp_path):
             assert r[f"{part}_ci_low"] <= r[f"{part}_ci_high"]
         assert r["n_boot"] == 300 and r["n_queries"] == 6
     # Seeded: the same table again, another seed other intervals.
-    assert oracle_gap_table(runs, {"line": qs}, n_boot=300, seed=1) == rows
-    other = oracle_gap_table(runs, {"line": qs}, n_boot=300, seed=2)
+    assert oracle_gap_table(cells, {"line": qs}, n_boot=300, seed=1) == rows
+    other = oracle_gap_table(cells, {"line": qs}, n_boot=300, seed=2)
     assert [r["gap"] for r in other] == [r["gap"] for r in rows]
     assert [r["gap_ci_low"] for r in other] != [r["gap_ci_low"] for r in rows] or \
         [r["gap_ci_high"] for r in other] != [r["gap_ci_high"] for r in rows]
@@ -185,26 +185,26 @@ def test_oracle_gap_splits_exactly(scene, qs, tmp_path):
 def test_oracle_gap_of_an_oracle_copy_is_zero(scene, qs):
     rankings = dict(RANKINGS, copy=RANKINGS["oracle"])
     qs = query_set(scene, rankings)
-    runs = make_runs(scene, {"copy": ORACLE_OUT, "oracle": ORACLE_OUT})
-    for r in oracle_gap_table(runs, {"line": qs}, n_boot=100):
+    cells = make_cells(scene, {"copy": ORACLE_OUT, "oracle": ORACLE_OUT})
+    for r in oracle_gap_table(cells, {"line": qs}, n_boot=100):
         for part in ("gap", "retrieval", "downstream"):
             assert r[part if part == "gap" else f"{part}_part"] == 0.0
             assert (r[f"{part}_ci_low"], r[f"{part}_ci_high"]) == (0.0, 0.0)
 
 
 def test_oracle_gap_without_oracle_or_ground_truth(scene, qs):
-    assert oracle_gap_table(make_runs(scene, {"a": A_OUT}), {"line": qs}) == []
+    assert oracle_gap_table(make_cells(scene, {"a": A_OUT}), {"line": qs}) == []
     outs = [None] * 6
-    runs = make_runs(scene, {"a": outs, "oracle": outs})
-    rows = oracle_gap_table(runs, {"line": qs}, n_boot=10)
+    cells = make_cells(scene, {"a": outs, "oracle": outs})
+    rows = oracle_gap_table(cells, {"line": qs}, n_boot=10)
     assert rows and all(r["n_queries"] == 0 and math.isnan(r["gap"]) for r in rows)
 
 
 def test_subsets(qs):
     scene = line_scene(subsets=[("day",)] * 3 + [("night",)] * 3)
     qs = query_set(scene, RANKINGS)
-    runs = make_runs(scene, {"a": A_OUT, "oracle": ORACLE_OUT})
-    rows = [r for r in oracle_gap_table(runs, {"line": qs}, n_boot=10) if r["threshold"] == HIGH]
+    cells = make_cells(scene, {"a": A_OUT, "oracle": ORACLE_OUT})
+    rows = [r for r in oracle_gap_table(cells, {"line": qs}, n_boot=10) if r["threshold"] == HIGH]
     by = {r["subset"]: r for r in rows}
     assert list(by) == ["day", "night", "all"]
     # day q0-q2: a loses q1, q2; oracle q1, q2 -> gap 0, retrieval 1 (q1)
@@ -220,12 +220,13 @@ def _gap_and_failure_tables():
     scene = line_scene(subsets=[("day",)] * 3 + [("night",)] * 3)
     qs = query_set(scene, RANKINGS)
     b_out = [GOOD, GOOD, (None, None, "too few inliers"), (7.0, 1.0, ""), GOOD, GOOD]
-    runs = []
+    cells = []
     for task in ("task2a", "task2b"):
         for k in (2, 3):
-            runs += make_runs(scene, {"a": A_OUT, "b": b_out, "oracle": ORACLE_OUT}, task=task, k=k)
-    return (pd.DataFrame(failure_table(runs, {"line": qs})),
-            pd.DataFrame(oracle_gap_table(runs, {"line": qs}, n_boot=50)))
+            cells += make_cells(scene, {"a": A_OUT, "b": b_out, "oracle": ORACLE_OUT},
+                                task=task, k=k)
+    return (pd.DataFrame(failure_table(cells, {"line": qs})),
+            pd.DataFrame(oracle_gap_table(cells, {"line": qs}, n_boot=50)))
 
 
 def _cells(fig):

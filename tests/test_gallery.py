@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.analysis import LOW, errors_frame, run_of
+from helpers.analysis import LOW, cell_of, errors_frame
 
 from locbench.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, QUERY_PX, RELEVANT_COLOUR,
                               THUMB_PX, GalleryError, companion_cells, gallery_page, page_name,
@@ -73,24 +73,24 @@ def test_worst_queries_failures_first_then_largest_error():
 
 def test_companions_are_the_same_descriptor_at_the_closest_k():
     errors = errors_frame(["q"], [[0, 0, 0]], [(0.1, 0.1, "")])
-    runs = ([run_of("d", "task1", "netvlad", m, k, errors) for m in ("ewb", "csi")
-             for k in (1, 5, 10, 20)]
-            + [run_of("d", t, "netvlad", "sift", k, errors) for t in ("task2a", "task2b")
-               for k in (5, 20)]
-            + [run_of("d", "task2b", "gem", "sift", 10, errors)])
-    page = next(r for r in runs if r.task == "task2b" and r.k == 20)
-    shown = companion_cells(page, runs)
+    cells = ([cell_of("d", "task1", "netvlad", m, k, errors) for m in ("ewb", "csi")
+              for k in (1, 5, 10, 20)]
+             + [cell_of("d", t, "netvlad", "sift", k, errors) for t in ("task2a", "task2b")
+                for k in (5, 20)]
+             + [cell_of("d", "task2b", "gem", "sift", 10, errors)])
+    page = next(r for r in cells if r.task == "task2b" and r.k == 20)
+    shown = companion_cells(page, cells)
     assert shown[0] is page
     assert [(r.task, r.method, r.feature, r.k) for r in shown[1:]] == [
         ("task1", "csi", "none", 20), ("task1", "ewb", "none", 20),
         ("task2a", "local-sfm", "sift", 20)]
-    page = next(r for r in runs if r.task == "task2a" and r.k == 5)
+    page = next(r for r in cells if r.task == "task2a" and r.k == 5)
     # k = 5 exists for Task 1; Task 2b's closest is 5 too. gem is another descriptor.
-    assert [(r.task, r.k) for r in companion_cells(page, runs)] == [
+    assert [(r.task, r.k) for r in companion_cells(page, cells)] == [
         ("task2a", 5), ("task1", 5), ("task1", 5), ("task2b", 5)]
-    ten = run_of("d", "task2b", "netvlad", "sift", 12, errors)
+    ten = cell_of("d", "task2b", "netvlad", "sift", 12, errors)
     # 10 and 20 are not both present for task1 at distance 2 / 8: 10 wins; ties go to the smaller k
-    assert {r.k for r in companion_cells(ten, runs) if r.task == "task1"} == {10}
+    assert {r.k for r in companion_cells(ten, cells) if r.task == "task1"} == {10}
 
 
 # ----------------------------------------------------------------------------- real pages
@@ -104,7 +104,7 @@ def gallery_inputs(strecha):
     qs = query_set_from_dataset(strecha, {"pose": relevant}, rankings)
     names = qs.query_names
     rng = np.random.default_rng(0)
-    runs = []
+    cells = []
     for descriptor in rankings:
         for task, variant in (("task1", "ewb"), ("task2b", "sift")):
             outcomes = []
@@ -113,9 +113,9 @@ def gallery_inputs(strecha):
                     outcomes.append((None, None, ("too few inliers", "pnp failed")[i % 2]))
                 else:
                     outcomes.append((float(rng.choice([0.05, 0.8, 3.0, 40.0])), 1.0, ""))
-            runs.append(run_of("strecha", task, descriptor, variant, K,
-                               errors_frame(names, qs.query_centers, outcomes)))
-    return qs, runs
+            cells.append(cell_of("strecha", task, descriptor, variant, K,
+                                 errors_frame(names, qs.query_centers, outcomes)))
+    return qs, cells
 
 
 class _Page(HTMLParser):
@@ -146,18 +146,18 @@ def _parse(path: Path) -> _Page:
 
 
 def test_pages_show_the_worst_queries_with_marked_retrievals(gallery_inputs, tmp_path):
-    qs, runs = gallery_inputs
-    paths = write_gallery(tmp_path, qs, runs, n=N_WORST, threshold=LOW, relevance="pose")
+    qs, cells = gallery_inputs
+    paths = write_gallery(tmp_path, qs, cells, n=N_WORST, threshold=LOW, relevance="pose")
     assert [p.name for p in paths] == [page_name(r) for r in sorted(
-        runs, key=lambda r: (r.task, r.method, r.feature, r.descriptor, r.k))] + [INDEX_NAME]
+        cells, key=lambda r: (r.task, r.method, r.feature, r.descriptor, r.k))] + [INDEX_NAME]
     assert not list(tmp_path.glob(".*.part"))  # written through atomic_path
     index = _parse(tmp_path / INDEX_NAME)
     assert sorted(index.links) == sorted(p.name for p in paths[:-1])
-    for run in runs:
-        path = tmp_path / page_name(run)
+    for cell in cells:
+        path = tmp_path / page_name(cell)
         page = _parse(path)
         text = path.read_text(encoding="utf-8")
-        worst = worst_queries(run.errors, N_WORST)
+        worst = worst_queries(cell.errors, N_WORST)
         assert len(page.images) == len(worst) * (1 + K)
         for image in page.images:
             assert image["src"].startswith("data:image/jpeg;base64,") and image["alt"]
@@ -165,7 +165,7 @@ def test_pages_show_the_worst_queries_with_marked_retrievals(gallery_inputs, tmp
                                                 np.uint8), cv2.IMREAD_COLOR)
             assert pixels is not None and pixels.std() > 10  # a real photograph, not a blank
             assert (int(image["width"]), int(image["height"])) == (pixels.shape[1], pixels.shape[0])
-        ranking = qs.rankings[run.descriptor]
+        ranking = qs.rankings[cell.descriptor]
         expected_marks = [int(qs.relevance["pose"][qs.query_names.index(q), db])
                           for q in worst for db in ranking[qs.query_names.index(q), :K]]
         assert [int(item["data-relevant"]) for item in page.items] == expected_marks
@@ -174,37 +174,37 @@ def test_pages_show_the_worst_queries_with_marked_retrievals(gallery_inputs, tmp
         assert text.count("\u2713 relevant") == sum(expected_marks)
         assert text.count("\u2717 not relevant") == len(expected_marks) - sum(expected_marks)
         # the failures come first, each with its cause; Task 1 never fails to give a pose
-        within = run.within(qs.query_names, LOW)
+        within = cell.within(qs.query_names, LOW)
         lost = [q for q in worst if within[qs.query_names.index(q)] == 0]
         assert page.causes == len(lost)
         headings = re.findall(r"<h2>(\d+)\. ([^<]+)", text)
         assert [name.strip() for _, name in headings] == worst
-        if run.task == "task2b":
+        if cell.task == "task2b":
             assert "failed: too few inliers" in text or "failed: pnp failed" in text
-        # every query shows the outcome of both tasks (the run's own row first)
+        # every query shows the outcome of both tasks (the cell's own row first)
         assert text.count('<tr class="this-run">') == len(worst)
         assert text.count("<td>Task 1 (ewb)</td>") == len(worst)
         assert text.count("<td>Task 2b (sift)</td>") == len(worst)
     again = tmp_path / "again"
-    write_gallery(again, qs, runs, n=N_WORST, threshold=LOW, relevance="pose")
+    write_gallery(again, qs, cells, n=N_WORST, threshold=LOW, relevance="pose")
     for path in paths:
         assert (again / path.name).read_bytes() == path.read_bytes()  # byte-reproducible
 
 
 def test_thumbnail_size_and_missing_images(gallery_inputs, tmp_path):
-    qs, runs = gallery_inputs
-    text = gallery_page(qs, runs[-1], n=1, threshold=LOW, relevance="pose", thumb_px=64,
+    qs, cells = gallery_inputs
+    text = gallery_page(qs, cells[-1], n=1, threshold=LOW, relevance="pose", thumb_px=64,
                         query_px=96)
     sizes = [tuple(map(int, m)) for m in re.findall(r'width="(\d+)" height="(\d+)"', text)]
     # Strecha images are 768 x 512: the query scaled to 96 x 64, retrieved ones to 64 x 43
     assert sizes == [(96, 64)] + [(64, 43)] * K
-    run = runs[-1]
-    first = qs.query_names.index(worst_queries(run.errors, 1)[0])
-    missing = qs.db_names[qs.rankings[run.descriptor][first, 0]]
+    cell = cells[-1]
+    first = qs.query_names.index(worst_queries(cell.errors, 1)[0])
+    missing = qs.db_names[qs.rankings[cell.descriptor][first, 0]]
     broken = dataclasses.replace(qs, image_paths={**qs.image_paths,
                                                   missing: str(tmp_path / "gone.jpg")})
     with pytest.raises(GalleryError, match=r"gone\.jpg: image file of database image .* is missing"):
-        gallery_page(broken, run, n=1, threshold=LOW, relevance="pose")
+        gallery_page(broken, cell, n=1, threshold=LOW, relevance="pose")
 
 
 # ----------------------------------------------------------------------------- browser
@@ -251,9 +251,9 @@ def _rgb(colour: str) -> str:
 @pytest.mark.slow
 def test_page_renders_in_headless_chromium(gallery_inputs, tmp_path):
     chromium = require_chromium()
-    qs, runs = gallery_inputs
-    run = next(r for r in runs if r.task == "task2b" and r.descriptor == "shuffled")
-    written = write_gallery(tmp_path / "results", qs, runs, pages=[run], n=N_WORST,
+    qs, cells = gallery_inputs
+    cell = next(r for r in cells if r.task == "task2b" and r.descriptor == "shuffled")
+    written = write_gallery(tmp_path / "results", qs, cells, pages=[cell], n=N_WORST,
                             threshold=LOW, relevance="pose")
     # Moved alone into a new folder: the page must not need anything beside it.
     moved = tmp_path / "moved" / "page.html"
@@ -271,12 +271,12 @@ def test_page_renders_in_headless_chromium(gallery_inputs, tmp_path):
     found = re.search(r'<pre id="probe">(.*?)</pre>', result.stdout, re.DOTALL)
     assert found, f"no probe output in the dumped DOM: {result.stderr[-2000:]}"
     probe = json.loads(html.unescape(found.group(1)))
-    worst = worst_queries(run.errors, N_WORST)
+    worst = worst_queries(cell.errors, N_WORST)
     assert probe["images"] == len(worst) * (1 + K)
     assert probe["decoded"] == probe["images"]  # every thumbnail decoded from its data URI
     assert all(0 < w <= max(THUMB_PX, QUERY_PX) for w in probe["widths"])
     relevant = [int(qs.relevance["pose"][qs.query_names.index(q), db])
-                for q in worst for db in qs.rankings[run.descriptor][qs.query_names.index(q), :K]]
+                for q in worst for db in qs.rankings[cell.descriptor][qs.query_names.index(q), :K]]
     assert [int(item["relevant"]) for item in probe["items"]] == relevant
     assert 0 < sum(relevant) < len(relevant)  # both kinds of mark are on the page
     for item in probe["items"]:

@@ -144,11 +144,11 @@ def test_paper_grid_dag_builds(workdir, paper):
     assert counts["retrieval_metrics"] == n_desc
     assert counts["ground_truth_model"] == 1
     assert counts["import_precomputed_descriptors"] == n_data * n_desc  # the authors' features
-    # Aachen and RobotCar publish no query poses: each run's submission file is their result.
+    # Aachen and RobotCar publish no query poses: each cell's submission file is their result.
     without_poses = [d for d in grid["datasets"] if not paper["datasets"][d]["query_ground_truth"]]
-    runs_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
-                           + n_feat * (len(k["task2a"]) + len(k["task2b"])))
-    assert counts["write_submission"] == len(without_poses) * n_desc * runs_per_descriptor == 528
+    cells_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
+                            + n_feat * (len(k["task2a"]) + len(k["task2b"])))
+    assert counts["write_submission"] == len(without_poses) * n_desc * cells_per_descriptor == 528
     assert counts["total"] == 9567  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     assert seconds < 120, f"the dry run of the paper grid took {seconds:.0f} s"

@@ -142,7 +142,7 @@ def test_values_are_finite_and_consistent(quick_run):
     assert float(target["value"]) == pytest.approx(
         float(matching["value"]) / float(numpy_rate["value"]), rel=1e-3)
     assert target["note"].startswith(("MET", "NOT MET"))
-    # Every localization run localized something: the pose-oracle ranking on a clean scene.
+    # Every localization cell localized something: the pose-oracle ranking on a clean scene.
     for task in ("task2a", "task2b"):
         assert max(float(r["value"]) for r in _rows(rows, task, "localized_fraction")) > 0
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.analysis import HIGH, LOW, errors_frame, line_scene, query_set, run_of
+from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query_set
 from matplotlib.colors import to_hex
 from scipy import stats
 
@@ -36,10 +36,10 @@ def outcomes_for(localized):
     return [GOOD if ok else FAILED for ok in localized]
 
 
-def scene_runs(scene, localized: dict, task="task2b", variant="sift", k=2, root=None):
-    return [run_of("line", task, d, variant, k,
-                   errors_frame(scene["query_names"], scene["query_centers"],
-                                outcomes_for(localized[d]), scene["query_subsets"]), root)
+def scene_cells(scene, localized: dict, task="task2b", variant="sift", k=2, root=None):
+    return [cell_of("line", task, d, variant, k,
+                    errors_frame(scene["query_names"], scene["query_centers"],
+                                 outcomes_for(localized[d]), scene["query_subsets"]), root)
             for d in localized]
 
 
@@ -47,9 +47,9 @@ A_LOC = [True, False, True, False, True, False]
 B_LOC = [False, True, False, True, False, True]
 
 
-def base_runs(scene, oracle=(True,) * 6, random=(False, True) * 3, root=None):
-    return scene_runs(scene, {"a": A_LOC, "b": B_LOC, "oracle": list(oracle),
-                              "random": list(random)}, root=root)
+def base_cells(scene, oracle=(True,) * 6, random=(False, True) * 3, root=None):
+    return scene_cells(scene, {"a": A_LOC, "b": B_LOC, "oracle": list(oracle),
+                               "random": list(random)}, root=root)
 
 
 def rows_by(rows, **match):
@@ -145,8 +145,8 @@ def test_retrieval_measures_by_hand():
 def test_table_by_hand(tmp_path):
     scene = line_scene()
     qs = query_set(scene, RANKINGS)
-    runs = base_runs(scene, root=tmp_path)  # through errors.csv and read_cell
-    rows = predictiveness_table(runs, {"line": qs}, n_boot=200, seed=0)
+    cells = base_cells(scene, root=tmp_path)  # through errors.csv and read_cell
+    rows = predictiveness_table(cells, {"line": qs}, n_boot=200, seed=0)
     assert set(rows[0]) == set(TABLE_COLUMNS)
     tested = rows_by(rows, points="descriptors", threshold=LOW, subset="all")
     assert len(tested) == 5  # 2 measures x 2 relevance kinds + the distance
@@ -177,8 +177,8 @@ def test_table_by_hand(tmp_path):
 def test_inverted_outcomes_give_zero():
     scene = line_scene()
     qs = query_set(scene, RANKINGS)
-    runs = scene_runs(scene, {"a": [not x for x in A_LOC], "b": [not x for x in B_LOC]})
-    rows = predictiveness_table(runs, {"line": qs}, n_boot=50)
+    cells = scene_cells(scene, {"a": [not x for x in A_LOC], "b": [not x for x in B_LOC]})
+    rows = predictiveness_table(cells, {"line": qs}, n_boot=50)
     r = one(rows, points="descriptors", threshold=LOW, subset="all",
             measure="relevant_in_top_k", relevance="covisibility")
     assert r["auc"] == 0.0
@@ -187,9 +187,9 @@ def test_inverted_outcomes_give_zero():
 def test_bounds_are_references_never_points():
     scene = line_scene()
     qs = query_set(scene, RANKINGS)
-    one_way = predictiveness_table(base_runs(scene), {"line": qs}, n_boot=100, seed=3)
-    other_way = predictiveness_table(base_runs(scene, oracle=(False, True) * 3,
-                                               random=(True,) * 6), {"line": qs},
+    one_way = predictiveness_table(base_cells(scene), {"line": qs}, n_boot=100, seed=3)
+    other_way = predictiveness_table(base_cells(scene, oracle=(False, True) * 3,
+                                                random=(True,) * 6), {"line": qs},
                                      n_boot=100, seed=3)
     tested = [r for r in one_way if r["points"] == "descriptors"]
     assert tested == [r for r in other_way if r["points"] == "descriptors"]
@@ -210,13 +210,13 @@ def test_queries_without_ground_truth_are_not_points():
     scene = line_scene()
     qs = query_set(scene, RANKINGS)
     outcomes = {d: outcomes_for(loc) for d, loc in (("a", A_LOC), ("b", B_LOC))}
-    runs = []
+    cells = []
     for d, outs in outcomes.items():
         outs = list(outs)
         outs[0] = None  # q0 has no ground truth
-        runs.append(run_of("line", "task2a", d, "sift", 2,
-                           errors_frame(scene["query_names"], scene["query_centers"], outs)))
-    rows = predictiveness_table(runs, {"line": qs}, thresholds=[HIGH], n_boot=20)
+        cells.append(cell_of("line", "task2a", d, "sift", 2,
+                             errors_frame(scene["query_names"], scene["query_centers"], outs)))
+    rows = predictiveness_table(cells, {"line": qs}, thresholds=[HIGH], n_boot=20)
     for r in rows:
         assert (r["n_points"], r["n_queries"], r["threshold"]) == (10, 5, HIGH)
         assert r["method"] == "local-sfm"
@@ -226,32 +226,32 @@ def test_subsets_and_groups():
     subsets = [("day",)] * 3 + [("night",)] * 3
     scene = line_scene(subsets=subsets)
     qs = query_set(scene, RANKINGS)
-    runs = (scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
-            + scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task2b", variant="sift", k=2))
-    rows = predictiveness_table(runs, {"line": qs}, n_boot=10)
+    cells = (scene_cells(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
+             + scene_cells(scene, {"a": A_LOC, "b": B_LOC}, task="task2b", variant="sift", k=2))
+    rows = predictiveness_table(cells, {"line": qs}, n_boot=10)
     assert {(r["task"], r["method"], r["feature"], r["k"]) for r in rows} == \
         {("task1", "csi", "none", 1), ("task2b", "global-sfm", "sift", 2)}
     assert [s for s in dict.fromkeys(r["subset"] for r in rows)] == ["day", "night", "all"]
     for subset, n in (("day", 3), ("night", 3), ("all", 6)):
         assert {r["n_queries"] for r in rows if r["subset"] == subset} == {n}
     # A group's result does not depend on the other groups in the table.
-    alone = predictiveness_table(runs[2:], {"line": qs}, n_boot=10)
+    alone = predictiveness_table(cells[2:], {"line": qs}, n_boot=10)
     assert alone == [r for r in rows if r["task"] == "task2b"]
 
 
 def test_errors_name_the_problem(tmp_path):
     scene = line_scene()
     qs = query_set(scene, {"a": RANKINGS["a"]})
-    runs = scene_runs(scene, {"a": A_LOC, "b": B_LOC})
+    cells = scene_cells(scene, {"a": A_LOC, "b": B_LOC})
     with pytest.raises(PredictivenessError, match="no ranking of descriptor 'b'"):
-        predictiveness_table(runs, {"line": qs})
-    runs = scene_runs(scene, {"a": A_LOC}, k=5)
+        predictiveness_table(cells, {"line": qs})
+    cells = scene_cells(scene, {"a": A_LOC}, k=5)
     with pytest.raises(PredictivenessError, match="k = 5 but the retrieval kept only the top 3"):
-        predictiveness_table(runs, {"line": qs})
+        predictiveness_table(cells, {"line": qs})
     with pytest.raises(PredictivenessError, match=r"no column\(s\) \['within_1m,1deg'\]"):
-        predictiveness_table(scene_runs(scene, {"a": A_LOC}), {"line": qs}, thresholds=["1m,1deg"])
+        predictiveness_table(scene_cells(scene, {"a": A_LOC}), {"line": qs}, thresholds=["1m,1deg"])
     with pytest.raises(PredictivenessError, match="no query set"):
-        predictiveness_table(scene_runs(scene, {"a": A_LOC}), {})
+        predictiveness_table(scene_cells(scene, {"a": A_LOC}), {})
     path = tmp_path / "line" / "task2b" / "a" / "sift" / "k2" / "errors.csv"
     path.parent.mkdir(parents=True)
     errors_frame(scene["query_names"], scene["query_centers"], outcomes_for(A_LOC)) \
@@ -261,7 +261,7 @@ def test_errors_name_the_problem(tmp_path):
         read_cell(path, "line", "task2b", "a", "sift", 2)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         read_cell(tmp_path / "errors.csv", "line", "task2b", "a", "sift", 2)
-    short = scene_runs(scene, {"a": A_LOC})[0]
+    short = scene_cells(scene, {"a": A_LOC})[0]
     short.errors = short.errors.iloc[1:]
     with pytest.raises(PredictivenessError, match=r"missing \['q0'\]"):
         predictiveness_table([short], {"line": qs})
@@ -288,15 +288,15 @@ def test_query_sets_from_the_workflow_files(strecha, tmp_path):
     # localized exactly when the top-1 image is closer than the median top-1 distance
     top1 = {name: np.take_along_axis(distance, rank_scores(s, 1)[0].astype(int), 1)[:, 0]
             for name, s in (("closest", -distance), ("random", random_scores(*distance.shape, 1)))}
-    runs = [run_of("strecha", "task2b", name, "sift", 3,
-                   errors_frame(queries, centers, [GOOD if t < np.median(top1[name]) else FAILED
-                                                   for t in top1[name]]),
+    cells = [cell_of("strecha", "task2b", name, "sift", 3,
+                     errors_frame(queries, centers, [GOOD if t < np.median(top1[name]) else FAILED
+                                                     for t in top1[name]]),
                    root=tmp_path / "results") for name in top1]
     sets = {"strecha": load_query_set(base / "dataset.json",
                                       {"pose": base / "ground_truth" / "pose.h5"},
                                       {name: base / "retrieval" / f"{name}.h5" for name in top1})}
     assert list(sets) == ["strecha"] and sets["strecha"].query_names == queries
-    rows = predictiveness_table(runs, sets, thresholds=[LOW], bounds=("random",), n_boot=50)
+    rows = predictiveness_table(cells, sets, thresholds=[LOW], bounds=("random",), n_boot=50)
     r = one(rows, points="descriptors", subset="all", measure="top1_pose_distance_m")
     assert r["descriptors"] == "closest" and (r["n_points"], r["n_queries"]) == (11, 11)
     assert r["auc"] == 1.0 and r["n_positive"] == 5  # 11 queries: 5 below the median
@@ -346,7 +346,7 @@ def test_best_measure_and_overlap():
 
 def test_table_round_trip_and_best(tmp_path):
     scene = line_scene()
-    rows = predictiveness_table(base_runs(scene), {"line": query_set(scene, RANKINGS)}, n_boot=50)
+    rows = predictiveness_table(base_cells(scene), {"line": query_set(scene, RANKINGS)}, n_boot=50)
     path = tmp_path / "predictiveness.csv"
     write_table(rows, path, TABLE_COLUMNS)
     assert list(pd.read_csv(path).columns) == TABLE_COLUMNS
@@ -366,12 +366,13 @@ def test_predictiveness_figure(tmp_path):
     subsets = [("day",)] * 3 + [("night",)] * 3
     scene = line_scene(subsets=subsets)
     qs = query_set(scene, RANKINGS)
-    runs = []
+    cells = []
     for k in (2, 3):
-        runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC, "oracle": [True] * 6,
-                                   "random": [False, True] * 3}, task="task2b", variant="sift", k=k)
-    runs += scene_runs(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
-    table = pd.DataFrame(predictiveness_table(runs, {"line": qs}, n_boot=50))
+        cells += scene_cells(scene, {"a": A_LOC, "b": B_LOC, "oracle": [True] * 6,
+                                     "random": [False, True] * 3},
+                             task="task2b", variant="sift", k=k)
+    cells += scene_cells(scene, {"a": A_LOC, "b": B_LOC}, task="task1", variant="csi", k=1)
+    table = pd.DataFrame(predictiveness_table(cells, {"line": qs}, n_boot=50))
     pdf, png = tmp_path / "p.pdf", tmp_path / "p.png"
     fig = figures_analysis.plot_predictiveness(table, pdf, png, threshold=LOW)
     cells = {(ax.get_subplotspec().rowspan.start, ax.get_subplotspec().colspan.start): ax
@@ -400,7 +401,7 @@ def test_predictiveness_figure(tmp_path):
         if task == "task2b":
             assert crosses and all(to_hex(x.get_color()) == "#7f7f7f" for x in crosses)
         else:
-            assert not crosses  # no bound runs for Task 1 CSI
+            assert not crosses  # no bound cells for Task 1 CSI
     pdf2, png2 = tmp_path / "q.pdf", tmp_path / "q.png"
     figures_analysis.plot_predictiveness(table, pdf2, png2, threshold=LOW)
     assert pdf.read_bytes() == pdf2.read_bytes() and png.read_bytes() == png2.read_bytes()

@@ -1,4 +1,4 @@
-"""Every run's per-query outcomes gathered in one table read back exactly as each run's own
+"""Every cell's per-query outcomes gathered in one table read back exactly as each cell's own
 errors.csv (the one input of the per-query analyses)."""
 import pandas as pd
 import pytest

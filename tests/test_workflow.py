@@ -76,23 +76,23 @@ def finished(tmp_path_factory):
 def test_every_output_is_complete(finished):
     results = finished / "results"
     localization = pd.read_csv(results / RUN / "tables" / "localization.csv")
-    runs = localization.groupby(["descriptor", "task", "method", "k"]).size()
+    cells = localization.groupby(["descriptor", "task", "method", "k"]).size()
     # Task 1: dvlad, tpr x (ewb, csi) x 2 k + the bounds with EWB only; Tasks 2a, 2b: 4
     # descriptors.
-    assert len(runs) == 8 + 2 * 2 + 4 * 2
+    assert len(cells) == 8 + 2 * 2 + 4 * 2
     assert localization["accuracy"].between(0, 1).all()
     assert set(localization["subset"]) == {"day", "night", "all"}
     jobs = [*results.glob("tiny/task1/*/poses.csv"), *results.glob("tiny/task2*/*/*/poses.csv")]
     assert len(jobs) == 4 + 2 * 4  # Task 1: one job per descriptor; Task 2: per feature too
-    n_runs = 0
+    n_cells = 0
     for poses in jobs:
         table = pd.read_csv(poses)
-        for (method, k), run in table.groupby(["method", "k"]):  # one row per query and run
-            assert len(run) == 6 and run["name"].is_unique, (poses, method, k)
-            n_runs += 1
+        for (method, k), cell in table.groupby(["method", "k"]):  # one row per query and cell
+            assert len(cell) == 6 and cell["name"].is_unique, (poses, method, k)
+            n_cells += 1
         failed = table[table["status"] == "failed"]
         assert failed["reason"].notna().all() and (failed["reason"] != "").all()
-    assert n_runs == len(runs)
+    assert n_cells == len(cells)
     retrieval = pd.read_csv(results / RUN / "tables" / "retrieval_metrics.csv")
     oracle = retrieval[(retrieval.descriptor == "oracle") & (retrieval.metric == "R@k")
                        & (retrieval.relevance == "pose") & (retrieval.subset == "all")]
@@ -112,7 +112,7 @@ def test_every_output_is_complete(finished):
     totals = failures.groupby(["task", "descriptor", "k", "subset", "threshold"]).agg(
         share=("share", "sum"), accuracy=("accuracy", "first"))
     assert np.allclose(totals["share"] + totals["accuracy"], 1.0)
-    # Paired comparisons of the descriptors under test only (never a bound), every run's
+    # Paired comparisons of the descriptors under test only (never a bound), every cell's
     # accuracy with its interval.
     pairs = pd.read_csv(results / RUN / "tables" / "comparisons.csv")
     assert set(zip(pairs["first"], pairs["second"])) == {("dvlad", "tpr")}
@@ -183,7 +183,7 @@ def test_adding_a_k_reruns_only_its_jobs(finished):
     config = yaml.safe_load(yaml.safe_dump(TINY))
     config["grid"]["k"]["task1"] = [1, 2, 3]
     jobs = planned_jobs(finished, "all", config=config)
-    # Besides the new runs, only what summarises every run: tables, figures, the gallery.
+    # Besides the new cells, only what summarises every cell: tables, figures, the gallery.
     compute = [(rule, w) for rule, w in jobs if not rule.startswith(("fig", "all", "gallery"))
                and not rule.endswith("_table")]
     # One Task 1 job per descriptor writes every k (a k costs it milliseconds): those jobs.
@@ -281,7 +281,7 @@ def test_results_do_not_depend_on_shards_cores_or_a_kill(finished, tmp_path):
 
 
 def assert_same_results(reference: Path, other: Path) -> None:
-    """Every table, per-query pose file, submission and per-run evaluation of two runs are the
+    """Every table, per-query pose file, submission and per-cell evaluation of two runs are the
     same bytes (cost.csv holds run times: a measurement, different by nature; a query shard's
     poses exist only for the split that made it)."""
     compared = 0

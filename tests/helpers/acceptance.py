@@ -277,8 +277,8 @@ class Run:
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
-        """The files of a job serving one run (the workflow's job files), its submission, and
-        the run's method and k (the key of its rows)."""
+        """The files of a job serving one cell (the workflow's job files), its submission, and
+        the cell's method and k (the key of its rows)."""
         folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
         method, _ = cell_labels(task, variant)
         return SimpleNamespace(**{part: str(folder / f"{part}.csv")
@@ -295,7 +295,7 @@ class Run:
                                              "submission_components": None, **self.entry})
 
     def localize(self, task: str, descriptor: str, k: int, feature: str = "sift"):
-        """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the run's
+        """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the cell's
         outputs."""
         def compute():
             cfg = config()
@@ -326,7 +326,7 @@ class Run:
         return self._once(("localize", task, descriptor, k, feature), compute)
 
     def approximate(self, descriptor: str, method: str, k: int):
-        """approximate_poses (Task 1); the run's outputs."""
+        """approximate_poses (Task 1); the cell's outputs."""
         def compute():
             outputs = self._run_outputs("task1", descriptor, method, k)
             spec = self.descriptor(descriptor)
@@ -343,7 +343,7 @@ class Run:
 
 
 def read_outputs(outputs):
-    """(per-query poses, errors DataFrame, accuracy DataFrame) of one localization run."""
+    """(per-query poses, errors DataFrame, accuracy DataFrame) of one localization cell."""
     import pandas as pd
 
     def of_run(frame):

@@ -3,7 +3,7 @@
 Errors tables are made the way the workflow makes them: estimated poses are the ground truth
 moved by a chosen distance (and turned by a chosen angle), evaluated by the real
 ``evaluation.evaluate_queries``, with the localizer's ``reason`` column added, and optionally
-written to and read back from an ``errors.csv`` in the workflow's run layout.
+written to and read back from an ``errors.csv`` in the workflow's cell layout.
 """
 from __future__ import annotations
 
@@ -33,18 +33,18 @@ def pose_at(center, yaw_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
 
 def errors_frame(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
                  ) -> pd.DataFrame:
-    """errors.csv rows of one run.
+    """errors.csv rows of one cell.
 
     ``outcomes[i]``: (position_error_m, rotation_error_deg, reason) -- position None means the
     query failed with ``reason`` -- or None for a query without ground truth (its
     ``gt_centers`` row is ignored).
     """
-    return evaluated_run(names, gt_centers, outcomes, subsets, thresholds)[0]
+    return evaluated_cell(names, gt_centers, outcomes, subsets, thresholds)[0]
 
 
-def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
-                  ) -> tuple[pd.DataFrame, list[dict]]:
-    """The errors.csv rows of one run (as :func:`errors_frame`) and the accuracy rows that
+def evaluated_cell(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
+                   ) -> tuple[pd.DataFrame, list[dict]]:
+    """The errors.csv rows of one cell (as :func:`errors_frame`) and the accuracy rows that
     ``evaluate_queries`` summarises them into (per subset, "all" added, and threshold)."""
     subsets = subsets or [("all",)] * len(names)
     estimated, ground_truth, reasons = {}, {}, []
@@ -68,8 +68,8 @@ def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOL
     return frame, summary
 
 
-def run_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,
-           root: Path | None = None) -> Cell:
+def cell_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,
+            root: Path | None = None) -> Cell:
     """A Cell; with ``root`` written to root/{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv
     and read back through ``read_cell`` (the workflow's path, the labels as the rule gives them)."""
     if root is None:

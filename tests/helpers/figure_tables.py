@@ -5,7 +5,7 @@ per-query outcomes.
 Each dataset is a line scene (tests/helpers/analysis.py) with one query subset or two. A
 descriptor's ranking comes from scores that mix the true camera distance with seeded noise
 (its "quality"; the oracle ranks covisible images first, random is ``random_scores``), ranked
-by ``retrieval.rank_scores``. A run's outcome per query depends on whether a covisible image is
+by ``retrieval.rank_scores``. A cell's outcome per query depends on whether a covisible image is
 in its top k, so that accuracies, failure causes and gaps differ between descriptors the way
 they do in a real run. From there on the real code makes the tables: P@k / R@k by
 ``precision_recall_at_k`` per subset (as rule retrieval_metrics), accuracies by
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from helpers.analysis import evaluated_run, line_scene, query_set, run_of
+from helpers.analysis import cell_of, evaluated_cell, line_scene, query_set
 from locbench import correlation, failures, predictiveness
 from locbench.evaluation import format_threshold
 from locbench.pose_estimation import FAILURE_REASONS
@@ -100,7 +100,7 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
     labels = ([format_threshold(m, d) for m, d in thresholds] if analysed is None
               else list(analysed))
     top = max(max(v) for v in ks.values())
-    retrieval_rows, localization_rows, records, runs, query_sets = [], [], [], [], {}
+    retrieval_rows, localization_rows, records, cells, query_sets = [], [], [], [], {}
     for d_index, (dataset, subsets) in enumerate(datasets.items()):
         # Queries split evenly over the subsets, in blocks (the synthetic scenes' day / night).
         query_subsets = [(subsets[i * len(subsets) // n_queries],) for i in range(n_queries)]
@@ -134,12 +134,12 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
             ranking = rankings[descriptor]
             hit = np.take_along_axis(covisible, ranking[:, :k], axis=1).any(axis=1)
             rng = np.random.default_rng([seed, d_index, j])
-            errors, summary = evaluated_run(scene["query_names"], scene["query_centers"],
-                                            _outcomes(task, hit, rng), query_subsets, thresholds)
-            run = run_of(dataset, task, descriptor, variant, k, errors)
-            runs.append(run)
+            errors, summary = evaluated_cell(scene["query_names"], scene["query_centers"],
+                                             _outcomes(task, hit, rng), query_subsets, thresholds)
+            cell = cell_of(dataset, task, descriptor, variant, k, errors)
+            cells.append(cell)
             localization_rows += [{"dataset": dataset, "descriptor": descriptor,
-                                   "feature": run.feature, "task": task, "method": run.method,
+                                   "feature": cell.feature, "task": task, "method": cell.method,
                                    "k": k, **row} for row in summary]
             if descriptor in BOUNDS:
                 continue  # the bounds are references, never points of a coefficient
@@ -152,7 +152,7 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
                             for scope in ("all k", f"k={k}"):
                                 records.append({
                                     "dataset": dataset, "subset": subset, "task": task,
-                                    "method": run.method, "feature": run.feature,
+                                    "method": cell.method, "feature": cell.feature,
                                     "threshold": label, "relevance": kind, "metric": metric,
                                     "scope": scope, "descriptor": descriptor, "k": k,
                                     "retrieval": per_query, "localized": localized})
@@ -162,14 +162,14 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
         localization=pd.DataFrame(localization_rows),
         correlation=pd.DataFrame(correlation.correlation_table(records, n_boot=n_boot,
                                                                seed=seed)),
-        failures=pd.DataFrame(failures.failure_table(runs, query_sets, labels),
+        failures=pd.DataFrame(failures.failure_table(cells, query_sets, labels),
                               columns=failures.FAILURE_COLUMNS),
-        oracle_gap=pd.DataFrame(failures.oracle_gap_table(runs, query_sets, labels,
+        oracle_gap=pd.DataFrame(failures.oracle_gap_table(cells, query_sets, labels,
                                                           oracle=oracle, n_boot=n_boot,
                                                           seed=seed) if oracle else [],
                                 columns=failures.GAP_COLUMNS),
         predictiveness=pd.DataFrame(predictiveness.predictiveness_table(
-            runs, query_sets, labels, bounds=[b for b in BOUNDS if b in descriptors],
+            cells, query_sets, labels, bounds=[b for b in BOUNDS if b in descriptors],
             n_boot=n_boot, seed=seed), columns=predictiveness.TABLE_COLUMNS))
 
 

@@ -142,7 +142,7 @@ def localization_cells(datasets=None):
         for descriptor in grid_descriptors(dataset):
             if "task1" in GRID.tasks:
                 cells += [(dataset, "task1", descriptor, method, k)
-                         for method in task1_methods(descriptor) for k in GRID.k["task1"]]
+                          for method in task1_methods(descriptor) for k in GRID.k["task1"]]
             for task in TASK2:
                 cells += [(dataset, task, descriptor, feature, k)
                           for feature in GRID.features for k in GRID.k[task]]

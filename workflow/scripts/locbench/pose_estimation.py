@@ -75,7 +75,7 @@ class QueryResult:
         return self.status == "localized"
 
     def to_query_pose(self, subsets=(), retrieved=None):
-        """The row of ``query_results.write_query_poses``; ``retrieved``: the images the run
+        """The row of ``query_results.write_query_poses``; ``retrieved``: the images the cell
         gave this query (default: the ones it used)."""
         from .query_results import QueryPose
         return QueryPose(self.name, tuple(subsets),
