@@ -144,11 +144,11 @@ def test_paper_grid_dag_builds(workdir, paper):
     assert counts["retrieval_metrics"] == n_desc
     assert counts["ground_truth_model"] == 1
     assert counts["import_precomputed_descriptors"] == n_data * n_desc  # the authors' features
-    # Aachen and RobotCar publish no query poses: each run's submission file is their result.
+    # Aachen and RobotCar publish no query poses: each cell's submission file is their result.
     without_poses = [d for d in grid["datasets"] if not paper["datasets"][d]["query_ground_truth"]]
-    runs_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
-                           + n_feat * (len(k["task2a"]) + len(k["task2b"])))
-    assert counts["write_submission"] == len(without_poses) * n_desc * runs_per_descriptor == 528
+    cells_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
+                            + n_feat * (len(k["task2a"]) + len(k["task2b"])))
+    assert counts["write_submission"] == len(without_poses) * n_desc * cells_per_descriptor == 528
     assert counts["total"] == 9567  # the grid is the paper's, not a toy
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     # A guard against planning that grows out of bounds (it took over 600 s before the match
@@ -170,7 +170,7 @@ def test_paper_config_is_the_authors_benchmark(paper):
     for task in ("task2a", "task2b"):
         assert paper[task] == {"ransac_threshold_px": 20.0, "min_inliers": 4,
                                "min_inlier_ratio": 0.05}
-    assert paper["global_map"]["ignore_two_view_tracks"] is True
-    assert paper["global_map"]["max_reprojection_error_px"] == 12.0
+    assert paper["triangulation"]["ignore_two_view_tracks"] is True
+    assert paper["triangulation"]["max_reprojection_error_px"] == 12.0
     assert paper["matching"]["verify_query_pairs"] is True
     assert paper["relevance"]["angle"] == "rotation"

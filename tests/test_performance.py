@@ -142,7 +142,7 @@ def test_values_are_finite_and_consistent(quick_run):
     assert float(target["value"]) == pytest.approx(
         float(matching["value"]) / float(numpy_rate["value"]), rel=1e-3)
     assert target["note"].startswith(("MET", "NOT MET"))
-    # Every localization run localized something: the pose-oracle ranking on a clean scene.
+    # Every localization cell localized something: the pose-oracle ranking on a clean scene.
     for task in ("task2a", "task2b"):
         assert max(float(r["value"]) for r in _rows(rows, task, "localized_fraction")) > 0
 
@@ -184,7 +184,7 @@ def test_plot_files_are_real_and_hold_the_expected_panels(quick_run, tmp_path):
 def test_the_harness_reads_the_validated_default_config():
     config = load_config(REPO)
     assert config["matching"]["batch_size"] == 32 and config["task2a"]["min_inliers"] == 30
-    assert config["global_map"]["top_n_per_image"] == 20
+    assert config["map_pairs"]["top_n_per_image"] == 20
 
 
 def test_measure_and_plan_errors():

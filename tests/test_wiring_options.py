@@ -114,11 +114,11 @@ def test_options_pickle_and_have_a_stable_repr_for_the_params_rerun_trigger():
         assert " at 0x" not in repr(options), rule
 
 
-def test_a_datasets_global_map_override_reaches_every_rule_that_reads_the_section():
+def test_a_datasets_overrides_reach_every_rule_that_reads_the_section():
     config = paper_config()
-    section = config["global_map"]
-    assert config["datasets"]["robotcar"]["global_map"] == {"min_radius_m": None,
-                                                           "top_n_per_image": 50}
+    section = config["map_pairs"]
+    assert config["datasets"]["robotcar"]["map_pairs"] == {"min_radius_m": None,
+                                                          "top_n_per_image": 50}
     for rule in ("map_pairs", "ground_truth_pairs"):
         robotcar = stage_options(rule, config, "robotcar")["options"]
         assert (robotcar.min_radius_m, robotcar.top_n_per_image) == (None, 50)
@@ -126,15 +126,16 @@ def test_a_datasets_global_map_override_reaches_every_rule_that_reads_the_sectio
         aachen = stage_options(rule, config, "aachen")["options"]
         assert aachen == FrustumOptions.from_config(section)
     # A triangulation key overridden by a dataset reaches the map, the GT model and Task 2a.
-    changed = not section["ignore_two_view_tracks"]
+    triangulation = config["triangulation"]
+    changed = not triangulation["ignore_two_view_tracks"]
     robotcar = dict(config["datasets"]["robotcar"],
-                    global_map={"ignore_two_view_tracks": changed})
+                    triangulation={"ignore_two_view_tracks": changed})
     overridden = with_dataset(config, "robotcar", robotcar)
     for rule, key in (("build_global_map", "options"), ("ground_truth_model", "options"),
                       ("localize_local_sfm", "triangulation")):
         options = stage_options(rule, overridden, "robotcar")[key]
         assert options == TriangulationOptions.from_config(
-            {**section, "ignore_two_view_tracks": changed}), rule
+            {**triangulation, "ignore_two_view_tracks": changed}), rule
         assert stage_options(rule, overridden, "aachen")[key].ignore_two_view_tracks != changed
 
 
@@ -142,9 +143,9 @@ def test_without_a_dataset_the_options_are_the_configured_sections():
     """A harness's own scene, which the configuration does not define, has no overrides."""
     config = paper_config()
     assert stage_options("map_pairs", config)["options"] == \
-        FrustumOptions.from_config(config["global_map"])
+        FrustumOptions.from_config(config["map_pairs"])
     assert stage_options("localize_local_sfm", config)["triangulation"] == \
-        TriangulationOptions.from_config(config["global_map"])
+        TriangulationOptions.from_config(config["triangulation"])
 
 
 def test_options_follow_the_configuration():

@@ -33,7 +33,7 @@ import pandas as pd
 
 from locbench import stages
 from locbench.dataset import Dataset
-from locbench.evaluation import run_labels
+from locbench.evaluation import cell_labels
 from locbench.features_io import read_pairs
 from locbench.options import DescriptorSpec
 from locbench.query_results import read_query_poses
@@ -273,10 +273,10 @@ class Run:
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
-        """The files of a job serving one run (the workflow's job files), its submission, and
-        the run's method and k (the key of its rows)."""
+        """The files of a job serving one cell (the workflow's job files), its submission, and
+        the cell's method and k (the key of its rows)."""
         folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
-        method, _ = run_labels(task, variant)
+        method, _ = cell_labels(task, variant)
         return SimpleNamespace(**{part: str(folder / f"{part}.csv")
                                   for part in ("poses", "errors", "accuracy")},
                                submission=str(folder / "submission.txt"), method=method, k=k)
@@ -286,7 +286,7 @@ class Run:
                                 submission=outputs.submission, **self.options("write_submission"))
 
     def localize(self, task: str, descriptor: str, k: int, feature: str = "sift"):
-        """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the run's
+        """localize_local_sfm (task2a) or localize_global_map (task2b) at one k; the cell's
         outputs."""
         def compute():
             outputs = self._run_outputs(task, descriptor, feature, k)
@@ -314,7 +314,7 @@ class Run:
         return self._once(("localize", task, descriptor, k, feature), compute)
 
     def approximate(self, descriptor: str, method: str, k: int):
-        """approximate_poses (Task 1); the run's outputs."""
+        """approximate_poses (Task 1); the cell's outputs."""
         def compute():
             outputs = self._run_outputs("task1", descriptor, method, k)
             bound = self.descriptor(descriptor).kind in ("oracle", "random")
@@ -331,7 +331,7 @@ class Run:
 
 
 def read_outputs(outputs):
-    """(per-query poses, errors DataFrame, accuracy DataFrame) of one localization run."""
+    """(per-query poses, errors DataFrame, accuracy DataFrame) of one localization cell."""
     import pandas as pd
 
     def of_run(frame):
@@ -371,8 +371,10 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
         "generate_synthetic_scene", config_with_dataset(name, entry), name))
     # The default config's own options for this scene (the corridor's shorter frusta).
     for defined in config()["datasets"].values():
-        if defined.get("scene") == kind and "global_map" in defined:
-            entry["global_map"] = dict(defined["global_map"])
+        if defined.get("scene") == kind:
+            for section in ("map_pairs", "triangulation"):
+                if section in defined:
+                    entry[section] = dict(defined[section])
     return Run(name, entry, kapture_root)
 
 

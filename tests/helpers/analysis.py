@@ -3,7 +3,7 @@
 Errors tables are made the way the workflow makes them: estimated poses are the ground truth
 moved by a chosen distance (and turned by a chosen angle), evaluated by the real
 ``evaluation.evaluate_queries``, with the localizer's ``reason`` column added, and optionally
-written to and read back from an ``errors.csv`` in the workflow's run layout.
+written to and read back from an ``errors.csv`` in the workflow's cell layout.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from locbench.evaluation import evaluate_queries
-from locbench.query_outcomes import QuerySet, Run, read_run, run_labels
+from locbench.query_outcomes import Cell, QuerySet, cell_labels, read_cell
 
 THRESHOLDS = [(0.25, 2.0), (5.0, 10.0)]
 LOW, HIGH = "5m,10deg", "0.25m,2deg"
@@ -33,18 +33,18 @@ def pose_at(center, yaw_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
 
 def errors_frame(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
                  ) -> pd.DataFrame:
-    """errors.csv rows of one run.
+    """errors.csv rows of one cell.
 
     ``outcomes[i]``: (position_error_m, rotation_error_deg, reason) -- position None means the
     query failed with ``reason`` -- or None for a query without ground truth (its
     ``gt_centers`` row is ignored).
     """
-    return evaluated_run(names, gt_centers, outcomes, subsets, thresholds)[0]
+    return evaluated_cell(names, gt_centers, outcomes, subsets, thresholds)[0]
 
 
-def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
-                  ) -> tuple[pd.DataFrame, list[dict]]:
-    """The errors.csv rows of one run (as :func:`errors_frame`) and the accuracy rows that
+def evaluated_cell(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOLDS
+                   ) -> tuple[pd.DataFrame, list[dict]]:
+    """The errors.csv rows of one cell (as :func:`errors_frame`) and the accuracy rows that
     ``evaluate_queries`` summarises them into (per subset, "all" added, and threshold)."""
     subsets = subsets or [("all",)] * len(names)
     estimated, ground_truth, reasons = {}, {}, []
@@ -68,17 +68,17 @@ def evaluated_run(names, gt_centers, outcomes, subsets=None, thresholds=THRESHOL
     return frame, summary
 
 
-def run_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,
-           root: Path | None = None) -> Run:
-    """A Run; with ``root`` written to root/{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv
-    and read back through ``read_run`` (the workflow's path, the labels as the rule gives them)."""
+def cell_of(dataset: str, task: str, descriptor: str, variant: str, k: int, errors,
+            root: Path | None = None) -> Cell:
+    """A Cell; with ``root`` written to root/{dataset}/{task}/{descriptor}/{variant}/k{k}/errors.csv
+    and read back through ``read_cell`` (the workflow's path, the labels as the rule gives them)."""
     if root is None:
-        method, feature = run_labels(task, variant)
-        return Run(dataset, task, method, feature, descriptor, k, errors)
+        method, feature = cell_labels(task, variant)
+        return Cell(dataset, task, method, feature, descriptor, k, errors)
     path = Path(root) / dataset / task / descriptor / variant / f"k{k}" / "errors.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
     errors.to_csv(path, index=False)
-    return read_run(path, dataset, task, descriptor, variant, k)
+    return read_cell(path, dataset, task, descriptor, variant, k)
 
 
 def line_scene(n_queries: int = 6, n_db: int = 8, subsets=None) -> dict:

@@ -347,7 +347,7 @@ def _matching(g: _Grid) -> None:
     for stage, pairs, per_feature, how in (
             ("matching (map pairs)", g.map_pairs, 1,
              (f"{g.pairs_per_image:.1f} frustum pairs/image (the harness scene under this "
-              "dataset's global_map)")),
+              "dataset's map_pairs)")),
             ("matching (retrieval pairs)", g.shard_pairs, len(g.descriptors),
              (f"per descriptor {g.q} queries x ({g.query_k} + {g.local_k}x{g.local_k - 1}/2) "
               f"pairs x {g.measured.retrieval_unique_fraction:.2f}, the share of new pairs "

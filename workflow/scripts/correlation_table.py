@@ -5,5 +5,5 @@ from locbench.stages import correlation_table
 p = snakemake.params
 logs.setup(snakemake.log[0], snakemake.threads)
 correlation_table(**snakemake.output, outcomes=snakemake.input.outcomes,
-                  runs=p.runs, datasets=p.datasets, rankings=p.rankings,
+                  cells=p.cells, datasets=p.datasets, rankings=p.rankings,
                   relevance=p.relevance, bounds=p.bounds, **p.options)

@@ -3,7 +3,7 @@
 ``stage_options(rule, config, dataset, ...)`` returns the keyword arguments that the stage of
 ``rule`` reads from the validated configuration: its typed options (``locbench.options``) and
 the plain values it is given (ks, methods, seed, thresholds, a descriptor's spec). A dataset's
-own overrides (its ``global_map`` section) are merged here and nowhere else. The rule passes
+own overrides (its ``map_pairs`` and ``triangulation`` sections) are merged here and nowhere else. The rule passes
 the result as one param (``options``) and its adapter hands it to the stage unchanged; the
 acceptance helper, the performance harness and the tools call the same function, so that a
 stage reading one more configuration key changes the schema, ``locbench.options`` (when the
@@ -65,12 +65,12 @@ class _Source:
                            "configuration (a harness's own dataset: add it with with_dataset)")
         return self.config["datasets"][name]
 
-    def global_map(self) -> dict:
-        """The global_map section with the dataset's own overrides (RobotCar: top-N pairs).
-        Without a dataset (a harness's scene that the configuration does not define), the
-        section as configured."""
-        own = self.dataset_entry().get("global_map", {}) if self.dataset is not None else {}
-        return {**self.config["global_map"], **own}
+    def overridden(self, section: str) -> dict:
+        """A section (map_pairs, triangulation) with the dataset's own overrides (RobotCar:
+        top-N map pairs). Without a dataset (a harness's scene that the configuration does not
+        define), the section as configured."""
+        own = self.dataset_entry().get(section, {}) if self.dataset is not None else {}
+        return {**self.config[section], **own}
 
     def ks(self, task: str) -> list[int]:
         """The grid's k values of a task (or of the retrieval metrics), ascending."""
@@ -199,12 +199,12 @@ def _pose_relevance(s: _Source) -> dict:
 
 @_builds("map_pairs", "ground_truth_pairs")
 def _frustum_pairs(s: _Source) -> dict:
-    return {"options": FrustumOptions.from_config(s.global_map())}
+    return {"options": FrustumOptions.from_config(s.overridden("map_pairs"))}
 
 
 @_builds("build_global_map", "ground_truth_model")
 def _known_pose_triangulation(s: _Source) -> dict:
-    return {"options": TriangulationOptions.from_config(s.global_map()), "seed": s.seed}
+    return {"options": TriangulationOptions.from_config(s.overridden("triangulation")), "seed": s.seed}
 
 
 # -- local features and matching --------------------------------------------------------------
@@ -249,7 +249,7 @@ def _localize_local_sfm(s: _Source) -> dict:
     return {"ks": s.ks("task2a"),
             "pose": PoseEstimationOptions.from_config(task2a, seed=s.seed),
             "model": LocalModelOptions.from_config(task2a),
-            "triangulation": TriangulationOptions.from_config(s.global_map())}
+            "triangulation": TriangulationOptions.from_config(s.overridden("triangulation"))}
 
 
 @_builds("localize_global_map")
@@ -293,9 +293,9 @@ def stage_options(rule: str, config: Mapping, dataset: str | None = None, *,
     job of ``dataset`` (and ``descriptor`` / ``feature`` where its options depend on them).
 
     A rule whose options depend on a wildcard that is not given raises MissingWildcard; the
-    exception is the dataset of a rule that reads it only for its overrides (the global_map
-    rules): without one, the options are the configured sections', as for a harness's scene
-    that the configuration does not define. An unknown rule raises UnknownRule.
+    exception is the dataset of a rule that reads it only for its overrides (the map_pairs
+    and triangulation rules): without one, the options are the configured sections', as for a
+    harness's scene that the configuration does not define. An unknown rule raises UnknownRule.
     """
     try:
         build = _BUILDERS[rule]
