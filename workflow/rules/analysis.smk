@@ -2,15 +2,15 @@
 # localization (predictiveness), why each lost query was lost (failures, the oracle gap), and
 # a gallery of the worst queries per dataset.
 
-PREDICTIVENESS_TABLE = f"{TABLES}/predictiveness.csv"
-PREDICTIVENESS_BEST = f"{TABLES}/predictiveness_best.csv"
-FAILURES_TABLE = f"{TABLES}/failures.csv"
-ACCURACY_CI_TABLE = f"{TABLES}/accuracy_ci.csv"
-COMPARISONS_TABLE = f"{TABLES}/comparisons.csv"
-RETRIEVAL_COMPARISONS_TABLE = f"{TABLES}/retrieval_comparisons.csv"
-ORACLE_GAP_TABLE = f"{TABLES}/oracle_gap.csv"
+PREDICTIVENESS_TABLE = LAYOUT.table("predictiveness")
+PREDICTIVENESS_BEST = LAYOUT.table("predictiveness_best")
+FAILURES_TABLE = LAYOUT.table("failures")
+ACCURACY_CI_TABLE = LAYOUT.table("accuracy_ci")
+COMPARISONS_TABLE = LAYOUT.table("comparisons")
+RETRIEVAL_COMPARISONS_TABLE = LAYOUT.table("retrieval_comparisons")
+ORACLE_GAP_TABLE = LAYOUT.table("oracle_gap")
 # Every descriptor at its best k against each oracle at its best: an upper bound must bound.
-BOUND_CHECK_TABLE = f"{TABLES}/bounds.csv"
+BOUND_CHECK_TABLE = LAYOUT.table("bounds")
 ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
 
 
@@ -31,7 +31,7 @@ def gallery_pages(dataset, k):
 
 def analysis_inputs():
     return {"outcomes": QUERY_OUTCOMES_TABLE,
-            "datasets": [f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
+            "datasets": [LAYOUT.dataset_json(d) for d in evaluated_datasets()],
             "rankings": [p for files in ranking_files().values() for p in files.values()],
             "relevance": [p for files in relevance_files().values() for p in files.values()]}
 
@@ -39,7 +39,7 @@ def analysis_inputs():
 def analysis_targets():
     if not evaluated_datasets():
         return []
-    galleries = [f"{RUN_DIR}/gallery/{d}/k{config['gallery']['k']}" for d in evaluated_datasets()]
+    galleries = [LAYOUT.gallery(d, config["gallery"]["k"]) for d in evaluated_datasets()]
     return [PREDICTIVENESS_TABLE, FAILURES_TABLE, COMPARISONS_TABLE] + galleries
 
 
@@ -61,9 +61,9 @@ rule predictiveness_table:
         correlation=config["correlation"],
         seed=config["seed"],
     log:
-        f"{LOGS}/tables/predictiveness.log",
+        job_log("predictiveness_table"),
     benchmark:
-        f"{COSTS}/tables/predictiveness.tsv"
+        job_benchmark("predictiveness_table")
     threads: 1
     resources:
         mem_mb=4000,
@@ -95,9 +95,9 @@ rule descriptor_comparison_table:
         correlation=config["correlation"],
         seed=config["seed"],
     log:
-        f"{LOGS}/tables/descriptor_comparison.log",
+        job_log("descriptor_comparison_table"),
     benchmark:
-        f"{COSTS}/tables/descriptor_comparison.tsv"
+        job_benchmark("descriptor_comparison_table")
     threads: 1
     resources:
         mem_mb=4000,
@@ -124,7 +124,7 @@ rule failures_table:
         correlation=config["correlation"],
         seed=config["seed"],
     log:
-        f"{LOGS}/tables/failures.log",
+        LAYOUT.log("tables", "failures"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -141,7 +141,7 @@ rule gallery:
         rankings=lambda w: list(ranking_files()[w.dataset].values()),
         relevance=lambda w: list(relevance_files()[w.dataset].values()),
     output:
-        gallery=directory(f"{RUN_DIR}/gallery/{{dataset}}/k{{k}}"),
+        gallery=directory(LAYOUT.gallery("{dataset}", "{k}")),
     params:
         runs=lambda w: run_records(localization_runs([w.dataset])),
         pages=lambda w: gallery_pages(w.dataset, int(w.k)),
@@ -151,7 +151,7 @@ rule gallery:
         relevance_kind="covisibility",
         queries=config["gallery"]["queries"],
     log:
-        f"{LOGS}/{{dataset}}/gallery_k{{k}}.log",
+        LAYOUT.log("{dataset}", "gallery_k{k}"),
     threads: 1
     resources:
         mem_mb=2000,

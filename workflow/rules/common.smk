@@ -1,17 +1,18 @@
-# Paths, wildcard constraints, and what the grid asks of every stage.
+# The layout, wildcard constraints, and what the grid asks of every stage.
 import os
 
 from locbench.evaluation import run_labels
 from locbench.sharding import PART_PATTERN, ShardCounts, part_names
+from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
+from locbench.wiring.layout import Layout
 
-RESULTS = "results"
-# What summarises a run (its tables, figures and galleries) lands in a folder of its own, so
-# that a run with another config never replaces another's; per-dataset results are shared.
-RUN_DIR = f"{RESULTS}/runs/{config['run']}"
-TABLES = f"{RUN_DIR}/tables"
-LOGS = "logs"
-# Run time and memory of each heavy job (Snakemake's benchmark: files), gathered into cost.csv.
-COSTS = "costs"
+# Every file of the workflow, by the one layout the acceptance tests and the harness use too
+# (locbench.wiring.layout). What summarises a run (its tables, figures and galleries) lands in
+# a folder of its own, results/runs/<run>/; per-dataset results are shared. Run time and memory
+# of each heavy job (Snakemake's benchmark: files) land in costs/, gathered into cost.csv.
+LAYOUT = Layout(results="results", logs="logs", costs="costs", run=config["run"])
+# The results folder as the rules' params: blocks still spell it (their dataset lists).
+RESULTS = LAYOUT.results
 
 DATASETS = config["datasets"]
 DESCRIPTORS = config["descriptors"]
@@ -57,13 +58,23 @@ def shard_counts(dataset):
 
 
 def dataset_json(wildcards):
-    return f"{RESULTS}/{wildcards.dataset}/dataset.json"
+    return LAYOUT.dataset_json(wildcards.dataset)
 
 
 def ranking_file(dataset, descriptor, task=None):
     """The ranking a task reads of a descriptor (task None: the retrieval metrics' ranking)."""
-    suffix = "@task1" if task == "task1" and descriptor in TASK1_ORACLES else ""
-    return f"{RESULTS}/{dataset}/retrieval/{descriptor}{suffix}.h5"
+    return LAYOUT.ranking(dataset, descriptor,
+                          for_task1=task == "task1" and descriptor in TASK1_ORACLES)
+
+
+def job_log(rule):
+    """The log pattern of a heavy rule's jobs, named as the job (locbench.wiring.jobs)."""
+    return HEAVY_JOBS[rule].log(LAYOUT)
+
+
+def job_benchmark(rule):
+    """The benchmark pattern of a heavy rule's jobs, which the cost table gathers."""
+    return HEAVY_JOBS[rule].benchmark(LAYOUT)
 
 
 def has_query_ground_truth(dataset):
@@ -114,18 +125,6 @@ def task1_methods(descriptor):
     return ["ewb"] if descriptor in BOUNDS else GRID.task1_methods
 
 
-def job_dir(dataset, task, descriptor, variant):
-    """The folder of the localization job that serves a run: Task 1's one job per descriptor
-    (every method and k), Task 2's one per descriptor and feature (every k)."""
-    base = f"{RESULTS}/{dataset}/{task}/{descriptor}"
-    return base if task == "task1" else f"{base}/{variant}"
-
-
-def run_dir(dataset, task, descriptor, variant, k):
-    """The folder of one run's submission file."""
-    return f"{RESULTS}/{dataset}/{task}/{descriptor}/{variant}/k{k}"
-
-
 def localization_runs(datasets=None):
     """(dataset, task, descriptor, variant, k) of every localization run the grid asks for;
     the variant is Task 1's method or Task 2's local feature."""
@@ -141,29 +140,23 @@ def localization_runs(datasets=None):
     return runs
 
 
-# The files of one localization job, every run's rows keyed by method and k: one file per
-# job, not per run, since Snakemake's planning time grows with the files it tracks.
-JOB_FILES = ("poses", "errors", "accuracy")
-
-
 def job_outputs(task):
-    """The files of one localization job, for its rule's output."""
-    base = job_dir("{dataset}", task, "{descriptor}", "{feature}")
-    return {part: f"{base}/{part}.csv" for part in JOB_FILES}
+    """The files of one localization job, for its rule's output: one file per job, not per
+    run, since Snakemake's planning time grows with the files it tracks."""
+    return LAYOUT.job_files("{dataset}", task, "{descriptor}", "{feature}")
 
 
 def localization_shard(task):
     """The poses of one query shard of a Task 2 job (``{part}``), gathered into the job's."""
-    return f"{job_dir('{dataset}', task, '{descriptor}', '{feature}')}/shards/{{part}}.csv"
+    return LAYOUT.localization_shard("{dataset}", task, "{descriptor}", "{feature}", "{part}")
 
 
 def localization_targets(task):
     """Every job's poses of a task; for a dataset without query ground truth (whose results
     are the files it submits to visuallocalization.net) also every run's submission."""
     runs = [run for run in localization_runs() if run[1] == task]
-    jobs = [f"{job_dir(*run[:4])}/poses.csv" for run in runs]
-    submissions = [f"{run_dir(*run)}/submission.txt" for run in runs
-                   if not has_query_ground_truth(run[0])]
+    jobs = [LAYOUT.job_file(*run[:4], "poses") for run in runs]
+    submissions = [LAYOUT.submission(*run) for run in runs if not has_query_ground_truth(run[0])]
     return list(dict.fromkeys(jobs)) + submissions
 
 
@@ -174,53 +167,58 @@ def naming_section(wildcards):
                                         "submission_components")}
 
 
-def cost_measurements():
-    """{file, dataset, stage, job} of every heavy job `all` runs, for the cost table."""
-    records = []
+def heavy_jobs_of_all():
+    """(rule, wildcards) of every heavy job `all` runs, in the cost table's order."""
+    jobs = []
 
-    def add(dataset, stage, job):
-        records.append({"file": f"{COSTS}/{dataset}/{job}.tsv", "dataset": dataset,
-                        "stage": stage, "job": job})
+    def add(rule, **wildcards):
+        jobs.append((rule, wildcards))
 
     learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
     for d in dict.fromkeys(base_model_of(d) if d in TRAINED else d for d in learners):
-        if d in TRAINED:
-            add("training", "train_global_descriptor", f"train_global_descriptor_{d}")
-        else:
-            add("training", "fit_global_descriptor", f"fit_global_descriptor_{d}")
+        add("train_global_descriptor" if d in TRAINED else "fit_global_descriptor", descriptor=d)
     described = backbone_files_read()
     for dataset in GRID.training if learners else []:
         if DATASETS[dataset]["format"] == "synthetic":
-            add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
+            add("generate_synthetic_scene", dataset=dataset)
         if backbone_file(dataset) in described:
-            add(dataset, "describe_images", f"describe_images_{TRAINING_SIDE}")
+            add("describe_images", dataset=dataset, side=TRAINING_SIDE)
     for dataset in GRID.datasets:
         if DATASETS[dataset]["format"] == "synthetic":
-            add(dataset, "generate_synthetic_scene", "generate_synthetic_scene")
+            add("generate_synthetic_scene", dataset=dataset)
         descriptors = grid_descriptors(dataset)
         if backbone_file(dataset) in described:
-            add(dataset, "describe_images", f"describe_images_{TRAINING_SIDE}")
+            add("describe_images", dataset=dataset, side=TRAINING_SIDE)
         for d in descriptors:
             if d in FINE_TUNED:
-                add(dataset, "fine_tune_global_descriptor", f"fine_tune_global_descriptor_{d}")
+                add("fine_tune_global_descriptor", dataset=dataset, descriptor=d)
             if d in IMAGE_DESCRIPTORS:
-                add(dataset, "encode_global_descriptors", f"encode_global_descriptors_{d}")
-            add(dataset, "retrieve", f"retrieve_{d}")
+                add("encode_global_descriptors", dataset=dataset, descriptor=d)
+            add("retrieve", dataset=dataset, descriptor=d)
             if d in TASK1_ORACLES and "task1" in GRID.tasks:
-                add(dataset, "retrieve", f"retrieve_{d}@task1")
+                add("retrieve_for_task1", dataset=dataset, descriptor=d)
         counts = shard_counts(dataset)
         for f in GRID.features if TASK2 else []:
             for part in part_names(counts.features):
-                add(dataset, "extract_local_features", f"extract_local_features_{f}_{part}")
+                add("extract_local_features", dataset=dataset, feature=f, part=part)
             for part in part_names(counts.matching):
-                add(dataset, "match_features", f"match_features_{f}_map_{part}")
+                add("match_features", dataset=dataset, feature=f, pairs="map", part=part)
             for d in descriptors:
                 for part in part_names(counts.localization):
-                    add(dataset, "match_features", f"match_retrieval_pairs_{f}_{d}_{part}")
+                    add("match_retrieval_pairs", dataset=dataset, feature=f, descriptor=d,
+                        part=part)
             if "task2b" in TASK2:
-                add(dataset, "build_global_map", f"build_global_map_{f}")
+                add("build_global_map", dataset=dataset, feature=f)
             for task in TASK2:
                 for d in descriptors:
                     for part in part_names(counts.localization):
-                        add(dataset, task, f"{task}/{d}_{f}_{part}")
-    return records
+                        add(LOCALIZATION_RULES[task], dataset=dataset, descriptor=d, feature=f,
+                            part=part)
+    return jobs
+
+
+def cost_measurements():
+    """{file, dataset, stage, job} of every heavy job `all` runs, for the cost table: each
+    record named by the job list that names the rules' benchmark files."""
+    return [HEAVY_JOBS[rule].cost_record(LAYOUT, **wildcards)
+            for rule, wildcards in heavy_jobs_of_all()]

@@ -1,12 +1,12 @@
 # Datasets: synthetic scenes are generated as kapture; every format is imported into one
-# canonical file, results/{dataset}/dataset.json, that all later rules read.
+# canonical file, LAYOUT.dataset_json (results/{dataset}/dataset.json), that all later rules read.
 
 
 def import_inputs(wildcards):
     """The files a dataset entry names (so that editing one reruns the import)."""
     entry = DATASETS[wildcards.dataset]
     if entry["format"] == "synthetic":
-        return {"kapture": f"{RESULTS}/{wildcards.dataset}/kapture"}
+        return {"kapture": LAYOUT.synthetic_kapture(wildcards.dataset)}
     if entry["format"] == "kapture":
         root = entry["path"]
         files = {f"{role}_records": f"{root}/{role}/sensors/records_camera.txt"
@@ -20,15 +20,15 @@ def import_inputs(wildcards):
 rule generate_synthetic_scene:
     """Render a synthetic scene with exact visibility and write it as kapture."""
     output:
-        kapture=directory(f"{RESULTS}/{{dataset}}/kapture"),
+        kapture=directory(LAYOUT.synthetic_kapture("{dataset}")),
     wildcard_constraints:
         dataset=wildcard_pattern(SYNTHETIC),
     params:
         scene=lambda w: {k: v for k, v in DATASETS[w.dataset].items() if k != "format"},
     log:
-        f"{LOGS}/{{dataset}}/generate_synthetic_scene.log",
+        job_log("generate_synthetic_scene"),
     benchmark:
-        f"{COSTS}/{{dataset}}/generate_synthetic_scene.tsv"
+        job_benchmark("generate_synthetic_scene")
     threads: 1
     resources:
         mem_mb=2000,
@@ -42,11 +42,11 @@ rule import_dataset:
     input:
         unpack(import_inputs),
     output:
-        dataset=f"{RESULTS}/{{dataset}}/dataset.json",
+        dataset=LAYOUT.dataset_json("{dataset}"),
     params:
         entry=lambda w: DATASETS[w.dataset],
     log:
-        f"{LOGS}/{{dataset}}/import_dataset.log",
+        LAYOUT.log("{dataset}", "import_dataset"),
     threads: 1
     resources:
         mem_mb=2000,

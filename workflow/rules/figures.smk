@@ -1,13 +1,12 @@
 # The paper's figures: one wildcard-free rule each, so that a figure is a target by its rule
 # name (fig_task1) or its file.
 
-FIGURES = f"{RUN_DIR}/figures"
 FIGURE_DESCRIPTORS = sorted({d for dataset in GRID.datasets for d in grid_descriptors(dataset)})
 
 
 def figure_outputs(stem, caption):
-    return {"pdf": report(f"{FIGURES}/{stem}.pdf", category="Figures", caption=caption),
-            "png": f"{FIGURES}/{stem}.png"}
+    return {"pdf": report(LAYOUT.figure(stem), category="Figures", caption=caption),
+            "png": LAYOUT.figure(stem, "png")}
 
 
 def task2_stem(task, feature):
@@ -16,7 +15,7 @@ def task2_stem(task, feature):
 
 
 def task2_figures(task):
-    return [f"{FIGURES}/{task2_stem(task, feature)}.pdf"
+    return [LAYOUT.figure(task2_stem(task, feature))
             for feature in GRID.features if task in TASK2]
 
 
@@ -24,10 +23,10 @@ def figure_targets():
     """The figures of `all` (none without a dataset with query ground truth)."""
     if not evaluated_datasets():
         return []
-    return ([f"{FIGURES}/retrieval.pdf", f"{FIGURES}/relevance.pdf",
-             f"{FIGURES}/correlation.pdf", f"{FIGURES}/predictiveness.pdf"]
-            + ([f"{FIGURES}/failures.pdf", f"{FIGURES}/oracle_gap.pdf"] if TASK2 else [])
-            + ([f"{FIGURES}/task1_pose_approximation.pdf"] if "task1" in GRID.tasks else [])
+    return ([LAYOUT.figure(stem) for stem in ("retrieval", "relevance", "correlation",
+                                               "predictiveness")]
+            + ([LAYOUT.figure("failures"), LAYOUT.figure("oracle_gap")] if TASK2 else [])
+            + ([LAYOUT.figure("task1_pose_approximation")] if "task1" in GRID.tasks else [])
             + task2_figures("task2a") + task2_figures("task2b") + training_figures())
 
 
@@ -41,7 +40,7 @@ rule figure_retrieval:
         descriptors=FIGURE_DESCRIPTORS,
         relevance="covisibility",
     log:
-        f"{LOGS}/figures/retrieval.log",
+        LAYOUT.log("figures", "retrieval"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -59,7 +58,7 @@ rule figure_relevance:
     params:
         descriptors=FIGURE_DESCRIPTORS,
     log:
-        f"{LOGS}/figures/relevance.log",
+        LAYOUT.log("figures", "relevance"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -79,7 +78,7 @@ rule figure_task1:
         methods=GRID.task1_methods,
         threshold="5m,10deg",
     log:
-        f"{LOGS}/figures/task1.log",
+        LAYOUT.log("figures", "task1"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -104,7 +103,7 @@ for _task in ("task2a", "task2b"):
                 feature=_feature,
                 thresholds=["0.25m,2deg", "5m,10deg"],
             log:
-                f"{LOGS}/figures/{_task}_{_feature}.log",
+                LAYOUT.log("figures", f"{_task}_{_feature}"),
             threads: 1
             resources:
                 mem_mb=2000,
@@ -128,7 +127,7 @@ rule figure_correlation:
         threshold="5m,10deg",
         feature=GRID.features[0] if GRID.features else None,
     log:
-        f"{LOGS}/figures/correlation.log",
+        LAYOUT.log("figures", "correlation"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -146,7 +145,7 @@ rule figure_predictiveness:
     params:
         threshold="5m,10deg",
     log:
-        f"{LOGS}/figures/predictiveness.log",
+        LAYOUT.log("figures", "predictiveness"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -165,7 +164,7 @@ rule figure_failures:
         threshold="5m,10deg",
         relevance="covisibility",
     log:
-        f"{LOGS}/figures/failures.log",
+        LAYOUT.log("figures", "failures"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -184,7 +183,7 @@ rule figure_oracle_gap:
         threshold="5m,10deg",
         relevance="covisibility",
     log:
-        f"{LOGS}/figures/oracle_gap.log",
+        LAYOUT.log("figures", "oracle_gap"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -195,17 +194,17 @@ rule figure_oracle_gap:
 
 rule fig_retrieval:
     input:
-        f"{FIGURES}/retrieval.pdf",
+        LAYOUT.figure("retrieval"),
 
 
 rule fig_relevance:
     input:
-        f"{FIGURES}/relevance.pdf",
+        LAYOUT.figure("relevance"),
 
 
 rule fig_task1:
     input:
-        f"{FIGURES}/task1_pose_approximation.pdf",
+        LAYOUT.figure("task1_pose_approximation"),
 
 
 rule fig_task2a:
@@ -220,19 +219,19 @@ rule fig_task2b:
 
 rule fig_correlation:
     input:
-        f"{FIGURES}/correlation.pdf",
+        LAYOUT.figure("correlation"),
 
 
 rule fig_predictiveness:
     input:
-        f"{FIGURES}/predictiveness.pdf",
+        LAYOUT.figure("predictiveness"),
 
 
 rule fig_failures:
     input:
-        f"{FIGURES}/failures.pdf",
+        LAYOUT.figure("failures"),
 
 
 rule fig_oracle_gap:
     input:
-        f"{FIGURES}/oracle_gap.pdf",
+        LAYOUT.figure("oracle_gap"),

@@ -14,28 +14,28 @@ def descriptor_model(wildcards):
     that model fine-tuned on the dataset's own mapping images."""
     name = wildcards.descriptor
     if name in FINE_TUNED:
-        return f"{RESULTS}/{wildcards.dataset}/training/{name}/model.npz"
+        return LAYOUT.trained_model(name, wildcards.dataset)
     if name in TRAINED:
-        return f"{RESULTS}/training/{name}/model.npz"
-    return f"{RESULTS}/training/global/{name}/model.npz"
+        return LAYOUT.trained_model(name)
+    return LAYOUT.fitted_model(name)
 
 
 rule fit_global_descriptor:
     """Learn a descriptor's vocabulary, clusters and PCA whitening on the training split."""
     input:
-        datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
+        datasets=[LAYOUT.dataset_json(d) for d in GRID.training],
         backbone=lambda w: backbone_maps(w.descriptor, GRID.training),
     output:
-        model=f"{RESULTS}/training/global/{{descriptor}}/model.npz",
+        model=LAYOUT.fitted_model("{descriptor}"),
     wildcard_constraints:
         descriptor=wildcard_pattern(FITTED_DESCRIPTORS),
     params:
         entry=lambda w: DESCRIPTORS[w.descriptor],
         seed=config["seed"],
     log:
-        f"{LOGS}/training/fit_global_descriptor_{{descriptor}}.log",
+        job_log("fit_global_descriptor"),
     benchmark:
-        f"{COSTS}/training/fit_global_descriptor_{{descriptor}}.tsv"
+        job_benchmark("fit_global_descriptor")
     threads: 2
     resources:
         mem_mb=6000,
@@ -51,16 +51,16 @@ rule encode_global_descriptors:
         model=descriptor_model,
         backbone=lambda w: backbone_maps(w.descriptor, [w.dataset]),
     output:
-        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        descriptors=LAYOUT.global_descriptors("{dataset}", "{descriptor}"),
     wildcard_constraints:
         descriptor=wildcard_pattern(IMAGE_DESCRIPTORS),
     params:
         entry=descriptor_entry,
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/encode_global_descriptors_{{descriptor}}.log",
+        job_log("encode_global_descriptors"),
     benchmark:
-        f"{COSTS}/{{dataset}}/encode_global_descriptors_{{descriptor}}.tsv"
+        job_benchmark("encode_global_descriptors")
     threads: 2
     resources:
         mem_mb=6000,
@@ -74,7 +74,7 @@ rule import_precomputed_descriptors:
     input:
         dataset=dataset_json,
     output:
-        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        descriptors=LAYOUT.global_descriptors("{dataset}", "{descriptor}"),
     wildcard_constraints:
         descriptor=wildcard_pattern([n for n, d in DESCRIPTORS.items()
                                      if d["kind"] == "precomputed"]),
@@ -82,7 +82,7 @@ rule import_precomputed_descriptors:
         entry=descriptor_entry,
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/import_precomputed_descriptors_{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "import_precomputed_descriptors_{descriptor}"),
     threads: 1
     resources:
         mem_mb=4000,

@@ -44,11 +44,11 @@ if workflow.is_main_process:
 def observations_input(wildcards):
     source, feature = covisibility_source(wildcards.dataset)
     if feature is None:
-        kapture = (f"{RESULTS}/{wildcards.dataset}/kapture"
+        kapture = (LAYOUT.synthetic_kapture(wildcards.dataset)
                    if DATASETS[wildcards.dataset]["format"] == "synthetic"
                    else DATASETS[wildcards.dataset]["path"])
         return {"kapture": kapture}
-    return {"model": f"{RESULTS}/{wildcards.dataset}/ground_truth/model_{feature}"}
+    return {"model": LAYOUT.ground_truth_model(wildcards.dataset, feature)}
 
 
 rule pose_relevance:
@@ -56,11 +56,11 @@ rule pose_relevance:
     input:
         dataset=dataset_json,
     output:
-        relevance=f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
+        relevance=LAYOUT.relevance("{dataset}", "pose"),
     params:
         relevance=config["relevance"],
     log:
-        f"{LOGS}/{{dataset}}/pose_relevance.log",
+        LAYOUT.log("{dataset}", "pose_relevance"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -75,12 +75,12 @@ rule covisibility_relevance:
         unpack(observations_input),
         dataset=dataset_json,
     output:
-        relevance=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
+        relevance=LAYOUT.relevance("{dataset}", "covisibility"),
     params:
         source=lambda w: covisibility_source(w.dataset)[0],
         feature=lambda w: covisibility_source(w.dataset)[1],
     log:
-        f"{LOGS}/{{dataset}}/covisibility_relevance.log",
+        LAYOUT.log("{dataset}", "covisibility_relevance"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -94,11 +94,11 @@ rule ground_truth_pairs:
     input:
         dataset=dataset_json,
     output:
-        pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
+        pairs=LAYOUT.pairs("{dataset}", "groundtruth"),
     params:
         global_map=lambda w: global_map_section(w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/ground_truth_pairs.log",
+        LAYOUT.log("{dataset}", "ground_truth_pairs"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -111,19 +111,19 @@ rule ground_truth_model:
     """Triangulate database and query images with their known poses (covisibility GT)."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        pairs=f"{RESULTS}/{{dataset}}/pairs/groundtruth.txt",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        pairs=LAYOUT.pairs("{dataset}", "groundtruth"),
         matches=lambda w: match_index(w.dataset, w.feature, "groundtruth"),
     output:
-        model=directory(f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}"),
-        stats=f"{RESULTS}/{{dataset}}/ground_truth/model_{{feature}}_stats.json",
+        model=directory(LAYOUT.ground_truth_model("{dataset}", "{feature}")),
+        stats=LAYOUT.ground_truth_model_stats("{dataset}", "{feature}"),
     params:
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/ground_truth_model_{{feature}}.log",
+        job_log("ground_truth_model"),
     benchmark:
-        f"{COSTS}/{{dataset}}/ground_truth_model_{{feature}}.tsv"
+        job_benchmark("ground_truth_model")
     threads: 2
     resources:
         mem_mb=8000,

@@ -4,7 +4,7 @@
 
 
 def feature_shards(dataset, feature):
-    return [f"{RESULTS}/{dataset}/features/{feature}/{part}.h5"
+    return [LAYOUT.feature_shard(dataset, feature, part)
             for part in part_names(shard_counts(dataset).features)]
 
 
@@ -13,13 +13,13 @@ rule extract_local_features:
     input:
         dataset=dataset_json,
     output:
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}/{{part}}.h5",
+        features=LAYOUT.feature_shard("{dataset}", "{feature}", "{part}"),
     params:
         entry=lambda w: with_dataset_paths(FEATURES[w.feature], w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/extract_local_features_{{feature}}_{{part}}.log",
+        job_log("extract_local_features"),
     benchmark:
-        f"{COSTS}/{{dataset}}/extract_local_features_{{feature}}_{{part}}.tsv"
+        job_benchmark("extract_local_features")
     threads: 2
     resources:
         mem_mb=6000,
@@ -33,9 +33,9 @@ rule link_local_feature_shards:
     input:
         parts=lambda w: feature_shards(w.dataset, w.feature),
     output:
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
+        features=LAYOUT.features("{dataset}", "{feature}"),
     log:
-        f"{LOGS}/{{dataset}}/link_local_feature_shards_{{feature}}.log",
+        LAYOUT.log("{dataset}", "link_local_feature_shards_{feature}"),
     threads: 1
     resources:
         mem_mb=500,

@@ -11,8 +11,8 @@ rule approximate_poses:
     """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI, for every k."""
     input:
         dataset=dataset_json,
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
-        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
+        descriptors=LAYOUT.global_descriptors("{dataset}", "{descriptor}"),
     output:
         **job_outputs("task1"),
     wildcard_constraints:
@@ -23,7 +23,7 @@ rule approximate_poses:
         task1=config["task1"],
         evaluation=config["evaluation"],
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "task1/{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -47,7 +47,7 @@ rule approximate_poses_of_bound:
         task1=config["task1"],
         evaluation=config["evaluation"],
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "task1/{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -65,8 +65,8 @@ rule localize_local_sfm:
     """Localize one shard of the queries against local models of their top-k retrieved images."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
         matches=lambda w: (query_match_parts(w.dataset, w.feature, w.descriptor, w.part)
                            + database_match_indexes(w.dataset, w.feature, w.descriptor)),
     output:
@@ -77,9 +77,9 @@ rule localize_local_sfm:
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.log",
+        job_log("localize_local_sfm"),
     benchmark:
-        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.tsv"
+        job_benchmark("localize_local_sfm")
     threads: 1
     resources:
         mem_mb=4000,
@@ -97,10 +97,10 @@ rule localize_global_map:
     """Localize one shard of the queries against the global map through their top-k retrieved images."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
         matches=lambda w: query_match_parts(w.dataset, w.feature, w.descriptor, w.part),
-        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
+        index=LAYOUT.map_index("{dataset}", "{feature}"),
     output:
         poses=localization_shard("task2b"),
     params:
@@ -108,9 +108,9 @@ rule localize_global_map:
         task2b=config["task2b"],
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.log",
+        job_log("localize_global_map"),
     benchmark:
-        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.tsv"
+        job_benchmark("localize_global_map")
     threads: 1
     resources:
         mem_mb=4000,
@@ -132,7 +132,7 @@ rule gather_localization:
     params:
         evaluation=config["evaluation"],
     log:
-        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{feature}}_gather.log",
+        LAYOUT.log("{dataset}", "{task}/{descriptor}_{feature}_gather"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -153,9 +153,9 @@ def submission_method(wildcards):
 rule write_submission:
     """Write one run's visuallocalization.net submission file from its job's poses."""
     input:
-        poses=lambda w: f"{job_dir(w.dataset, w.task, w.descriptor, w.variant)}/poses.csv",
+        poses=lambda w: LAYOUT.job_file(w.dataset, w.task, w.descriptor, w.variant, "poses"),
     output:
-        submission=f"{RESULTS}/{{dataset}}/{{task}}/{{descriptor}}/{{variant}}/k{{k}}/submission.txt",
+        submission=LAYOUT.submission("{dataset}", "{task}", "{descriptor}", "{variant}", "{k}"),
     wildcard_constraints:
         task="task1|task2a|task2b",
         variant=wildcard_pattern([*GRID.task1_methods, *FEATURES]),
@@ -163,7 +163,7 @@ rule write_submission:
         method=submission_method,
         naming=naming_section,
     log:
-        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{variant}}_k{{k}}_submission.log",
+        LAYOUT.log("{dataset}", "{task}/{descriptor}_{variant}_k{k}_submission"),
     localrule: True
     threads: 1
     resources:

@@ -4,20 +4,20 @@ rule build_global_map:
     """Triangulate the database images' matches with known poses and bundle-adjust the points."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        pairs=LAYOUT.pairs("{dataset}", "map"),
         matches=lambda w: match_index(w.dataset, w.feature, "map"),
     output:
-        model=directory(f"{RESULTS}/{{dataset}}/maps/{{feature}}/model"),
-        stats=f"{RESULTS}/{{dataset}}/maps/{{feature}}/stats.json",
-        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
+        model=directory(LAYOUT.map_model("{dataset}", "{feature}")),
+        stats=LAYOUT.map_stats("{dataset}", "{feature}"),
+        index=LAYOUT.map_index("{dataset}", "{feature}"),
     params:
         global_map=lambda w: global_map_section(w.dataset),
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/build_global_map_{{feature}}.log",
+        job_log("build_global_map"),
     benchmark:
-        f"{COSTS}/{{dataset}}/build_global_map_{{feature}}.tsv"
+        job_benchmark("build_global_map")
     threads: 2
     resources:
         mem_mb=8000,

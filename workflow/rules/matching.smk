@@ -25,18 +25,8 @@ def descriptor_chain(descriptor):
 
 def match_parts(dataset, feature, pairs):
     """The match files of the map's or the ground truth's pairs: the dataset's matching parts."""
-    return [f"{RESULTS}/{dataset}/matches/{feature}/{pairs}/{part}.h5"
+    return [LAYOUT.match_part(dataset, feature, pairs, part)
             for part in part_names(shard_counts(dataset).matching)]
-
-
-def retrieval_matches(dataset, feature, descriptor, side, part):
-    """The matches a descriptor's retrieval added in one query shard: its queries' pairs
-    (side `query`), or that shard's part of the new database pairs (side `database`)."""
-    return f"{RESULTS}/{dataset}/matches/{feature}/retrieval-{descriptor}/{side}-{part}.h5"
-
-
-def match_index_file(dataset, feature, pairs):
-    return f"{RESULTS}/{dataset}/matches/{feature}/{pairs}.h5"
 
 
 def match_index(dataset, feature, pairs):
@@ -44,13 +34,13 @@ def match_index(dataset, feature, pairs):
     `retrieval-<descriptor>/database`): a job that reads hundreds of parts names one input.
     A list of one part is its own index (no job to link it)."""
     parts = indexed_parts(dataset, feature, pairs)
-    return parts[0] if len(parts) == 1 else match_index_file(dataset, feature, pairs)
+    return parts[0] if len(parts) == 1 else LAYOUT.match_index(dataset, feature, pairs)
 
 
 def indexed_parts(dataset, feature, pairs):
-    if pairs.endswith("/database"):
-        descriptor = pairs[len("retrieval-"):-len("/database")]
-        return [retrieval_matches(dataset, feature, descriptor, "database", part)
+    descriptor = LAYOUT.descriptor_of_database_list(pairs)
+    if descriptor is not None:
+        return [LAYOUT.retrieval_matches(dataset, feature, descriptor, "database", part)
                 for part in part_names(shard_counts(dataset).localization)]
     return match_parts(dataset, feature, pairs)
 
@@ -58,7 +48,7 @@ def indexed_parts(dataset, feature, pairs):
 def query_match_parts(dataset, feature, descriptor, part):
     """The matches of one query shard's query pairs under a descriptor (its own and those
     earlier descriptors of the chain matched first): all that Task 2b reads."""
-    return [retrieval_matches(dataset, feature, d, "query", part)
+    return [LAYOUT.retrieval_matches(dataset, feature, d, "query", part)
             for d in descriptor_chain(descriptor)]
 
 
@@ -66,7 +56,7 @@ def database_match_indexes(dataset, feature, descriptor):
     """Every database pair's matches a descriptor's local models may use, one index per list of
     parts: the map's, and those each descriptor of the chain added."""
     return [match_index(dataset, feature, "map")] + [
-        match_index(dataset, feature, f"retrieval-{d}/database")
+        match_index(dataset, feature, LAYOUT.retrieval_database_list(d))
         for d in descriptor_chain(descriptor)]
 
 
@@ -75,11 +65,11 @@ rule map_pairs:
     input:
         dataset=dataset_json,
     output:
-        pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
+        pairs=LAYOUT.pairs("{dataset}", "map"),
     params:
         global_map=lambda w: global_map_section(w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/map_pairs.log",
+        LAYOUT.log("{dataset}", "map_pairs"),
     threads: 1
     resources:
         mem_mb=4000,
@@ -91,17 +81,16 @@ rule map_pairs:
 rule retrieval_pairs:
     """List the query and database pairs a descriptor's retrieval needs that no earlier one holds."""
     input:
-        map_pairs=f"{RESULTS}/{{dataset}}/pairs/map.txt",
-        rankings=lambda w: [f"{RESULTS}/{w.dataset}/retrieval/{d}.h5"
-                            for d in descriptor_chain(w.descriptor)],
+        map_pairs=LAYOUT.pairs("{dataset}", "map"),
+        rankings=lambda w: [LAYOUT.ranking(w.dataset, d) for d in descriptor_chain(w.descriptor)],
     output:
-        query_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-query.txt",
-        database_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-database.txt",
+        query_pairs=LAYOUT.retrieval_pairs("{dataset}", "{descriptor}", "query"),
+        database_pairs=LAYOUT.retrieval_pairs("{dataset}", "{descriptor}", "database"),
     params:
         query_k=query_k(),
         local_sfm_k=local_sfm_k(),
     log:
-        f"{LOGS}/{{dataset}}/retrieval_pairs_{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "retrieval_pairs_{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -114,10 +103,10 @@ rule match_features:
     """Match the local features of one part of the map's or the ground truth's pairs, verified by known poses."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        pairs=f"{RESULTS}/{{dataset}}/pairs/{{pairs}}.txt",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        pairs=LAYOUT.pairs("{dataset}", "{pairs}"),
     output:
-        matches=f"{RESULTS}/{{dataset}}/matches/{{feature}}/{{pairs}}/{{part}}.h5",
+        matches=LAYOUT.match_part("{dataset}", "{feature}", "{pairs}", "{part}"),
     wildcard_constraints:
         pairs="map|groundtruth",
     params:
@@ -127,9 +116,9 @@ rule match_features:
         matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
         kind=lambda w: FEATURES[w.feature]["kind"],
     log:
-        f"{LOGS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.log",
+        job_log("match_features"),
     benchmark:
-        f"{COSTS}/{{dataset}}/match_features_{{feature}}_{{pairs}}_{{part}}.tsv"
+        job_benchmark("match_features")
     threads: 2
     resources:
         mem_mb=6000,
@@ -142,22 +131,22 @@ rule match_retrieval_pairs:
     """Match one query shard's new retrieval pairs and its part of the new database pairs."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        query_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-query.txt",
-        database_pairs=f"{RESULTS}/{{dataset}}/pairs/retrieval-{{descriptor}}-database.txt",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        query_pairs=LAYOUT.retrieval_pairs("{dataset}", "{descriptor}", "query"),
+        database_pairs=LAYOUT.retrieval_pairs("{dataset}", "{descriptor}", "database"),
     output:
-        query_matches=retrieval_matches("{dataset}", "{feature}", "{descriptor}", "query",
-                                        "{part}"),
-        database_matches=retrieval_matches("{dataset}", "{feature}", "{descriptor}",
-                                           "database", "{part}"),
+        query_matches=LAYOUT.retrieval_matches("{dataset}", "{feature}", "{descriptor}", "query",
+                                               "{part}"),
+        database_matches=LAYOUT.retrieval_matches("{dataset}", "{feature}", "{descriptor}",
+                                                  "database", "{part}"),
     params:
         matching=config["matching"],
         matcher=lambda w: config["matching"]["matchers"].get(w.feature, "nn"),
         kind=lambda w: FEATURES[w.feature]["kind"],
     log:
-        f"{LOGS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.log",
+        job_log("match_retrieval_pairs"),
     benchmark:
-        f"{COSTS}/{{dataset}}/match_retrieval_pairs_{{feature}}_{{descriptor}}_{{part}}.tsv"
+        job_benchmark("match_retrieval_pairs")
     threads: 2
     resources:
         mem_mb=6000,
@@ -171,11 +160,12 @@ rule link_match_parts:
     input:
         parts=lambda w: indexed_parts(w.dataset, w.feature, w.pairs),
     output:
-        index=match_index_file("{dataset}", "{feature}", "{pairs}"),
+        index=LAYOUT.match_index("{dataset}", "{feature}", "{pairs}"),
     wildcard_constraints:
-        pairs="map|groundtruth|retrieval-(" + wildcard_pattern(DESCRIPTORS) + ")/database",
+        pairs="map|groundtruth|" + LAYOUT.retrieval_database_list(
+            "(" + wildcard_pattern(DESCRIPTORS) + ")"),
     log:
-        f"{LOGS}/{{dataset}}/link_match_parts_{{feature}}_{{pairs}}.log",
+        LAYOUT.log("{dataset}", "link_match_parts_{feature}_{pairs}"),
     threads: 1
     resources:
         mem_mb=500,

@@ -7,10 +7,10 @@ def retrieval_inputs(wildcards):
     inputs = {"dataset": dataset_json(wildcards)}
     if kind == "oracle":
         relevance = DESCRIPTORS[wildcards.descriptor].get("relevance", ORACLE_RELEVANCE)
-        inputs["relevance"] = f"{RESULTS}/{wildcards.dataset}/ground_truth/{relevance}.h5"
+        inputs["relevance"] = LAYOUT.relevance(wildcards.dataset, relevance)
     elif kind != "random":
-        inputs["descriptors"] = (f"{RESULTS}/{wildcards.dataset}/global/"
-                                 f"{wildcards.descriptor}/descriptors.h5")
+        inputs["descriptors"] = LAYOUT.global_descriptors(wildcards.dataset,
+                                                          wildcards.descriptor)
     return inputs
 
 
@@ -19,16 +19,16 @@ rule retrieve:
     input:
         unpack(retrieval_inputs),
     output:
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
-        pairs=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_pairs.txt",
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
+        pairs=LAYOUT.ranking_pairs("{dataset}", "{descriptor}"),
     params:
         entry=lambda w: DESCRIPTORS[w.descriptor],
         seed=config["seed"],
         retrieval=config["retrieval"],
     log:
-        f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}.log",
+        job_log("retrieve"),
     benchmark:
-        f"{COSTS}/{{dataset}}/retrieve_{{descriptor}}.tsv"
+        job_benchmark("retrieve")
     threads: 1
     resources:
         mem_mb=4000,
@@ -42,8 +42,8 @@ rule retrieve_for_task1:
     input:
         dataset=dataset_json,
     output:
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}@task1.h5",
-        pairs=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}@task1_pairs.txt",
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}", for_task1=True),
+        pairs=LAYOUT.ranking_pairs("{dataset}", "{descriptor}", for_task1=True),
     wildcard_constraints:
         descriptor=wildcard_pattern(TASK1_ORACLES),
     params:
@@ -52,9 +52,9 @@ rule retrieve_for_task1:
         retrieval=config["retrieval"],
         thresholds=config["evaluation"]["thresholds"],
     log:
-        f"{LOGS}/{{dataset}}/retrieve_{{descriptor}}@task1.log",
+        job_log("retrieve_for_task1"),
     benchmark:
-        f"{COSTS}/{{dataset}}/retrieve_{{descriptor}}@task1.tsv"
+        job_benchmark("retrieve_for_task1")
     threads: 1
     resources:
         mem_mb=4000,
@@ -67,15 +67,15 @@ rule retrieval_metrics:
     """P@k and R@k of one descriptor under both relevance definitions, per query subset."""
     input:
         dataset=dataset_json,
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
-        covisibility=f"{RESULTS}/{{dataset}}/ground_truth/covisibility.h5",
-        pose=f"{RESULTS}/{{dataset}}/ground_truth/pose.h5",
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
+        covisibility=LAYOUT.relevance("{dataset}", "covisibility"),
+        pose=LAYOUT.relevance("{dataset}", "pose"),
     output:
-        metrics=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}_metrics.csv",
+        metrics=LAYOUT.retrieval_metrics("{dataset}", "{descriptor}"),
     params:
         ks=GRID.k["retrieval"],
     log:
-        f"{LOGS}/{{dataset}}/retrieval_metrics_{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "retrieval_metrics_{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,

@@ -2,12 +2,12 @@
 # poses (errors.csv, accuracy.csv): a job of its own per pose file would cost a process start for
 # milliseconds of work.
 
-LOCALIZATION_TABLE = f"{TABLES}/localization.csv"
-RETRIEVAL_METRICS_TABLE = f"{TABLES}/retrieval_metrics.csv"
-CORRELATION_TABLE = f"{TABLES}/correlation.csv"
-QUERY_OUTCOMES_TABLE = f"{TABLES}/query_outcomes.csv"
-MAPS_TABLE = f"{TABLES}/maps.csv"
-COST_TABLE = f"{TABLES}/cost.csv"
+LOCALIZATION_TABLE = LAYOUT.table("localization")
+RETRIEVAL_METRICS_TABLE = LAYOUT.table("retrieval_metrics")
+CORRELATION_TABLE = LAYOUT.table("correlation")
+QUERY_OUTCOMES_TABLE = LAYOUT.table("query_outcomes")
+MAPS_TABLE = LAYOUT.table("maps")
+COST_TABLE = LAYOUT.table("cost")
 
 
 def evaluated_runs():
@@ -18,7 +18,7 @@ def run_records(runs=None):
     """What the tables of evaluated runs need of each: its labels and its errors file."""
     return [{"dataset": dataset, "task": task, "descriptor": descriptor, "variant": variant,
              "k": k, **dict(zip(("method", "feature"), run_labels(task, variant))),
-             "errors": f"{job_dir(dataset, task, descriptor, variant)}/errors.csv"}
+             "errors": LAYOUT.job_file(dataset, task, descriptor, variant, "errors")}
             for dataset, task, descriptor, variant, k in (evaluated_runs() if runs is None
                                                           else runs)]
 
@@ -36,7 +36,7 @@ def ranking_files():
 
 
 def relevance_files():
-    return {dataset: {kind: f"{RESULTS}/{dataset}/ground_truth/{kind}.h5"
+    return {dataset: {kind: LAYOUT.relevance(dataset, kind)
                       for kind in ("covisibility", "pose")} for dataset in evaluated_datasets()}
 
 
@@ -48,11 +48,11 @@ def table_targets():
 rule localization_table:
     """Gather every run's accuracy into one table."""
     input:
-        parts=list(dict.fromkeys(f"{job_dir(*run[:4])}/accuracy.csv" for run in evaluated_runs())),
+        parts=list(dict.fromkeys(LAYOUT.job_file(*run[:4], "accuracy") for run in evaluated_runs())),
     output:
         table=report(LOCALIZATION_TABLE, category="Tables", caption="../report/localization.rst"),
     log:
-        f"{LOGS}/tables/localization.log",
+        LAYOUT.log("tables", "localization"),
     threads: 1
     resources:
         mem_mb=1000,
@@ -70,7 +70,7 @@ rule query_outcomes_table:
     params:
         runs=run_records(),
     log:
-        f"{LOGS}/tables/query_outcomes.log",
+        LAYOUT.log("tables", "query_outcomes"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -82,13 +82,13 @@ rule query_outcomes_table:
 rule retrieval_metrics_table:
     """Gather every dataset's and descriptor's P@k and R@k into one table."""
     input:
-        parts=[f"{RESULTS}/{dataset}/retrieval/{descriptor}_metrics.csv"
+        parts=[LAYOUT.retrieval_metrics(dataset, descriptor)
                for dataset in evaluated_datasets() for descriptor in grid_descriptors(dataset)],
     output:
         table=report(RETRIEVAL_METRICS_TABLE, category="Tables",
                      caption="../report/retrieval_metrics.rst"),
     log:
-        f"{LOGS}/tables/retrieval_metrics.log",
+        LAYOUT.log("tables", "retrieval_metrics"),
     threads: 1
     resources:
         mem_mb=1000,
@@ -101,7 +101,7 @@ rule correlation_table:
     """Correlate each retrieval metric with each task's accuracy over descriptors x k."""
     input:
         outcomes=QUERY_OUTCOMES_TABLE,
-        datasets=[f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()],
+        datasets=[LAYOUT.dataset_json(d) for d in evaluated_datasets()],
         rankings=[path for files in ranking_files().values() for path in files.values()],
         relevance=[path for files in relevance_files().values() for path in files.values()],
     output:
@@ -117,9 +117,9 @@ rule correlation_table:
         correlation=config["correlation"],
         seed=config["seed"],
     log:
-        f"{LOGS}/tables/correlation.log",
+        job_log("correlation_table"),
     benchmark:
-        f"{COSTS}/tables/correlation.tsv"
+        job_benchmark("correlation_table")
     threads: 1
     resources:
         mem_mb=4000,
@@ -131,12 +131,12 @@ rule correlation_table:
 rule maps_table:
     """Gather the statistics of every global map into one table."""
     input:
-        parts=[f"{RESULTS}/{dataset}/maps/{feature}/stats.json"
+        parts=[LAYOUT.map_stats(dataset, feature)
                for dataset in GRID.datasets for feature in GRID.features if "task2b" in TASK2],
     output:
         table=report(MAPS_TABLE, category="Tables", caption="../report/maps.rst"),
     log:
-        f"{LOGS}/tables/maps.log",
+        LAYOUT.log("tables", "maps"),
     threads: 1
     resources:
         mem_mb=1000,
@@ -155,7 +155,7 @@ rule cost_table:
         jobs=[{key: record[key] for key in ("dataset", "stage", "job")}
               for record in cost_measurements()],
     log:
-        f"{LOGS}/tables/cost.log",
+        LAYOUT.log("tables", "cost"),
     threads: 1
     resources:
         mem_mb=1000,

@@ -8,7 +8,7 @@ TRAINING_SIDE = 480
 
 def backbone_file(dataset):
     """The file of a dataset's backbone maps at the shared size (rule describe_images)."""
-    return f"{RESULTS}/{dataset}/training/backbone_{TRAINING_SIDE}.npz"
+    return LAYOUT.backbone_maps(dataset, TRAINING_SIDE)
 
 
 def backbone_maps(descriptor, datasets):
@@ -50,14 +50,14 @@ def observations_of(dataset):
     them); None means pose supervision only."""
     entry = DATASETS[dataset]
     if entry["format"] == "synthetic":
-        return f"{RESULTS}/{dataset}/kapture"
+        return LAYOUT.synthetic_kapture(dataset)
     if entry["format"] == "kapture":
         return entry["path"]
     return None
 
 
 def training_inputs(datasets):
-    return {"datasets": [f"{RESULTS}/{d}/dataset.json" for d in datasets],
+    return {"datasets": [LAYOUT.dataset_json(d) for d in datasets],
             "features": [backbone_file(d) for d in datasets],
             "observed": [o for o in map(observations_of, datasets) if o is not None]}
 
@@ -65,8 +65,8 @@ def training_inputs(datasets):
 def training_figures():
     """The loss curves of every model trained on the training split, and of every fine-tuning."""
     trained = sorted({base_model_of(d) for d in GRID.descriptors if d in TRAINED})
-    return ([f"{RESULTS}/training/{d}/loss.pdf" for d in trained]
-            + [f"{RESULTS}/{dataset}/training/{d}/loss.pdf" for d in GRID.descriptors
+    return ([LAYOUT.loss_curve(d, "pdf") for d in trained]
+            + [LAYOUT.loss_curve(d, "pdf", dataset) for d in GRID.descriptors
                if d in FINE_TUNED for dataset in GRID.datasets])
 
 
@@ -76,13 +76,13 @@ rule describe_images:
     input:
         dataset=dataset_json,
     output:
-        features=f"{RESULTS}/{{dataset}}/training/backbone_{{side}}.npz",
+        features=LAYOUT.backbone_maps("{dataset}", "{side}"),
     wildcard_constraints:
         side=r"\d+",
     log:
-        f"{LOGS}/{{dataset}}/describe_images_{{side}}.log",
+        job_log("describe_images"),
     benchmark:
-        f"{COSTS}/{{dataset}}/describe_images_{{side}}.tsv"
+        job_benchmark("describe_images")
     threads: 1
     resources:
         mem_mb=4000,
@@ -96,11 +96,11 @@ rule train_global_descriptor:
     input:
         **training_inputs(GRID.training),
     output:
-        model=f"{RESULTS}/training/{{descriptor}}/model.npz",
-        loss=f"{RESULTS}/training/{{descriptor}}/loss.csv",
-        pdf=report(f"{RESULTS}/training/{{descriptor}}/loss.pdf", category="Training",
+        model=LAYOUT.trained_model("{descriptor}"),
+        loss=LAYOUT.loss_curve("{descriptor}", "csv"),
+        pdf=report(LAYOUT.loss_curve("{descriptor}", "pdf"), category="Training",
                    caption="../report/training_loss.rst"),
-        png=f"{RESULTS}/training/{{descriptor}}/loss.png",
+        png=LAYOUT.loss_curve("{descriptor}", "png"),
     wildcard_constraints:
         descriptor=wildcard_pattern(TRAINED),
     params:
@@ -111,9 +111,9 @@ rule train_global_descriptor:
                          if k != "fine_tune"},
         seed=config["seed"],
     log:
-        f"{LOGS}/training/train_global_descriptor_{{descriptor}}.log",
+        job_log("train_global_descriptor"),
     benchmark:
-        f"{COSTS}/training/train_global_descriptor_{{descriptor}}.tsv"
+        job_benchmark("train_global_descriptor")
     threads: 1
     resources:
         mem_mb=6000,
@@ -125,15 +125,15 @@ rule train_global_descriptor:
 rule fine_tune_global_descriptor:
     """Fine-tune a trained descriptor on an evaluated dataset's mapping images and poses."""
     input:
-        base=lambda w: f"{RESULTS}/training/{base_model_of(w.descriptor)}/model.npz",
+        base=lambda w: LAYOUT.trained_model(base_model_of(w.descriptor)),
         dataset=dataset_json,
         features=lambda w: backbone_file(w.dataset),
         observed=lambda w: [o for o in [observations_of(w.dataset)] if o is not None],
     output:
-        model=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/model.npz",
-        loss=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.csv",
-        pdf=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.pdf",
-        png=f"{RESULTS}/{{dataset}}/training/{{descriptor}}/loss.png",
+        model=LAYOUT.trained_model("{descriptor}", "{dataset}"),
+        loss=LAYOUT.loss_curve("{descriptor}", "csv", "{dataset}"),
+        pdf=LAYOUT.loss_curve("{descriptor}", "pdf", "{dataset}"),
+        png=LAYOUT.loss_curve("{descriptor}", "png", "{dataset}"),
     wildcard_constraints:
         descriptor=wildcard_pattern(FINE_TUNED),
     params:
@@ -141,9 +141,9 @@ rule fine_tune_global_descriptor:
         entry=lambda w: DESCRIPTORS[w.descriptor],
         seed=config["seed"],
     log:
-        f"{LOGS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.log",
+        job_log("fine_tune_global_descriptor"),
     benchmark:
-        f"{COSTS}/{{dataset}}/fine_tune_global_descriptor_{{descriptor}}.tsv"
+        job_benchmark("fine_tune_global_descriptor")
     threads: 1
     resources:
         mem_mb=6000,
