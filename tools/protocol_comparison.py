@@ -84,7 +84,7 @@ def measure(run: "wf.Run", descriptor: str, feature: str = "sift") -> list[dict]
                             model=f"{tmp}/model", stats=f"{tmp}/stats.json", index=index,
                             feature=feature, options=filters, seed=cfg["seed"])
                     else:
-                        index = run.model_path("map", feature)[0] + "_index.npz"
+                        index = run.map_index_path(feature)
                     stages.localize_global_map(index=index, options=pose, **common)
                 else:
                     stages.localize_local_sfm(pose=pose,

@@ -1,15 +1,22 @@
 """The workflow's stages, run in-process on one dataset, for the acceptance tests.
 
 Each method of ``Run`` calls the stage function of one rule (locbench.stages) with the options
-of config/config.yaml, validated against config/schema.yaml as the Snakefile does, so that the
-tests check what a user of ``snakemake all`` gets. What is deliberately different:
+of config/config.yaml, validated against config/schema.yaml as the Snakefile does, and writes
+the file the workflow's own layout (locbench.wiring.layout) names, so that the tests check what
+a user of ``snakemake all`` gets. What is deliberately different:
 
-- a run keeps its outputs in a per-session temporary folder and computes each one once
-  (``functools.lru_cache`` on the constructors), so that test_acceptance_retrieval, _maps and
-  _localization share SIFT, DenseVLAD, the matches and the maps when they run in one session;
+- a run keeps its outputs in a per-session temporary folder, the layout's results root, and
+  computes each one once (``functools.lru_cache`` on the constructors), so that
+  test_acceptance_retrieval, _maps and _localization share SIFT, DenseVLAD, the matches and the
+  maps when they run in one session;
 - the retrieval shards hold only the pairs the tested k needs (the workflow matches those of
-  the grid's largest k). Each pair is matched independently of the others, so the matches of
-  those pairs, and every result at that k, are the same;
+  the grid's largest k), filed as the retrieval of ``<descriptor>-k<k>``. Each pair is matched
+  independently of the others, so the matches of those pairs, and every result at that k, are
+  the same;
+- a localization job runs one k, so its files sit in that run's folder (the workflow's job
+  files, one folder up, hold every k);
+- a covisibility ground truth from the other source than the workflow's for the dataset is
+  kept beside it as ``<kind>_<source>``;
 - compute threads default to 2, or fewer where the machine has fewer cores
   (LOCBENCH_TEST_THREADS overrides): the tests run one at a time, and on the 2-core CI machine
   a one-thread stage left the second core idle (results do not depend on it: the acceptance
@@ -40,6 +47,8 @@ from locbench.query_results import read_query_poses
 from locbench.relevance import read_relevance
 from locbench.retrieval import ORACLE_RELEVANCE, read_retrieval
 from locbench.sfm import read_model
+from locbench.sharding import part_names
+from locbench.wiring.layout import Layout
 
 from .defaults import config
 
@@ -49,10 +58,28 @@ THREADS = max(1, int(os.environ.get("LOCBENCH_TEST_THREADS",
 RETRIEVAL_KS = (1, 2, 3, 5, 10)
 
 
+# A job's one query shard, and the one matching part of the map's pairs: the workflow's names
+# for a dataset whose `shards` are all 1 (the default's).
+(ONE_PART,) = part_names(1)
+
+
 @functools.lru_cache(maxsize=None)
 def session_dir() -> Path:
     path = Path(tempfile.mkdtemp(prefix="locbench-acceptance-"))
     atexit.register(shutil.rmtree, path, True)
+    return path
+
+
+@functools.lru_cache(maxsize=None)
+def layout() -> Layout:
+    """The workflow's layout with the session's folder as its root."""
+    root = session_dir()
+    return Layout(results=root, logs=root / "logs", costs=root / "costs", run="acceptance")
+
+
+def _file(path: str) -> str:
+    """A layout path whose folder exists, for a stage to write."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     return path
 
 
@@ -67,9 +94,8 @@ class Run:
         self.name = name
         self.entry = entry
         self.kapture_root = kapture_root  # synthetic scenes: the generator's kapture (exact GT)
-        self.root = session_dir() / name
-        self.root.mkdir(parents=True, exist_ok=True)
-        self.dataset_path = self.root / "dataset.json"
+        self.layout = layout()
+        self.dataset_path = _file(self.layout.dataset_json(name))
         stages.import_dataset(dataset=str(self.dataset_path), name=name, entry=entry,
                               kapture=None if kapture_root is None else str(kapture_root))
         self.dataset = Dataset.read(self.dataset_path)
@@ -80,10 +106,9 @@ class Run:
             self._cache[key] = compute()
         return self._cache[key]
 
-    def _path(self, *parts) -> str:
-        path = self.root.joinpath(*parts)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return str(path)
+    def _output(self, where, *args, **kwargs) -> str:
+        """This dataset's file ``where`` of the layout (its folder made), for a stage to write."""
+        return _file(where(self.name, *args, **kwargs))
 
     @property
     def global_map_section(self) -> dict:
@@ -94,7 +119,7 @@ class Run:
     def features_path(self, feature: str = "sift") -> str:
         """extract_local_features"""
         def compute():
-            path = self._path("features", f"{feature}.h5")
+            path = self._output(self.layout.features, feature)
             stages.extract_local_features(
                 dataset=str(self.dataset_path), features=path, threads=THREADS,
                 feature=FeatureSpec.from_config(feature, config()["features"][feature]))
@@ -104,7 +129,7 @@ class Run:
     def pairs_path(self, shard: str) -> str:
         """map_pairs (pairs/map.txt, database only) or ground_truth_pairs (pairs/groundtruth.txt)."""
         def compute():
-            path = self._path("pairs", f"{shard}.txt")
+            path = self._output(self.layout.pairs, shard)
             stage = stages.ground_truth_pairs if shard == "groundtruth" else stages.map_pairs
             stage(dataset=str(self.dataset_path), pairs=path,
                   options=FrustumOptions.from_config(self.global_map_section))
@@ -114,9 +139,9 @@ class Run:
     def frustum_pairs(self, include_queries: bool) -> list[tuple[str, str]]:
         return read_pairs(self.pairs_path("groundtruth" if include_queries else "map"))
 
-    def _match(self, shard: str, pairs_path: str, feature: str) -> str:
+    def _match(self, shard: str, pairs_path: str, feature: str, path: str) -> str:
         """match_features on one shard of pairs (the GT shard may verify query pairs)."""
-        path = self._path("matches", feature, f"{shard}.h5")
+        path = _file(path)
         stages.match_features(dataset=str(self.dataset_path), features=self.features_path(feature),
                               pairs=pairs_path, matches=path, feature=feature,
                               options=MatchingOptions.from_config(config()["matching"]),
@@ -124,20 +149,25 @@ class Run:
         return path
 
     def matches_path(self, shard: str, feature: str = "sift") -> str:
-        """matches/{feature}/map.h5 or groundtruth.h5"""
+        """The matches of the map's or the ground truth's pairs, in one part (its own index)."""
+        path = self.layout.match_part(self.name, feature, shard, ONE_PART)
         return self._once(("matches", shard, feature),
-                          lambda: self._match(shard, self.pairs_path(shard), feature))
+                          lambda: self._match(shard, self.pairs_path(shard), feature, path))
 
     def model_path(self, shard: str = "map", feature: str = "sift") -> tuple[str, dict]:
         """build_global_map (shard map) or ground_truth_model: the model and its stats."""
         def compute():
             import json
 
-            folder = self._path("maps" if shard == "map" else "ground_truth",
-                                f"{shard}_{feature}_model")
-            stats = folder + "_stats.json"
-            stage, index = ((stages.build_global_map, {"index": folder + "_index.npz"})
-                            if shard == "map" else (stages.ground_truth_model, {}))
+            if shard == "map":
+                folder = self.layout.map_model(self.name, feature)
+                stats = self._output(self.layout.map_stats, feature)
+                stage, index = (stages.build_global_map,
+                                {"index": self.layout.map_index(self.name, feature)})
+            else:
+                folder = self.layout.ground_truth_model(self.name, feature)
+                stats = self._output(self.layout.ground_truth_model_stats, feature)
+                stage, index = stages.ground_truth_model, {}
             stage(dataset=str(self.dataset_path), features=self.features_path(feature),
                   pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
                   model=folder, stats=stats, feature=feature,
@@ -146,6 +176,11 @@ class Run:
             with open(stats) as f:
                 return folder, json.load(f)
         return self._once(("model", shard, feature), compute)
+
+    def map_index_path(self, feature: str = "sift") -> str:
+        """build_global_map's index of the map's tracks (the map built first)."""
+        self.model_path("map", feature)
+        return self.layout.map_index(self.name, feature)
 
     def model(self, shard: str = "map", feature: str = "sift"):
         """(pycolmap.Reconstruction read back from disk, stats.json's content)."""
@@ -161,11 +196,14 @@ class Run:
         for synthetic scenes) or "model" (the known-pose triangulation of database and query
         images; what it uses for real data). Default: what the workflow uses for this dataset.
         """
+        workflow_source = "exact" if self.kapture_root is not None else "model"
         if kind == "covisibility" and source is None:
-            source = "exact" if self.kapture_root is not None else "model"
+            source = workflow_source
 
         def compute():
-            path = self._path("ground_truth", f"{kind}{'_' + source if source else ''}.h5")
+            other_source = kind == "covisibility" and source != workflow_source
+            path = self._output(self.layout.relevance,
+                                f"{kind}_{source}" if other_source else kind)
             if kind == "pose":
                 stages.pose_relevance(dataset=str(self.dataset_path), relevance=path,
                                       options=PoseRelevanceOptions.from_config(
@@ -195,7 +233,7 @@ class Run:
     def descriptors_path(self, descriptor: str) -> str:
         """fit_global_descriptor (on the training split) + encode_global_descriptors"""
         def compute():
-            path = self._path("global", descriptor, "descriptors.h5")
+            path = self._output(self.layout.global_descriptors, descriptor)
             stages.encode_global_descriptors(dataset=str(self.dataset_path),
                                              model=fitted_model(descriptor), descriptors=path,
                                              descriptor=self.descriptor(descriptor),
@@ -212,9 +250,9 @@ class Run:
                 inputs["relevance"] = self.relevance_path(spec.params.get("relevance", ORACLE_RELEVANCE))
             elif spec.kind != "random":
                 inputs["descriptors"] = self.descriptors_path(descriptor)
-            path = self._path("retrieval", f"{descriptor}.h5")
+            path = self._output(self.layout.ranking, descriptor)
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
-                            pairs=self._path("retrieval", f"{descriptor}_pairs.txt"),
+                            pairs=self.layout.ranking_pairs(self.name, descriptor),
                             descriptor=spec,
                             options=RetrievalOptions.from_config(config()["retrieval"]), **inputs)
             return path
@@ -228,9 +266,9 @@ class Run:
             return self.retrieval_path(descriptor)
 
         def compute():
-            path = self._path("retrieval", f"{descriptor}@task1.h5")
+            path = self._output(self.layout.ranking, descriptor, for_task1=True)
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
-                            pairs=self._path("retrieval", f"{descriptor}@task1_pairs.txt"),
+                            pairs=self.layout.ranking_pairs(self.name, descriptor, for_task1=True),
                             descriptor=spec, task1_thresholds=thresholds(),
                             options=RetrievalOptions.from_config(config()["retrieval"]))
             return path
@@ -241,7 +279,7 @@ class Run:
 
     def retrieval_metrics(self, descriptor: str, ks=RETRIEVAL_KS) -> list[dict]:
         """retrieval_metrics: rows {relevance, subset, k, P@k, R@k, n_queries, ...}."""
-        path = self._path("retrieval", f"{descriptor}_metrics.csv")
+        path = self._output(self.layout.retrieval_metrics, descriptor)
         stages.retrieval_metrics(dataset=str(self.dataset_path),
                                  ranking=self.retrieval_path(descriptor),
                                  covisibility=self.relevance_path("covisibility"),
@@ -261,25 +299,29 @@ class Run:
         pairs (not verified: localization never sees query poses) and the database pairs
         among the top k (verified), less the map's pairs; their two match files."""
         def compute():
-            shard = f"retrieval-{descriptor}-k{k}"
-            pairs = {side: self._path("pairs", f"{shard}-{side}.txt")
+            label = f"{descriptor}-k{k}"
+            pairs = {side: self._output(self.layout.retrieval_pairs, label, side)
                      for side in ("query", "database")}
             stages.retrieval_pairs(map_pairs=self.pairs_path("map"),
                                    rankings=[self.retrieval_path(descriptor)],
                                    query_pairs=pairs["query"], database_pairs=pairs["database"],
                                    query_k=k, local_sfm_k=k)
-            return [self._match(f"{shard}-{side}", path, feature)
+            return [self._match(f"retrieval-{label}-{side}", path, feature,
+                                self.layout.retrieval_matches(self.name, feature, label, side,
+                                                              ONE_PART))
                     for side, path in pairs.items()]
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
         """The files of a job serving one run (the workflow's job files), its submission, and
         the run's method and k (the key of its rows)."""
-        folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
+        submission = self._output(self.layout.submission, task, descriptor, variant, k)
+        folder = Path(self.layout.run_folder(self.name, task, descriptor, variant, k))
         method, _ = run_labels(task, variant)
-        return SimpleNamespace(**{part: str(folder / f"{part}.csv")
-                                  for part in ("poses", "errors", "accuracy")},
-                               submission=str(folder / "submission.txt"), method=method, k=k)
+        return SimpleNamespace(**{name: str(folder / Path(path).name) for name, path in
+                                  self.layout.job_files(self.name, task, descriptor,
+                                                        variant).items()},
+                               submission=submission, method=method, k=k)
 
     def _write_submission(self, outputs) -> None:
         stages.write_submission(poses=outputs.poses, method=outputs.method, k=outputs.k,
@@ -298,7 +340,7 @@ class Run:
             outputs = self._run_outputs(task, descriptor, feature, k)
             # One query shard holding every query, gathered into the job files as the
             # workflow's gather_localization does.
-            shard = str(Path(outputs.poses).with_name("shard-1of1.csv"))
+            shard = _file(str(Path(outputs.poses).parent / "shards" / f"{ONE_PART}.csv"))
             common = dict(dataset=str(self.dataset_path), features=self.features_path(feature),
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
@@ -306,8 +348,8 @@ class Run:
                           ks=[k], descriptor=descriptor, feature=feature, poses=shard)
             pose = PoseEstimationOptions.from_config(cfg[task], seed=cfg["seed"])
             if task == "task2b":
-                folder, _ = self.model_path("map", feature)
-                stages.localize_global_map(index=folder + "_index.npz", options=pose, **common)
+                stages.localize_global_map(index=self.map_index_path(feature), options=pose,
+                                           **common)
             else:
                 stages.localize_local_sfm(
                     pose=pose, model=LocalModelOptions.from_config(cfg["task2a"]),
@@ -372,7 +414,7 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
                   height: int) -> Run:
     """generate_synthetic_scene + import_dataset for a scene of the given size."""
     name = f"synthetic-{kind}-{seed}-{n_mapping}x{n_query}-{width}x{height}"
-    kapture_root = session_dir() / name / "kapture"
+    kapture_root = Path(layout().synthetic_kapture(name))
     entry = {"format": "synthetic", "scene": kind, "seed": seed, "n_mapping": n_mapping,
              "n_query": n_query, "width": width, "height": height, "layout": {}}
     stages.generate_synthetic_scene(kapture=str(kapture_root),
@@ -395,24 +437,23 @@ def training_split() -> tuple[str, ...]:
     paths = []
     for name in config()["grid"]["training"]:
         entry = {**config()["datasets"][name], **TRAINING_SIZE}
-        root = session_dir() / name
-        stages.generate_synthetic_scene(kapture=str(root / "kapture"),
+        kapture, dataset = layout().synthetic_kapture(name), _file(layout().dataset_json(name))
+        stages.generate_synthetic_scene(kapture=kapture,
                                         scene=SyntheticSceneOptions.from_config(entry))
-        stages.import_dataset(dataset=str(root / "dataset.json"), name=name, entry=entry,
-                              kapture=str(root / "kapture"))
-        paths.append(str(root / "dataset.json"))
+        stages.import_dataset(dataset=dataset, name=name, entry=entry, kapture=kapture)
+        paths.append(dataset)
     return tuple(paths)
 
 
 @functools.lru_cache(maxsize=None)
 def fitted_model(descriptor: str) -> str:
     """fit_global_descriptor: what a descriptor learns, learned on the training split."""
-    path = session_dir() / "training" / "global" / descriptor / "model.npz"
+    path = _file(layout().fitted_model(descriptor))
     spec = DescriptorSpec.from_config(descriptor, config()["descriptors"][descriptor],
                                       config()["seed"])
-    stages.fit_global_descriptor(datasets=list(training_split()), model=str(path),
+    stages.fit_global_descriptor(datasets=list(training_split()), model=path,
                                  descriptor=spec, threads=THREADS)
-    return str(path)
+    return path
 
 
 # -- checks shared by the tests ---------------------------------------------------------------
