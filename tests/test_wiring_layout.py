@@ -89,7 +89,8 @@ def test_paths_sit_under_their_roots_and_the_run_folder():
     assert layout.figure("retrieval", "png") == "/r/runs/paper/figures/retrieval.png"
     assert layout.gallery("aachen", 5) == "/r/runs/paper/gallery/aachen/k5"
     assert layout.log("tables", "cost") == "/l/tables/cost.log"
-    assert layout.benchmark("aachen", "task2a/gem_sift_1of2") == "/c/aachen/task2a/gem_sift_1of2.tsv"
+    assert layout.benchmark("aachen", "task2a/gem_sift_1of2") == \
+        "/c/aachen/task2a/gem_sift_1of2.tsv"
 
 
 def test_task1_jobs_have_one_folder_per_descriptor_task2_jobs_one_per_feature():
@@ -99,7 +100,8 @@ def test_task1_jobs_have_one_folder_per_descriptor_task2_jobs_one_per_feature():
     assert layout.job_files("d", "task2a", "gem", "sift")["errors"] == \
         "results/d/task2a/gem/sift/errors.csv"
     # A run's submission lies below its job, one folder per method or feature and k.
-    assert layout.submission("d", "task1", "gem", "csi", 3) == "results/d/task1/gem/csi/k3/submission.txt"
+    assert layout.submission("d", "task1", "gem", "csi", 3) == \
+        "results/d/task1/gem/csi/k3/submission.txt"
 
 
 def test_names_that_are_no_layout_file_are_refused():
@@ -117,8 +119,9 @@ def test_a_retrieval_database_list_names_its_descriptor_back():
     assert Layout.descriptor_of_database_list("groundtruth") is None
     # Its index sits beside the parts' folder, which holds the retrieval's matches.
     layout = Layout()
+    part = layout.retrieval_matches("d", "sift", "netvlad-4096", "database", "1of2")
     assert Path(layout.match_index("d", "sift", listed)).with_suffix("") == \
-        Path(layout.retrieval_matches("d", "sift", "netvlad-4096", "database", "1of2")).parent / "database"
+        Path(part).parent / "database"
 
 
 def test_a_heavy_job_keeps_the_wildcards_it_is_not_given():

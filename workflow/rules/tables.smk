@@ -48,7 +48,8 @@ def table_targets():
 rule localization_table:
     """Gather every run's accuracy into one table."""
     input:
-        parts=list(dict.fromkeys(LAYOUT.job_file(*run[:4], "accuracy") for run in evaluated_runs())),
+        parts=list(dict.fromkeys(LAYOUT.job_file(*run[:4], "accuracy")
+                                 for run in evaluated_runs())),
     output:
         table=report(LOCALIZATION_TABLE, category="Tables", caption="../report/localization.rst"),
     log:

@@ -90,7 +90,8 @@ class Layout:
 
     def _retrieval(self, dataset: str, descriptor: str, for_task1: bool) -> str:
         # Task 1's oracle ranking sits beside the oracle's own under the name <oracle>@task1.
-        return f"{self.dataset_folder(dataset)}/retrieval/{descriptor}{'@task1' if for_task1 else ''}"
+        suffix = "@task1" if for_task1 else ""
+        return f"{self.dataset_folder(dataset)}/retrieval/{descriptor}{suffix}"
 
     def ranking(self, dataset: str, descriptor: str, for_task1: bool = False) -> str:
         """A descriptor's ranked top-K database images per query (``for_task1``: the ranking of
