@@ -83,12 +83,12 @@ def _retrieval(queries, database, dim, top_k, chunk_size, seed) -> None:
     rank_database(q, db, top_k, chunk_size)
 
 
-def _map_building(dataset, features, config, threads, folder) -> None:
-    from pathlib import Path
+def _map_building(dataset, features, config, threads, results, name) -> None:
+    from locbench.wiring.layout import Layout
 
     from .timings import _build_map
 
-    _build_map(dataset, features, config, threads, Path(folder), {})
+    _build_map(dataset, features, config, threads, Layout(results=results), name, {})
 
 
 def _task2(task, inputs, config, ks, folder) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from locbench.features_io import LocalFeatureReader, read_matches
 from locbench.io_utils import atomic_write_text
+from locbench.wiring.layout import Layout
 
 from . import REPO
 from .jobs import bench_job_fixed_cost, write_job_inputs
@@ -26,7 +27,8 @@ from .report import check_targets, plot_performance, read_csv, summary_table, wr
 from .strecha import bench_r2d2_precision, strecha_entry
 from .timings import (bench_descriptors, bench_local_features, bench_localization,
                       bench_map_building, bench_matching, bench_retrieval, bench_snakemake,
-                      largest_block_entries, load_config, make_scene, sift_features)
+                      largest_block_entries, load_config, make_scene, map_dataset,
+                      sift_features, ONE_PART, SCENE)
 
 
 def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: int = 1,
@@ -78,10 +80,11 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
 
     with tempfile.TemporaryDirectory(prefix="locbench-perf.") as tmp:
         tmp = Path(tmp)
+        layout = Layout(results=tmp / "results", logs=tmp / "logs", costs=tmp / "costs")
         log(f"scene: {plan.scene}, {plan.n_mapping} mapping + {plan.n_query} query images, "
             f"{plan.width}x{plan.height}")
         t0 = time.perf_counter()
-        dataset, dataset_path = make_scene(plan, tmp / "scene")
+        dataset, dataset_path = make_scene(plan, layout)
         rec.add("setup", "generate_scene", "images", plan.n_mapping + plan.n_query, "seconds",
                 time.perf_counter() - t0, "s", note=f"{plan.scene} seed {plan.scene_seed}, one run")
 
@@ -95,7 +98,8 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
                                          uncapped_budget=budget)
         precision_skipped = "" if precision else strecha_entry(config, repo_root)[1]
 
-        features_path = str(tmp / "sift.h5")
+        features_path = layout.features(SCENE, "sift")
+        Path(features_path).parent.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         sift_features(config, dataset_path, features_path, threads)
         rec.add("setup", "sift all images", "images", len(dataset.images), "seconds",
@@ -115,7 +119,7 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             retrieval = bench_retrieval(rec, plan, config, seed, threads)
             phase("map building")
             model = bench_map_building(rec, plan, config, dataset, features_path, threads,
-                                       tmp / "maps")
+                                       layout)
             phase("task 2a / 2b")
             loc = bench_localization(rec, plan, config, dataset, features, model,
                                      matching["seconds"] / matching["pairs"], threads,
@@ -123,14 +127,14 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             sift_kp = float(np.mean([len(features[im.name]) for im in dataset.mapping]))
         phase("job fixed cost")
         inputs = write_job_inputs(dataset, dataset_path, features_path, loc,
-                                  str(tmp / "maps" / "map.h5"), str(tmp / "maps" / "index.npz"),
+                                  *largest_map_files(plan, layout),
                                   tmp / "jobs")
         job_cost = bench_job_fixed_cost(rec, config, inputs, repo_root, plan.job_repeats)
         phase("peak memory (one child process per stage)")
         memory = bench_memory(rec, memory_runs(plan, config, dataset, descriptors,
                                                features_measured, features_path, matched,
                                                matching, retrieval, inputs, threads, seed,
-                                               tmp))
+                                               tmp, layout))
         held = [len(read_matches(path).matches) for path in inputs.matches]
         n_map = plan.map_sizes[-1]
         # The measured runs' sizes, from which the projection grows each stage's memory.
@@ -187,6 +191,12 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
             "machine_info": machine}
 
 
+def largest_map_files(plan: Plan, layout: Layout) -> tuple[str, str]:
+    """The matches and the track index of the largest map bench_map_building built."""
+    name = map_dataset(plan.map_sizes[-1])
+    return layout.match_part(name, "sift", "map", ONE_PART), layout.map_index(name, "sift")
+
+
 def machine_line(machine: dict) -> str:
     """The machine in words, with its load: a shared machine's numbers say so."""
     return (f"{machine['cpu_model']}, {machine['usable_cpus']} CPUs, "
@@ -233,7 +243,7 @@ def pairs_per_image(dataset, section: dict) -> float:
 
 
 def memory_runs(plan, config, dataset, descriptors, features, features_path, matched, matching,
-                retrieval, inputs, threads, seed, tmp: Path) -> list:
+                retrieval, inputs, threads, seed, tmp: Path, layout: Layout) -> list:
     """(stage, size_name, size, work, kwargs) of each stage's largest measured run."""
     runs = []
     pool = [im.path for im in dataset.queries + dataset.mapping]
@@ -261,8 +271,9 @@ def memory_runs(plan, config, dataset, descriptors, features, features_path, mat
                   "chunk_size": retrieval["chunk_size"], "seed": seed}))
     n = plan.map_sizes[-1]
     runs.append(("map_building", "database images", n, "map_building",
-                 {"dataset": str(tmp / "maps" / f"dataset-{n}.json"), "features": features_path,
-                  "config": config, "threads": threads, "folder": str(tmp / "memory-map")}))
+                 {"dataset": layout.dataset_json(map_dataset(n)), "features": features_path,
+                  "config": config, "threads": threads, "results": str(tmp / "memory-map"),
+                  "name": map_dataset(n)}))
     for task in ("task2a", "task2b"):
         (tmp / f"memory-{task}").mkdir(parents=True, exist_ok=True)
         runs.append((task, "queries", len(dataset.queries), "task2",

@@ -21,6 +21,9 @@ from locbench.dataset import Dataset
 from locbench.options import (FeatureSpec, FrustumOptions, LocalModelOptions, MatchingOptions,
                               PoseEstimationOptions, SyntheticSceneOptions, TriangulationOptions)
 
+from locbench.sharding import part_names
+from locbench.wiring.layout import Layout
+
 from .machine import set_compute_threads
 from .measure import Measurement, Recorder, load_average, measure, measure_kernel
 from .plan import DESCRIPTOR_KINDS, FEATURE_NAMES, FEATURE_VARIANTS, PerfError, Plan
@@ -51,25 +54,42 @@ def _entry(config: dict, section: str, name: str, repo_root: Path) -> dict:
     return entry
 
 
-def make_scene(plan: Plan, folder: Path) -> tuple[Dataset, str]:
+# The harness's files are the workflow's, in its layout under a temporary results root: the
+# scene is the dataset SCENE; each map it builds, of the scene's first n mapping images, the
+# dataset map_dataset(n); a dataset's shards are all 1, as in the default config.
+SCENE = "scene"
+(ONE_PART,) = part_names(1)
+
+
+def map_dataset(n_mapping: int) -> str:
+    """The name of the dataset of the scene's first ``n_mapping`` mapping images."""
+    return f"{SCENE}-{n_mapping}"
+
+
+def _made(path: str) -> str:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def make_scene(plan: Plan, layout: Layout) -> tuple[Dataset, str]:
     """The plan's synthetic scene, generated and imported by the workflow's stages."""
     entry = {"format": "synthetic", "scene": plan.scene, "seed": plan.scene_seed,
              "n_mapping": plan.n_mapping, "n_query": plan.n_query, "width": plan.width,
              "height": plan.height, "layout": {}}
-    kapture = folder / "kapture"
-    stages.generate_synthetic_scene(kapture=str(kapture),
+    kapture = layout.synthetic_kapture(SCENE)
+    stages.generate_synthetic_scene(kapture=kapture,
                                     scene=SyntheticSceneOptions.from_config(entry))
-    path = str(folder / "dataset.json")
-    stages.import_dataset(dataset=path, name=f"perf-{plan.scene}", entry=entry,
-                          kapture=str(kapture))
+    path = _made(layout.dataset_json(SCENE))
+    stages.import_dataset(dataset=path, name=f"perf-{plan.scene}", entry=entry, kapture=kapture)
     return Dataset.read(path), path
 
 
-def sub_dataset(dataset: Dataset, n_mapping: int, path: Path) -> str:
+def sub_dataset(dataset: Dataset, n_mapping: int, path: str) -> str:
     """A dataset file holding the first ``n_mapping`` mapping images (and no query)."""
     images = dataset.mapping[:n_mapping]
-    Dataset(f"{dataset.name}-{n_mapping}", dataset.cameras, images, dataset.subsets).write(path)
-    return str(path)
+    Dataset(f"{dataset.name}-{n_mapping}", dataset.cameras, images,
+            dataset.subsets).write(_made(path))
+    return path
 
 
 def clear_descriptor_caches() -> int:
@@ -311,15 +331,17 @@ def bench_retrieval(rec: Recorder, plan: Plan, config: dict, seed: int, threads:
     return out
 
 
-def _build_map(dataset_path: str, features: str, config: dict, threads: int, folder: Path,
-               parts: dict):
-    """The workflow's map stages on one dataset file: map_pairs, match_features (with the
-    verification of database pairs), build_global_map."""
+def _build_map(dataset_path: str, features: str, config: dict, threads: int, layout: Layout,
+               name: str, parts: dict):
+    """The workflow's map stages on one dataset file (the layout's dataset ``name``):
+    map_pairs, match_features (with the verification of database pairs), build_global_map."""
     from locbench.sfm import read_model
 
     data = Dataset.read(dataset_path)
-    pairs, matches = str(folder / "map.txt"), str(folder / "map.h5")
-    model, stats, index = str(folder / "model"), str(folder / "stats.json"), str(folder / "index.npz")
+    pairs = _made(layout.pairs(name, "map"))
+    matches = _made(layout.match_part(name, "sift", "map", ONE_PART))
+    model, stats = layout.map_model(name, "sift"), _made(layout.map_stats(name, "sift"))
+    index = layout.map_index(name, "sift")
     t0 = time.perf_counter()
     stages.map_pairs(dataset=dataset_path, pairs=pairs,
                      options=FrustumOptions.from_config(config["global_map"]))
@@ -344,14 +366,16 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, fol
 
 
 def bench_map_building(rec: Recorder, plan: Plan, config: dict, dataset, features: str,
-                       threads: int, work_dir: Path):
-    work_dir.mkdir(parents=True, exist_ok=True)
-    subsets = {n: sub_dataset(dataset, n, work_dir / f"dataset-{n}.json") for n in plan.map_sizes}
-    _build_map(subsets[plan.map_sizes[0]], features, config, threads, work_dir, {})
+                       threads: int, layout: Layout):
+    subsets = {n: sub_dataset(dataset, n, layout.dataset_json(map_dataset(n)))
+               for n in plan.map_sizes}
+    first = plan.map_sizes[0]
+    _build_map(subsets[first], features, config, threads, layout, map_dataset(first), {})
     model = None
     for n in plan.map_sizes:
         parts: dict[str, list] = {}
-        m = measure(lambda: _build_map(subsets[n], features, config, threads, work_dir, parts),
+        m = measure(lambda: _build_map(subsets[n], features, config, threads, layout,
+                                       map_dataset(n), parts),
                     plan.repeats, 0)
         model, n_pairs = m.result
         note = "stages map_pairs + match_features + build_global_map"
@@ -540,4 +564,5 @@ def sift_features(config: dict, dataset_path: str, features: str, threads: int) 
 __all__ = ["LocalizationBench", "bench_descriptors", "bench_local_features",
            "bench_localization", "bench_map_building", "bench_matching", "bench_retrieval",
            "bench_snakemake", "feature_params", "interleaved_queries", "largest_block_entries",
-           "load_config", "make_scene", "matmul_rates", "sift_features", "sub_dataset"]
+           "load_config", "make_scene", "map_dataset", "matmul_rates", "sift_features",
+           "sub_dataset", "SCENE", "ONE_PART"]
