@@ -2,17 +2,23 @@
 
 Each method of ``Run`` calls the stage function of one rule (locbench.stages) with the options
 the rule passes (locbench.wiring.options.stage_options) for config/config.yaml, validated
-against config/schema.yaml as the Snakefile does, so that the tests check what a user of
+against config/schema.yaml as the Snakefile does, and writes the file the workflow's own
+layout (locbench.wiring.layout) names, so that the tests check what a user of
 ``snakemake all`` gets. What is deliberately different:
 
-- a run keeps its outputs in a per-session temporary folder and computes each one once
-  (``functools.lru_cache`` on the constructors), so that test_acceptance_retrieval, _maps and
-  _localization share SIFT, DenseVLAD, the matches and the maps when they run in one session;
+- a run keeps its outputs in a per-session temporary folder, the layout's results root, and
+  computes each one once (``functools.lru_cache`` on the constructors), so that
+  test_acceptance_retrieval, _maps and _localization share SIFT, DenseVLAD, the matches and the
+  maps when they run in one session;
 - a run's dataset is added to the configuration (``defaults.config_with_dataset``) at the
   size a test asks for;
-- a localization run computes the tested method and k only, and the retrieval shards hold only
-  the pairs that k needs (the workflow matches those of the grid's largest k). Each pair is matched independently of the others, so the matches of
-  those pairs, and every result at that k, are the same;
+- a localization job computes the tested method and k only, so its files sit in that cell's
+  folder (the workflow's job files, one folder up, hold every k); the retrieval shards hold only
+  the pairs that k needs (the workflow matches those of the grid's largest k), filed as the
+  retrieval of ``<descriptor>-k<k>``. Each pair is matched independently of the others, so the
+  matches of those pairs, and every result at that k, are the same;
+- a covisibility ground truth from the other source than the workflow's for the dataset is
+  kept beside it as ``<kind>_<source>``;
 - compute threads default to 2, or fewer where the machine has fewer cores
   (LOCBENCH_TEST_THREADS overrides): the tests run one at a time, and on the 2-core CI machine
   a one-thread stage left the second core idle (results do not depend on it: the acceptance
@@ -40,6 +46,8 @@ from locbench.query_results import read_query_poses
 from locbench.relevance import read_relevance
 from locbench.retrieval import ORACLE_RELEVANCE, read_retrieval
 from locbench.sfm import read_model
+from locbench.sharding import part_names
+from locbench.wiring.layout import Layout
 from locbench.wiring.options import stage_options
 
 from .defaults import config, config_with_dataset
@@ -50,10 +58,28 @@ THREADS = max(1, int(os.environ.get("LOCBENCH_TEST_THREADS",
 RETRIEVAL_KS = (1, 2, 3, 5, 10)
 
 
+# A job's one query shard, and the one matching part of the map's pairs: the workflow's names
+# for a dataset whose `shards` are all 1 (the default's).
+(ONE_PART,) = part_names(1)
+
+
 @functools.lru_cache(maxsize=None)
 def session_dir() -> Path:
     path = Path(tempfile.mkdtemp(prefix="locbench-acceptance-"))
     atexit.register(shutil.rmtree, path, True)
+    return path
+
+
+@functools.lru_cache(maxsize=None)
+def layout() -> Layout:
+    """The workflow's layout with the session's folder as its root."""
+    root = session_dir()
+    return Layout(results=root, logs=root / "logs", costs=root / "costs", run="acceptance")
+
+
+def _file(path: str) -> str:
+    """A layout path whose folder exists, for a stage to write."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     return path
 
 
@@ -69,9 +95,8 @@ class Run:
         self.entry = entry
         self.kapture_root = kapture_root  # synthetic scenes: the generator's kapture (exact GT)
         self.config = config_with_dataset(name, entry)
-        self.root = session_dir() / name
-        self.root.mkdir(parents=True, exist_ok=True)
-        self.dataset_path = self.root / "dataset.json"
+        self.layout = layout()
+        self.dataset_path = _file(self.layout.dataset_json(name))
         stages.import_dataset(dataset=str(self.dataset_path), name=name,
                               kapture=None if kapture_root is None else str(kapture_root),
                               **self.options("import_dataset"))
@@ -83,10 +108,9 @@ class Run:
             self._cache[key] = compute()
         return self._cache[key]
 
-    def _path(self, *parts) -> str:
-        path = self.root.joinpath(*parts)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return str(path)
+    def _output(self, where, *args, **kwargs) -> str:
+        """This dataset's file ``where`` of the layout (its folder made), for a stage to write."""
+        return _file(where(self.name, *args, **kwargs))
 
     def options(self, rule: str, **wildcards) -> dict:
         """What the rule passes its stage for this dataset (``wildcards``: descriptor, feature)."""
@@ -97,7 +121,7 @@ class Run:
     def features_path(self, feature: str = "sift") -> str:
         """extract_local_features"""
         def compute():
-            path = self._path("features", f"{feature}.h5")
+            path = self._output(self.layout.features, feature)
             stages.extract_local_features(
                 dataset=str(self.dataset_path), features=path, threads=THREADS,
                 **self.options("extract_local_features", feature=feature))
@@ -107,7 +131,7 @@ class Run:
     def pairs_path(self, shard: str) -> str:
         """map_pairs (pairs/map.txt, database only) or ground_truth_pairs (pairs/groundtruth.txt)."""
         def compute():
-            path = self._path("pairs", f"{shard}.txt")
+            path = self._output(self.layout.pairs, shard)
             rule = "ground_truth_pairs" if shard == "groundtruth" else "map_pairs"
             getattr(stages, rule)(dataset=str(self.dataset_path), pairs=path, **self.options(rule))
             return path
@@ -116,9 +140,9 @@ class Run:
     def frustum_pairs(self, include_queries: bool) -> list[tuple[str, str]]:
         return read_pairs(self.pairs_path("groundtruth" if include_queries else "map"))
 
-    def _match(self, shard: str, pairs_path: str, feature: str) -> str:
+    def _match(self, shard: str, pairs_path: str, feature: str, path: str) -> str:
         """match_features on one shard of pairs (the GT shard may verify query pairs)."""
-        path = self._path("matches", feature, f"{shard}.h5")
+        path = _file(path)
         stages.match_features(dataset=str(self.dataset_path), features=self.features_path(feature),
                               pairs=pairs_path, matches=path, feature=feature,
                               **self.options("match_features", feature=feature),
@@ -126,20 +150,25 @@ class Run:
         return path
 
     def matches_path(self, shard: str, feature: str = "sift") -> str:
-        """matches/{feature}/map.h5 or groundtruth.h5"""
+        """The matches of the map's or the ground truth's pairs, in one part (its own index)."""
+        path = self.layout.match_part(self.name, feature, shard, ONE_PART)
         return self._once(("matches", shard, feature),
-                          lambda: self._match(shard, self.pairs_path(shard), feature))
+                          lambda: self._match(shard, self.pairs_path(shard), feature, path))
 
     def model_path(self, shard: str = "map", feature: str = "sift") -> tuple[str, dict]:
         """build_global_map (shard map) or ground_truth_model: the model and its stats."""
         def compute():
             import json
 
-            folder = self._path("maps" if shard == "map" else "ground_truth",
-                                f"{shard}_{feature}_model")
-            stats = folder + "_stats.json"
-            rule, index = (("build_global_map", {"index": folder + "_index.npz"})
-                           if shard == "map" else ("ground_truth_model", {}))
+            if shard == "map":
+                folder = self.layout.map_model(self.name, feature)
+                stats = self._output(self.layout.map_stats, feature)
+                rule, index = "build_global_map", {"index": self.layout.map_index(self.name,
+                                                                                  feature)}
+            else:
+                folder = self.layout.ground_truth_model(self.name, feature)
+                stats = self._output(self.layout.ground_truth_model_stats, feature)
+                rule, index = "ground_truth_model", {}
             getattr(stages, rule)(
                 dataset=str(self.dataset_path), features=self.features_path(feature),
                 pairs=self.pairs_path(shard), matches=self.matches_path(shard, feature),
@@ -148,6 +177,11 @@ class Run:
             with open(stats) as f:
                 return folder, json.load(f)
         return self._once(("model", shard, feature), compute)
+
+    def map_index_path(self, feature: str = "sift") -> str:
+        """build_global_map's index of the map's tracks (the map built first)."""
+        self.model_path("map", feature)
+        return self.layout.map_index(self.name, feature)
 
     def model(self, shard: str = "map", feature: str = "sift"):
         """(pycolmap.Reconstruction read back from disk, stats.json's content)."""
@@ -163,11 +197,14 @@ class Run:
         for synthetic scenes) or "model" (the known-pose triangulation of database and query
         images; what it uses for real data). Default: what the workflow uses for this dataset.
         """
+        workflow_source = "exact" if self.kapture_root is not None else "model"
         if kind == "covisibility" and source is None:
-            source = "exact" if self.kapture_root is not None else "model"
+            source = workflow_source
 
         def compute():
-            path = self._path("ground_truth", f"{kind}{'_' + source if source else ''}.h5")
+            other_source = kind == "covisibility" and source != workflow_source
+            path = self._output(self.layout.relevance,
+                                f"{kind}_{source}" if other_source else kind)
             if kind == "pose":
                 stages.pose_relevance(dataset=str(self.dataset_path), relevance=path,
                                       **self.options("pose_relevance"))
@@ -196,7 +233,7 @@ class Run:
     def descriptors_path(self, descriptor: str) -> str:
         """fit_global_descriptor (on the training split) + encode_global_descriptors"""
         def compute():
-            path = self._path("global", descriptor, "descriptors.h5")
+            path = self._output(self.layout.global_descriptors, descriptor)
             stages.encode_global_descriptors(dataset=str(self.dataset_path),
                                              model=fitted_model(descriptor), descriptors=path,
                                              threads=THREADS,
@@ -214,9 +251,9 @@ class Run:
                 inputs["relevance"] = self.relevance_path(spec.params.get("relevance", ORACLE_RELEVANCE))
             elif spec.kind != "random":
                 inputs["descriptors"] = self.descriptors_path(descriptor)
-            path = self._path("retrieval", f"{descriptor}.h5")
+            path = self._output(self.layout.ranking, descriptor)
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
-                            pairs=self._path("retrieval", f"{descriptor}_pairs.txt"),
+                            pairs=self.layout.ranking_pairs(self.name, descriptor),
                             **self.options("retrieve", descriptor=descriptor), **inputs)
             return path
         return self._once(("retrieval", descriptor), compute)
@@ -229,9 +266,9 @@ class Run:
             return self.retrieval_path(descriptor)
 
         def compute():
-            path = self._path("retrieval", f"{descriptor}@task1.h5")
+            path = self._output(self.layout.ranking, descriptor, for_task1=True)
             stages.retrieve(dataset=str(self.dataset_path), ranking=path,
-                            pairs=self._path("retrieval", f"{descriptor}@task1_pairs.txt"),
+                            pairs=self.layout.ranking_pairs(self.name, descriptor, for_task1=True),
                             **self.options("retrieve_for_task1", descriptor=descriptor))
             return path
         return self._once(("retrieval@task1", descriptor), compute)
@@ -241,7 +278,7 @@ class Run:
 
     def retrieval_metrics(self, descriptor: str, ks=RETRIEVAL_KS) -> list[dict]:
         """retrieval_metrics: rows {relevance, subset, k, P@k, R@k, n_queries, ...}."""
-        path = self._path("retrieval", f"{descriptor}_metrics.csv")
+        path = self._output(self.layout.retrieval_metrics, descriptor)
         stages.retrieval_metrics(dataset=str(self.dataset_path),
                                  ranking=self.retrieval_path(descriptor),
                                  covisibility=self.relevance_path("covisibility"),
@@ -261,25 +298,29 @@ class Run:
         pairs (not verified: localization never sees query poses) and the database pairs
         among the top k (verified), less the map's pairs; their two match files."""
         def compute():
-            shard = f"retrieval-{descriptor}-k{k}"
-            pairs = {side: self._path("pairs", f"{shard}-{side}.txt")
+            label = f"{descriptor}-k{k}"
+            pairs = {side: self._output(self.layout.retrieval_pairs, label, side)
                      for side in ("query", "database")}
             stages.retrieval_pairs(map_pairs=self.pairs_path("map"),
                                    rankings=[self.retrieval_path(descriptor)],
                                    query_pairs=pairs["query"], database_pairs=pairs["database"],
                                    query_k=k, local_sfm_k=k)
-            return [self._match(f"{shard}-{side}", path, feature)
+            return [self._match(f"retrieval-{label}-{side}", path, feature,
+                                self.layout.retrieval_matches(self.name, feature, label, side,
+                                                              ONE_PART))
                     for side, path in pairs.items()]
         return self._once(("retrieval_shard", descriptor, k, feature), compute)
 
     def _run_outputs(self, task: str, descriptor: str, variant: str, k: int):
         """The files of a job serving one cell (the workflow's job files), its submission, and
         the cell's method and k (the key of its rows)."""
-        folder = Path(self._path(task, descriptor, variant, f"k{k}", "poses.csv")).parent
+        submission = self._output(self.layout.submission, task, descriptor, variant, k)
+        folder = Path(self.layout.cell_folder(self.name, task, descriptor, variant, k))
         method, _ = cell_labels(task, variant)
-        return SimpleNamespace(**{part: str(folder / f"{part}.csv")
-                                  for part in ("poses", "errors", "accuracy")},
-                               submission=str(folder / "submission.txt"), method=method, k=k)
+        return SimpleNamespace(**{name: str(folder / Path(path).name) for name, path in
+                                  self.layout.job_files(self.name, task, descriptor,
+                                                        variant).items()},
+                               submission=submission, method=method, k=k)
 
     def _write_submission(self, outputs) -> None:
         stages.write_submission(poses=outputs.poses, method=outputs.method, k=outputs.k,
@@ -292,15 +333,14 @@ class Run:
             outputs = self._run_outputs(task, descriptor, feature, k)
             # One query shard holding every query, gathered into the job files as the
             # workflow's gather_localization does.
-            shard = str(Path(outputs.poses).with_name("shard-1of1.csv"))
+            shard = _file(str(Path(outputs.poses).parent / "shards" / f"{ONE_PART}.csv"))
             common = dict(dataset=str(self.dataset_path), features=self.features_path(feature),
                           ranking=self.retrieval_path(descriptor),
                           matches=[self.matches_path("map", feature),
                                    *self.retrieval_shard(descriptor, k, feature)],
                           descriptor=descriptor, feature=feature, poses=shard)
             if task == "task2b":
-                folder, _ = self.model_path("map", feature)
-                stages.localize_global_map(index=folder + "_index.npz", **common,
+                stages.localize_global_map(index=self.map_index_path(feature), **common,
                                            **{**self.options("localize_global_map"), "ks": [k]})
             else:
                 stages.localize_local_sfm(**common,
@@ -364,7 +404,7 @@ def synthetic_run(kind: str, seed: int, n_mapping: int, n_query: int, width: int
                   height: int) -> Run:
     """generate_synthetic_scene + import_dataset for a scene of the given size."""
     name = f"synthetic-{kind}-{seed}-{n_mapping}x{n_query}-{width}x{height}"
-    kapture_root = session_dir() / name / "kapture"
+    kapture_root = Path(layout().synthetic_kapture(name))
     entry = {"format": "synthetic", "scene": kind, "seed": seed, "n_mapping": n_mapping,
              "n_query": n_query, "width": width, "height": height, "layout": {}}
     stages.generate_synthetic_scene(kapture=str(kapture_root), **stage_options(
@@ -389,26 +429,24 @@ def training_split() -> tuple[str, ...]:
     paths = []
     for name in config()["grid"]["training"]:
         entry = {**config()["datasets"][name], **TRAINING_SIZE}
-        root = session_dir() / name
         sized = config_with_dataset(name, entry)
-        stages.generate_synthetic_scene(kapture=str(root / "kapture"),
+        kapture, dataset = layout().synthetic_kapture(name), _file(layout().dataset_json(name))
+        stages.generate_synthetic_scene(kapture=kapture,
                                         **stage_options("generate_synthetic_scene", sized, name))
-        stages.import_dataset(dataset=str(root / "dataset.json"), name=name,
-                              kapture=str(root / "kapture"),
+        stages.import_dataset(dataset=dataset, name=name, kapture=kapture,
                               **stage_options("import_dataset", sized, name))
-        paths.append(str(root / "dataset.json"))
+        paths.append(dataset)
     return tuple(paths)
 
 
 @functools.lru_cache(maxsize=None)
 def fitted_model(descriptor: str) -> str:
     """fit_global_descriptor: what a descriptor learns, learned on the training split."""
-    path = session_dir() / "training" / "global" / descriptor / "model.npz"
-    stages.fit_global_descriptor(datasets=list(training_split()), model=str(path),
-                                 threads=THREADS,
+    path = _file(layout().fitted_model(descriptor))
+    stages.fit_global_descriptor(datasets=list(training_split()), model=path, threads=THREADS,
                                  **stage_options("fit_global_descriptor", config(),
                                                  descriptor=descriptor))
-    return str(path)
+    return path
 
 
 # -- checks shared by the tests ---------------------------------------------------------------

@@ -11,8 +11,8 @@ rule approximate_poses:
     """Approximate each query pose from its top-k retrieved poses with EWB, BDI and CSI, for every k."""
     input:
         dataset=dataset_json,
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
-        descriptors=f"{RESULTS}/{{dataset}}/global/{{descriptor}}/descriptors.h5",
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
+        descriptors=LAYOUT.global_descriptors("{dataset}", "{descriptor}"),
     output:
         **job_outputs("task1"),
     wildcard_constraints:
@@ -20,7 +20,7 @@ rule approximate_poses:
     params:
         options=stage_options("approximate_poses", config),
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "task1/{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -41,7 +41,7 @@ rule approximate_poses_of_bound:
     params:
         options=stage_options("approximate_poses_of_bound", config),
     log:
-        f"{LOGS}/{{dataset}}/task1/{{descriptor}}.log",
+        LAYOUT.log("{dataset}", "task1/{descriptor}"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -59,8 +59,8 @@ rule localize_local_sfm:
     """Localize one shard of the queries against local models of their top-k retrieved images."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
         matches=lambda w: (query_match_parts(w.dataset, w.feature, w.descriptor, w.part)
                            + database_match_indexes(w.dataset, w.feature, w.descriptor)),
     output:
@@ -68,9 +68,9 @@ rule localize_local_sfm:
     params:
         options=lambda w: stage_options("localize_local_sfm", config, w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.log",
+        job_log("localize_local_sfm"),
     benchmark:
-        f"{COSTS}/{{dataset}}/task2a/{{descriptor}}_{{feature}}_{{part}}.tsv"
+        job_benchmark("localize_local_sfm")
     threads: 1
     resources:
         mem_mb=4000,
@@ -88,18 +88,18 @@ rule localize_global_map:
     """Localize one shard of the queries against the global map through their top-k retrieved images."""
     input:
         dataset=dataset_json,
-        features=f"{RESULTS}/{{dataset}}/features/{{feature}}.h5",
-        ranking=f"{RESULTS}/{{dataset}}/retrieval/{{descriptor}}.h5",
+        features=LAYOUT.features("{dataset}", "{feature}"),
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
         matches=lambda w: query_match_parts(w.dataset, w.feature, w.descriptor, w.part),
-        index=f"{RESULTS}/{{dataset}}/maps/{{feature}}/index.npz",
+        index=LAYOUT.map_index("{dataset}", "{feature}"),
     output:
         poses=localization_shard("task2b"),
     params:
         options=stage_options("localize_global_map", config),
     log:
-        f"{LOGS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.log",
+        job_log("localize_global_map"),
     benchmark:
-        f"{COSTS}/{{dataset}}/task2b/{{descriptor}}_{{feature}}_{{part}}.tsv"
+        job_benchmark("localize_global_map")
     threads: 1
     resources:
         mem_mb=4000,
@@ -121,7 +121,7 @@ rule gather_localization:
     params:
         options=stage_options("gather_localization", config),
     log:
-        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{feature}}_gather.log",
+        LAYOUT.log("{dataset}", "{task}/{descriptor}_{feature}_gather"),
     threads: 1
     resources:
         mem_mb=2000,
@@ -142,9 +142,9 @@ def submission_method(wildcards):
 rule write_submission:
     """Write one cell's visuallocalization.net submission file from its job's poses."""
     input:
-        poses=lambda w: f"{job_dir(w.dataset, w.task, w.descriptor, w.variant)}/poses.csv",
+        poses=lambda w: LAYOUT.job_file(w.dataset, w.task, w.descriptor, w.variant, "poses"),
     output:
-        submission=f"{RESULTS}/{{dataset}}/{{task}}/{{descriptor}}/{{variant}}/k{{k}}/submission.txt",
+        submission=LAYOUT.submission("{dataset}", "{task}", "{descriptor}", "{variant}", "{k}"),
     wildcard_constraints:
         task="task1|task2a|task2b",
         variant=wildcard_pattern([*GRID.task1_methods, *FEATURES]),
@@ -152,7 +152,7 @@ rule write_submission:
         method=submission_method,
         options=lambda w: stage_options("write_submission", config, w.dataset),
     log:
-        f"{LOGS}/{{dataset}}/{{task}}/{{descriptor}}_{{variant}}_k{{k}}_submission.log",
+        LAYOUT.log("{dataset}", "{task}/{descriptor}_{variant}_k{k}_submission"),
     localrule: True
     threads: 1
     resources:
