@@ -1,5 +1,6 @@
 # Benchmarking image retrieval for visual localization (Pion et al., 3DV 2020), as a workflow.
-# The rules live in workflow/rules/, one file per stage; the library in workflow/scripts/locbench.
+# The rules live in workflow/rules/, one file per stage; the library in workflow/scripts/locbench;
+# what touches Snakemake's own objects (the run lock's hook) in workflow/lib.
 import gc
 import os
 import sys
@@ -28,6 +29,9 @@ configfile: DEFAULT_CONFIGFILE
 os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
 
 sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
+# Beside the library, not in it: locbench stays plain Python that job processes and tests import
+# without Snakemake, while these modules patch the workflow object.
+sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "lib"))
 from locbench import run_record  # noqa: E402
 
 # A config without `run` gets a run folder named after its config files (`my` for
@@ -57,7 +61,7 @@ except ConfigError as error:
 
 validate(config, os.path.join(workflow.basedir, "config", "schema.yaml"))
 
-from locbench.locks import guard_runs  # noqa: E402
+from locks import guard_runs  # noqa: E402
 
 
 def record_the_run(dryrun):

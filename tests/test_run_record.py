@@ -205,7 +205,7 @@ def plugin(dryrun):
 def test_guard_runs_calls_on_start_before_executing(tmp_path, monkeypatch):
     from snakemake.exceptions import WorkflowError
 
-    from locbench.locks import claim_folder, guard_runs
+    from locks import claim_folder, guard_runs
 
     monkeypatch.chdir(tmp_path)
     calls = []

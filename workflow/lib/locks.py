@@ -19,6 +19,10 @@ The kernel drops the lock when that process ends, however it ends. So:
 Only real runs take part (see :func:`guard_runs`): dry runs, ``--unlock``, ``--rulegraph``,
 ``--report`` and jobs run by Snakemake on cluster nodes or in job subprocesses neither wait for
 nor hold the lock.
+
+This module lives in workflow/lib, beside the rules and outside the library: :func:`guard_runs`
+wraps a method of Snakemake's workflow object, and the library (workflow/scripts/locbench)
+holds no Snakemake code.
 """
 from __future__ import annotations
 
@@ -262,8 +266,9 @@ def remove_stale_locks(workdir: str | os.PathLike = ".") -> list[str]:
 def remove_partial_files(root: str | os.PathLike) -> int:
     """Delete the temporary ``.<name>.*.part`` files that killed jobs left under ``root``.
 
-    Outputs are written to such files and renamed into place (io_utils.atomic_path), so a
-    leftover is never mistaken for a result; this only tidies up after a stale lock was found.
+    Outputs are written to such files and renamed into place (locbench's io_utils.atomic_path),
+    so a leftover is never mistaken for a result; this only tidies up after a stale lock was
+    found.
     """
     count = 0
     root = Path(root)
