@@ -671,6 +671,34 @@ def write_global_descriptors(path: str | os.PathLike, mapping_names: list[str],
             group.create_dataset("descriptors", data=desc)
 
 
+def normalised_global_descriptors(mapping, query, mapping_source: str,
+                                  query_source: str | None = None
+                                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(mapping, query) descriptors read from another tool's files as this project's global
+    descriptors files hold them: float32 rows of one dimension, L2-normalised (retrieval uses
+    dot products). FeatureFileError, naming the source, for a dimension mismatch, non-finite
+    values or an all-zero row. ``query_source``: where the queries came from, if not from
+    ``mapping_source``."""
+    query_source = query_source or mapping_source
+    mapping, query = np.asarray(mapping, np.float32), np.asarray(query, np.float32)
+    if mapping.shape[1] != query.shape[1]:
+        where = (mapping_source if query_source == mapping_source
+                 else f"{mapping_source} and {query_source}")
+        raise FeatureFileError(f"{where}: mapping descriptors have dimension {mapping.shape[1]}, "
+                               f"query descriptors {query.shape[1]}")
+    return (_l2_normalised(mapping, f"{mapping_source} (mapping)"),
+            _l2_normalised(query, f"{query_source} (query)"))
+
+
+def _l2_normalised(rows: np.ndarray, where: str) -> np.ndarray:
+    if not np.all(np.isfinite(rows)):
+        raise FeatureFileError(f"{where}: non-finite global descriptor values")
+    norms = np.linalg.norm(rows, axis=1, keepdims=True)
+    if np.any(norms == 0):
+        raise FeatureFileError(f"{where}: an all-zero global descriptor cannot be normalised")
+    return rows / norms
+
+
 def read_global_descriptors(path: str | os.PathLike) -> dict[str, tuple[list[str], np.ndarray]]:
     """{'mapping': (names, (N, D) float32), 'query': (names, (Q, D) float32)}"""
     out = {}

@@ -32,8 +32,9 @@ import h5py
 import numpy as np
 
 from .features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures, PairMatches,
-                          build_pair_matches, canonical_unique_pairs, read_global_descriptors,
-                          read_matches, write_global_descriptors, write_local_features)
+                          build_pair_matches, canonical_unique_pairs, normalised_global_descriptors,
+                          read_global_descriptors, read_matches, write_global_descriptors,
+                          write_local_features)
 from .io_utils import atomic_path
 
 # Add to hloc keypoints to get this project's (COLMAP) pixel convention; subtract to write.
@@ -121,9 +122,9 @@ def hloc_to_global_descriptors(src: str | os.PathLike, dst: str | os.PathLike,
                                mapping_names: list[str], query_names: list[str],
                                attrs: dict | None = None) -> None:
     """hloc global-features file -> this project's file (rows L2-normalised, names in order)."""
-    from .precomputed import read_precomputed_descriptors
-
-    mapping, query = read_precomputed_descriptors(src, mapping_names, query_names, layout="hloc")
+    mapping, query = normalised_global_descriptors(read_hloc_global_descriptors(src, mapping_names),
+                                                   read_hloc_global_descriptors(src, query_names),
+                                                   str(src))
     write_global_descriptors(dst, mapping_names, mapping, query_names, query,
                              attrs={"kind": "precomputed", "source": str(src), **(attrs or {})})
 

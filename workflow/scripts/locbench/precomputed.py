@@ -34,22 +34,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .features_io import FeatureFileError
+from .features_io import FeatureFileError, normalised_global_descriptors
+from .hloc import read_hloc_global_descriptors
 from .kapture_features import FeatureFolder, feature_types, find_feature_folder
 
 LAYOUTS = ("auto", "kapture", "locbench", "hloc", "vpr-methods-evaluation")
 VPR_FILES = ("database_descriptors.npy", "queries_descriptors.npy")
 VPR_EXTENSIONS = (".jpg", ".jpeg", ".png")
-
-
-def _l2(rows: np.ndarray, where: str) -> np.ndarray:
-    rows = np.asarray(rows, np.float32)
-    if not np.all(np.isfinite(rows)):
-        raise FeatureFileError(f"{where}: non-finite global descriptor values")
-    norms = np.linalg.norm(rows, axis=1, keepdims=True)
-    if np.any(norms == 0):
-        raise FeatureFileError(f"{where}: an all-zero global descriptor cannot be normalised")
-    return rows / norms
 
 
 # -- kapture ----------------------------------------------------------------------------------
@@ -224,7 +215,6 @@ def read_precomputed_descriptors(path: str | os.PathLike, mapping_names: list[st
             raise FeatureFileError(f"{query_path}: precomputed query descriptors not found")
         query = _read_one(query_path, layout, "query", query_names, feature_type,
                           vpr_database_folder, vpr_queries_folder)
-        where = f"{path} and {query_path}"
     else:
         kind = detect_layout(path) if layout == "auto" else layout
         if kind == "kapture":
@@ -234,11 +224,8 @@ def read_precomputed_descriptors(path: str | os.PathLike, mapping_names: list[st
                                 vpr_database_folder, vpr_queries_folder)
             query = _read_one(path, kind, "query", query_names, feature_type,
                               vpr_database_folder, vpr_queries_folder)
-        where = str(path)
-    if mapping.shape[1] != query.shape[1]:
-        raise FeatureFileError(f"{where}: mapping descriptors have dimension {mapping.shape[1]}, "
-                               f"query descriptors {query.shape[1]}")
-    return _l2(mapping, f"{path} (mapping)"), _l2(query, f"{query_path or path} (query)")
+    return normalised_global_descriptors(mapping, query, str(path),
+                                         str(query_path) if query_path is not None else None)
 
 
 def _read_one(path: Path, layout: str, role: str, names: list[str], feature_type,
@@ -247,7 +234,6 @@ def _read_one(path: Path, layout: str, role: str, names: list[str], feature_type
     if kind == "locbench":
         return _read_locbench(path, role, names)
     if kind == "hloc":
-        from .hloc import read_hloc_global_descriptors
         return read_hloc_global_descriptors(path, names)
     if kind == "vpr-methods-evaluation":
         return _read_vpr(path, role, names,
