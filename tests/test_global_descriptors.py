@@ -418,6 +418,7 @@ def test_backbone_maps_files_serve_netvlad_without_the_network(strecha_small, tm
     so the same fit and the same vectors; a map at another size is computed."""
     from locbench.global_descriptors import cnn
     from locbench.training import extract_features, save_features
+    from locbench.training.features import use_backbone_maps
 
     mapping, queries = strecha_small
     pairs = mapping + queries
@@ -431,7 +432,7 @@ def test_backbone_maps_files_serve_netvlad_without_the_network(strecha_small, tm
         fitted = fit_descriptor("netvlad", params, paths[:6], seed=3, threads=1)
         encoded = encode_images("netvlad", params, fitted, paths, threads=1)
     try:
-        assert cnn.use_backbone_maps([tmp_path / "maps.npz"]) == len(paths)
+        assert use_backbone_maps([tmp_path / "maps.npz"]) == len(paths)
 
         def no_network(path, max_side, layer):
             if max_side == 480:

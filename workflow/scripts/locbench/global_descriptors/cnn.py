@@ -75,20 +75,13 @@ def _local(fmap: np.ndarray) -> np.ndarray:
 _STORED_LOCALS: dict[tuple, np.ndarray] = {}
 
 
-def use_backbone_maps(paths) -> int:
-    """Serve ``local_descriptors`` of the images in these backbone-maps files from the files;
-    returns the number of images. The maps were computed on one thread (training.features),
-    as a one-thread job computes them here, so the descriptors come out the same."""
-    from ..training.features import BACKBONE_LAYER, load_features
-
-    n = 0
-    for path in paths:
-        maps = load_features(path)
-        for image_path, locals_ in zip(maps.image_paths, maps.locals):
-            key = (os.path.abspath(image_path), maps.max_side, BACKBONE_LAYER)
-            _STORED_LOCALS[key] = locals_
-            n += 1
-    return n
+def serve_local_descriptors(image_path: str, max_side: int, layer: str,
+                            locals_: np.ndarray) -> None:
+    """Serve ``local_descriptors(image_path, max_side, layer)`` from ``locals_`` ((C, H*W),
+    unit columns) instead of the network. Called by training.features.use_backbone_maps, which
+    reads the backbone-maps files: the file format is the training package's, this cache is
+    this module's, and the training package already imports this one."""
+    _STORED_LOCALS[(os.path.abspath(image_path), int(max_side), layer)] = locals_
 
 
 def local_descriptors(path: str, max_side: int, layer: str) -> np.ndarray:

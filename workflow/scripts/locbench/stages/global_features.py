@@ -15,7 +15,7 @@ log = logging.getLogger("locbench")
 
 def _use_backbone_maps(paths: list[str]) -> None:
     if paths:
-        from ..global_descriptors.cnn import use_backbone_maps
+        from ..training.features import use_backbone_maps
 
         log.info("backbone maps of %d images from %s", use_backbone_maps(paths),
                  ", ".join(paths))

@@ -130,6 +130,19 @@ def load_features(path: str | os.PathLike, max_side: int | None = None) -> Featu
                     shapes)
 
 
+def use_backbone_maps(paths) -> int:
+    """Serve ``cnn.local_descriptors`` of the images in these backbone-maps files from the
+    files; returns the number of images. The maps were computed on one thread, as a one-thread
+    job computes them in cnn, so the descriptors come out the same."""
+    n = 0
+    for path in paths:
+        maps = load_features(path)
+        for image_path, locals_ in zip(maps.image_paths, maps.locals):
+            cnn.serve_local_descriptors(image_path, maps.max_side, BACKBONE_LAYER, locals_)
+            n += 1
+    return n
+
+
 def stack(locals_: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
     """Pad to (N, 320, M_max) with a (N, M_max) float mask (images of other sizes have other
     numbers of locations; padded ones must not vote in the VLAD)."""
