@@ -8,7 +8,7 @@ read back).
 """
 import pytest
 
-from helpers import acceptance as wf
+from tools.harness import acceptance as wf
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow

@@ -9,7 +9,7 @@ map has thousands of points within 1.5 px. Run with ``-s`` for the maps' statist
 import numpy as np
 import pytest
 
-from helpers import acceptance as wf
+from tools.harness import acceptance as wf
 from locbench.geometry import quaternion_to_rotation
 from locbench.sfm import pose_from_rigid
 from locbench.synthetic import scene_extent

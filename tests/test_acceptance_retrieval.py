@@ -10,7 +10,7 @@ known-pose triangulation (its path for real data) against the generator's exact 
 import numpy as np
 import pytest
 
-from helpers import acceptance as wf
+from tools.harness import acceptance as wf
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from helpers import defaults
+from tools.harness import defaults
 from helpers import strecha_sfm as data
 from locbench.features_io import LocalFeatureReader, LocalFeatures, write_local_features
 from locbench.local_features import extract_features

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from helpers import defaults
+from tools.harness import defaults
 from helpers import strecha_sfm as data
 from locbench.dataset import Camera
 from locbench.features_io import LocalFeatures, build_pair_matches

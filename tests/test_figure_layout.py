@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers.defaults import config
+from tools.harness.defaults import config
 from helpers.figure_tables import grid_tables, write_tables
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure

@@ -6,7 +6,7 @@ import numpy as np
 import pycolmap
 import pytest
 
-from helpers import defaults
+from tools.harness import defaults
 from helpers import strecha_sfm as data
 from locbench.dataset import Camera
 from locbench.features_io import (LocalFeatureReader, LocalFeatures, build_pair_matches,

@@ -16,7 +16,7 @@ import torch
 from locbench.kapture import read_kapture_dataset
 from locbench.synthetic import generate_scene
 from locbench.training import read_observations, resolve, train_descriptor, training_set
-from helpers.training_check import retrieval_report
+from tools.harness.training_check import retrieval_report
 from locbench.training.features import stack
 from locbench.training.head import initial_head
 from locbench.training.train import _evaluate

@@ -4,7 +4,7 @@ whitening fitted on N database vectors is degenerate (every database-to-database
 import numpy as np
 import pytest
 
-from helpers import acceptance as wf
+from tools.harness import acceptance as wf
 from locbench.features_io import read_global_descriptors
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).

@@ -16,14 +16,14 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO))  # tools.harness, when run as python tools/protocol_comparison.py
 
 import pandas as pd  # noqa: E402
 
-from helpers import acceptance as wf  # noqa: E402
 from locbench import stages  # noqa: E402
 from locbench.features_io import read_matches, write_matches  # noqa: E402
 from locbench.verification import verify_query_pairs_by_ransac  # noqa: E402
+from tools.harness import acceptance as wf  # noqa: E402
 
 K = 5
 AUTHORS_REGISTRATION = {"ransac_threshold_px": 20.0, "min_inliers": 4, "min_inlier_ratio": 0.05}

@@ -20,7 +20,7 @@ from pathlib import Path as _Path
 
 REPO = _Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO))  # tools.harness, when run as python tools/training_experiment.py
 
 import argparse
 import json
@@ -46,10 +46,10 @@ from locbench.training import (
     train_descriptor,
     training_set,
 )
-from helpers.training_check import retrieval_report
 from locbench.training.features import stack
 from locbench.training.head import initial_head
 from locbench.training.model import TrainedModel
+from tools.harness.training_check import retrieval_report
 
 TRAIN = (("handheld", 101, 80, 20), ("driving", 102, 80, 20), ("indoor", 103, 80, 20))
 EVAL = (("handheld", 201, 120, 40), ("driving", 202, 100, 40), ("indoor", 203, 100, 40))

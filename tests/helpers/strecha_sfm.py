@@ -18,7 +18,7 @@ from locbench.frustum import select_pairs_by_frustum
 from locbench.kapture import read_kapture_dataset
 from locbench.sfm import MapIndex, triangulate_known_poses
 
-from . import defaults
+from tools.harness import defaults
 
 NUM_KEYPOINTS = 2000
 SAMPSON_MAX_PX = 2.0  # the README measures 0.12-0.28 px median epipolar error on these poses
