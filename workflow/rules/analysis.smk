@@ -53,7 +53,7 @@ rule predictiveness_table:
         best=PREDICTIVENESS_BEST,
     params:
         cells=cell_records(),
-        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        datasets={d: LAYOUT.dataset_json(d) for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
         bounds=BOUNDS,
@@ -82,7 +82,7 @@ rule descriptor_comparison_table:
         bound_check=BOUND_CHECK_TABLE,
     params:
         cells=cell_records(),
-        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        datasets={d: LAYOUT.dataset_json(d) for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
         bounds=BOUNDS,
@@ -110,7 +110,7 @@ rule failures_table:
         oracle_gap=ORACLE_GAP_TABLE,
     params:
         cells=task2_records(),
-        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        datasets={d: LAYOUT.dataset_json(d) for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
         relevance_kind="covisibility",

@@ -12,8 +12,6 @@ from locbench.wiring.options import stage_options
 # a folder of its own, results/runs/<run>/; per-dataset results are shared. Run time and memory
 # of each heavy job (Snakemake's benchmark: files) land in costs/, gathered into cost.csv.
 LAYOUT = Layout(results="results", logs="logs", costs="costs", run=config["run"])
-# The results folder as the rules' params: blocks still spell it (their dataset lists).
-RESULTS = LAYOUT.results
 
 DATASETS = config["datasets"]
 DESCRIPTORS = config["descriptors"]

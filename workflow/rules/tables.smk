@@ -111,7 +111,7 @@ rule correlation_table:
                            caption="../report/correlation.rst"),
     params:
         cells=cell_records(),
-        datasets={d: f"{RESULTS}/{d}/dataset.json" for d in evaluated_datasets()},
+        datasets={d: LAYOUT.dataset_json(d) for d in evaluated_datasets()},
         rankings=ranking_files(),
         relevance=relevance_files(),
         bounds=BOUNDS,

@@ -105,7 +105,7 @@ rule train_global_descriptor:
     wildcard_constraints:
         descriptor=wildcard_pattern(TRAINED),
     params:
-        datasets=[f"{RESULTS}/{d}/dataset.json" for d in GRID.training],
+        datasets=[LAYOUT.dataset_json(d) for d in GRID.training],
         features=training_inputs(GRID.training)["features"],
         observations=[observations_of(d) for d in GRID.training],
         options=lambda w: stage_options("train_global_descriptor", config, descriptor=w.descriptor),
