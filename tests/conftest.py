@@ -70,7 +70,7 @@ def copy_paper_placeholders(placeholders, datasets: Path) -> dict:
 # (test_workflow's finished tiny run, test_performance's harness run) are built once, not once
 # per worker; modules that share a per-process cache are one group, so that it is built once.
 SHARED_CACHES = {
-    # tests/helpers/acceptance.py: the acceptance scenes' features, matches and maps.
+    # tools/harness/acceptance.py: the acceptance scenes' features, matches and maps.
     "acceptance": ("test_acceptance_retrieval", "test_acceptance_maps",
                    "test_acceptance_localization", "test_whitening"),
     # tests/helpers/strecha_sfm.py: the Strecha model and its matches.

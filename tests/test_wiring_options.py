@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from helpers.defaults import config as default_config
+from tools.harness.defaults import config as default_config
 from locbench import stages
 from locbench.options import FrustumOptions, TriangulationOptions
 from locbench.wiring.options import (MissingWildcard, UnknownRule, rules_with_options,
