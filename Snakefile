@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
 # Beside the library, not in it: locbench stays plain Python that job processes and tests import
 # without Snakemake, while these modules patch the workflow object.
 sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "lib"))
-from locbench import run_record  # noqa: E402
+from locbench.infra import run_record  # noqa: E402
 
 # A config without `run` gets a run folder named after its config files (`my` for
 # --configfile my.yaml, `default` with none), not the schema's `default`: it would silently
@@ -49,7 +49,7 @@ if not RUN_NAMED:
         print(f"Run folder: results/runs/{config['run']}/ (named after the config files; "
               "set `run` in one to choose another name)", file=sys.stderr)
 
-from locbench.config import (ConfigError, check_renamed_keys, resolve_grid,  # noqa: E402
+from locbench.infra.config import (ConfigError, check_renamed_keys, resolve_grid,  # noqa: E402
                              wildcard_pattern)
 
 # A section's old name is refused with its new one, before the schema's validation would only

@@ -531,7 +531,7 @@ properties:
         description: >-
           Partner images whose descriptors are multiplied in one matrix product, at most.
           Fewer are stacked where their similarity block would outgrow the matcher's
-          cache-sized block of 1M entries (locbench.matching.BLOCK_ENTRIES): two
+          cache-sized block of 1M entries (locbench.matching.mutual_nn.BLOCK_ENTRIES): two
           partners fit only for images of about 720 keypoints or fewer.
       matchers:
         type: object

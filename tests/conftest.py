@@ -26,7 +26,7 @@ def strecha_root() -> Path:
 
 @pytest.fixture(scope="session")
 def strecha(strecha_root):
-    from locbench.kapture import read_kapture_dataset
+    from locbench.formats.kapture import read_kapture_dataset
     return read_kapture_dataset("strecha", strecha_root)
 
 

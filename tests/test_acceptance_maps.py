@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tools.harness import acceptance as wf
-from locbench.geometry import quaternion_to_rotation
-from locbench.sfm import pose_from_rigid
+from locbench.geometry.rigid import quaternion_to_rotation
+from locbench.geometry.sfm import pose_from_rigid
 from locbench.synthetic import scene_extent
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).

@@ -108,7 +108,7 @@ def test_known_pose_covisibility_finds_only_real_covisibility(kind):
     """What the known-pose triangulation makes covisible is covisible: the two images see a
     common surface point by the generator's visibility test without its range limit (and with
     incidence up to 90 degrees). The disagreement above is the range, not spurious points."""
-    from locbench.relevance import covisibility_relevance
+    from locbench.retrieval.relevance import covisibility_relevance
 
     run = wf.scene_run(kind)
     model = run.relevance("covisibility", "model")

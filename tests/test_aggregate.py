@@ -2,8 +2,8 @@
 images in a reconstruction is not a property of the data)."""
 import numpy as np
 
-from locbench.aggregate import exact_mean, exact_sum, row_sums
-from locbench.precision_recall import precision_recall_at_k
+from locbench.infra.aggregate import exact_mean, exact_sum, row_sums
+from locbench.retrieval.precision_recall import precision_recall_at_k
 
 
 def test_sums_and_means_are_the_same_bits_in_any_order():

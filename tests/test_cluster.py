@@ -237,9 +237,9 @@ def test_workflow_runs_on_a_fake_pbs_with_a_retry(tmp_path, tiny_config):
     assert all(fake_pbs.exit_code(state, s.job_id) == 0 for s in subs if s is not first)
 
     # The jobs computed the real files: the relevance equals the library's on the same dataset.
-    from locbench.dataset import Dataset
-    from locbench.geometry import viewing_direction
-    from locbench.relevance import pose_relevance, read_relevance
+    from locbench.formats.dataset import Dataset
+    from locbench.geometry.rigid import viewing_direction
+    from locbench.retrieval.relevance import pose_relevance, read_relevance
     dataset = Dataset.read(workdir / "results/tiny/dataset.json")
     assert (len(dataset.mapping), len(dataset.queries)) == (4, 2)
     relevance = read_relevance(workdir / "results/tiny/ground_truth/pose.h5")
@@ -251,7 +251,7 @@ def test_workflow_runs_on_a_fake_pbs_with_a_retry(tmp_path, tiny_config):
     np.testing.assert_array_equal(relevance.relevant, expected)
     assert (workdir / "results/tiny/retrieval/random.h5").stat().st_size > 0
     # The shards' index reads every image, each from its shard's file.
-    from locbench.features_io import LocalFeatureReader
+    from locbench.formats.features_io import LocalFeatureReader
     with LocalFeatureReader(workdir / "results/tiny/features/sift.h5") as features:
         assert all(im.name in features for im in dataset.images)
     assert (workdir / "logs/tiny/pose_relevance.log").exists()

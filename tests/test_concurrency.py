@@ -109,7 +109,7 @@ def resume_and_check(run, workdir):
     run.log.seek(0)
     out = run.log.read()
     assert run.returncode == 0 and "2 of 2 steps (100%) done" in out, out[-4000:]
-    from locbench.dataset import Dataset
+    from locbench.formats.dataset import Dataset
     dataset = Dataset.read(workdir / FIRST_TARGET)
     assert (len(dataset.mapping), len(dataset.queries)) == (4, 2)
     assert not partial_files(workdir) and not snakemake_locks(workdir)

@@ -8,7 +8,7 @@ import yaml
 from snakemake.utils import validate
 
 from conftest import REPO
-from locbench.config import ConfigError, check_renamed_keys, resolve_grid
+from locbench.infra.config import ConfigError, check_renamed_keys, resolve_grid
 
 SCHEMA = str(REPO / "config" / "schema.yaml")
 

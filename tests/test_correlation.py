@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from locbench.correlation import (_coefficients_rows, coefficient, correlation_points,
-                                  correlation_table)
+from locbench.analysis.correlation import (_coefficients_rows, coefficient, correlation_points,
+                                           correlation_table)
 
 KEYS = {"task": "task1", "method": "csi", "threshold": "5m,10deg", "relevance": "covisibility",
         "metric": "R@k"}

@@ -4,9 +4,9 @@ import shutil
 import numpy as np
 import pytest
 
-from locbench.dataset import Camera, Dataset, DatasetError
-from locbench.geometry import camera_center, quaternion_to_rotation, rotation_to_quaternion
-from locbench.kapture import read_kapture_dataset, write_kapture
+from locbench.formats.dataset import Camera, Dataset, DatasetError
+from locbench.geometry.rigid import camera_center, quaternion_to_rotation, rotation_to_quaternion
+from locbench.formats.kapture import read_kapture_dataset, write_kapture
 
 
 def test_strecha_counts_and_poses(strecha, strecha_root):
@@ -120,7 +120,7 @@ def test_subset_lists(strecha_root, tmp_path):
 
 def test_canonical_dataset_rejects_duplicates_and_empty_mapping():
     cam = {"c": Camera("PINHOLE", 10, 10, (5.0, 5.0, 5.0, 5.0))}
-    from locbench.dataset import Image
+    from locbench.formats.dataset import Image
     pose = (1.0, 0, 0, 0, 0, 0, 0)
     with pytest.raises(DatasetError, match="duplicate image name 'a.jpg'"):
         Dataset("d", cam, [Image("a.jpg", "mapping", "/x", "c", pose),
@@ -132,7 +132,7 @@ def test_canonical_dataset_rejects_duplicates_and_empty_mapping():
 def test_colmap_model_round_trip(strecha, tmp_path):
     import pycolmap
 
-    from locbench.colmap_io import read_colmap_dataset
+    from locbench.formats.colmap_io import read_colmap_dataset
 
     rec = pycolmap.Reconstruction()
     camera_ids = {}
@@ -165,7 +165,7 @@ def test_colmap_model_round_trip(strecha, tmp_path):
 def test_image_checks(strecha, tmp_path):
     import copy
 
-    from locbench.image_check import check_dataset_images, header_size
+    from locbench.formats.image_check import check_dataset_images, header_size
 
     strecha = copy.deepcopy(strecha)  # the fixture is shared by the session
 
@@ -188,7 +188,7 @@ def test_image_checks(strecha, tmp_path):
 
 
 def test_submission_names():
-    from locbench.query_results import submission_name
+    from locbench.localization.query_results import submission_name
 
     assert submission_name("night/rear/1418235223450115.jpg", components=2) == "rear/1418235223450115.jpg"
     assert submission_name("query/night/nexus5x/IMG_1.jpg", basename=True) == "IMG_1.jpg"
@@ -197,7 +197,7 @@ def test_submission_names():
 
 def test_rig_poses_are_composed(strecha, tmp_path):
     """A trajectory given for a rig: camera pose = rig-to-camera o world-to-rig."""
-    from locbench.geometry import compose
+    from locbench.geometry.rigid import compose
 
     by_camera = {}
     for im in strecha.mapping:

@@ -6,12 +6,13 @@ import pytest
 
 from tools.harness import defaults
 from helpers import strecha_sfm as data
-from locbench.features_io import LocalFeatureReader, LocalFeatures, write_local_features
+from locbench.formats.features_io import LocalFeatureReader, LocalFeatures, write_local_features
 from locbench.local_features import extract_features
-from locbench.pose_estimation import FEW_CORRESPONDENCES, localize_with_global_map
-from locbench.matching import match_descriptors, match_pairs
-from locbench.options import SubmissionNaming
-from locbench.query_results import QueryPose, read_query_poses, write_cell_submission, write_job
+from locbench.localization.pose_estimation import FEW_CORRESPONDENCES, localize_with_global_map
+from locbench.matching.mutual_nn import match_descriptors, match_pairs
+from locbench.infra.options import SubmissionNaming
+from locbench.localization.query_results import (QueryPose, read_query_poses, write_cell_submission,
+                                                 write_job)
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow
@@ -78,7 +79,7 @@ def test_failed_queries_stay_in_every_output(strecha, tmp_path):
 def test_a_job_writes_every_cell_keyed_by_method_and_k(strecha, tmp_path):
     """One job's files hold all its cells; each cell reads back alone, in dataset order, through
     the poses, the errors and the submission; a cell the job did not make is an error."""
-    from locbench.query_outcomes import PredictivenessError, read_cell
+    from locbench.analysis.query_outcomes import PredictivenessError, read_cell
 
     class Outputs:
         poses = tmp_path / "poses.csv"

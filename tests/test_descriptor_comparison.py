@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query_set
 
-from locbench.descriptor_comparison import comparison_tables
+from locbench.analysis.descriptor_comparison import comparison_tables
 
 GOOD = (0.1, 0.5, "")            # within both thresholds
 COARSE = (3.0, 5.0, "")          # within 5 m, 10 deg only
@@ -96,7 +96,7 @@ def test_queries_without_ground_truth_are_left_out_and_failures_count():
 
 
 def test_retrieval_differences_are_paired_over_the_queries_with_a_relevant_image():
-    from locbench.descriptor_comparison import retrieval_comparison_table
+    from locbench.analysis.descriptor_comparison import retrieval_comparison_table
 
     scene = line_scene(n_queries=N, n_db=N + 1, subsets=SUBSETS)
     # "good" ranks a covisible image (i or i + 1) first; "bad" ranks it 3rd; "far" never in the
@@ -122,7 +122,7 @@ def test_retrieval_differences_are_paired_over_the_queries_with_a_relevant_image
 
 def test_bound_check_flags_a_descriptor_that_beats_the_oracle():
     """Each descriptor at its best k against the oracle at its best k, paired over queries."""
-    from locbench.descriptor_comparison import bound_check_table
+    from locbench.analysis.descriptor_comparison import bound_check_table
 
     scene = line_scene(n_queries=N, n_db=N + 1, subsets=SUBSETS)
 

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from locbench.evaluation import (evaluate_queries, format_threshold, parse_threshold, pose_errors,
-                                 within)
-from locbench.geometry import look_at, quaternion_to_rotation, rotation_to_quaternion
+from locbench.localization.evaluation import (evaluate_queries, format_threshold, parse_threshold,
+                                              pose_errors, within)
+from locbench.geometry.rigid import look_at, quaternion_to_rotation, rotation_to_quaternion
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 

@@ -14,12 +14,12 @@ import pytest
 from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query_set
 from matplotlib.colors import to_hex, to_rgb
 
-from locbench import figures_analysis
-from locbench.failures import (CAUSES, FAILURE_COLUMNS, GAP_COLUMNS, REASON_CAUSE,
-                               attribute_causes, failure_table, oracle_gap_table)
-from locbench.figures import descriptor_style
-from locbench.pose_estimation import FAILURE_REASONS
-from locbench.predictiveness import PredictivenessError, write_table
+from locbench.analysis import figures_analysis
+from locbench.analysis.failures import (CAUSES, FAILURE_COLUMNS, GAP_COLUMNS, REASON_CAUSE,
+                                        attribute_causes, failure_table, oracle_gap_table)
+from locbench.analysis.figures import descriptor_style
+from locbench.localization.pose_estimation import FAILURE_REASONS
+from locbench.analysis.predictiveness import PredictivenessError, write_table
 
 RANKINGS = {
     "a": [[0, 5, 6], [7, 6, 5], [2, 7, 6], [7, 0, 6], [4, 5, 0], [0, 1, 2]],

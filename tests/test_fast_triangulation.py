@@ -7,14 +7,14 @@ import pytest
 
 from tools.harness import defaults
 from helpers import strecha_sfm as data
-from locbench.dataset import Camera
-from locbench.features_io import LocalFeatures, build_pair_matches
-from locbench.geometry import (camera_center, look_at, quaternion_to_rotation, rotation_error_deg,
-                               rotation_to_quaternion)
-from locbench.pose_estimation import localize_with_local_model
-from locbench.sfm import (LOCAL_MODEL_SETTINGS, MapIndex, PosedImage, model_statistics,
-                          posed_images, pycolmap_camera, triangulate_known_poses,
-                          triangulate_tracks_known_poses)
+from locbench.formats.dataset import Camera
+from locbench.formats.features_io import LocalFeatures, build_pair_matches
+from locbench.geometry.rigid import (camera_center, look_at, quaternion_to_rotation,
+                                     rotation_error_deg, rotation_to_quaternion)
+from locbench.localization.pose_estimation import localize_with_local_model
+from locbench.geometry.sfm import (LOCAL_MODEL_SETTINGS, MapIndex, PosedImage, model_statistics,
+                                   posed_images, pycolmap_camera, triangulate_known_poses,
+                                   triangulate_tracks_known_poses)
 
 PINHOLE = Camera("PINHOLE", 640, 480, (500.0, 505.0, 320.5, 240.5))
 FILTERS = defaults.triangulation  # the default filters, with changes

@@ -13,11 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-from locbench.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
-                                  LocalFeatureWriter, MatchStore, build_pair_matches,
-                                  link_local_features, link_match_parts, merge_matches,
-                                  read_matches,
-                                  write_local_features, write_matches)
+from locbench.formats.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
+                                          LocalFeatureWriter, MatchStore, build_pair_matches,
+                                          link_local_features, link_match_parts, merge_matches,
+                                          read_matches, write_local_features, write_matches)
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
 
@@ -206,7 +205,7 @@ def test_index_links_resolve_beside_the_index_not_in_the_working_directory(tmp_p
 
 READ_IN_SUBPROCESS = """
 import sys
-from locbench.features_io import LocalFeatureReader
+from locbench.formats.features_io import LocalFeatureReader
 with LocalFeatureReader(sys.argv[1]) as reader:
     print(len(reader["night/x.jpg"]))
 """
@@ -513,8 +512,8 @@ def test_store_index_is_arrays_not_python_objects_per_pair(tmp_path):
 
 
 def test_pose_estimation_and_triangulation_checks_take_a_store(tmp_path):
-    from locbench.pose_estimation import _query_matches
-    from locbench.sfm.posed import checked_inliers, verified_unique_pairs
+    from locbench.localization.pose_estimation import _query_matches
+    from locbench.geometry.sfm.posed import checked_inliers, verified_unique_pairs
 
     paths, pairs = write_parts(tmp_path, True)
     merged = merge_matches([read_matches(p) for p in paths])

@@ -31,7 +31,7 @@ from matplotlib.text import Text
 
 from locbench.stages import figures as stages
 from locbench.synthetic.scene import SUBSETS
-from locbench.training import plot_loss_curves
+from locbench.global_descriptors.training import plot_loss_curves
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow

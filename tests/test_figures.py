@@ -4,7 +4,7 @@ The tables are built the way the workflow builds them: per-query retrieval hits 
 localization successes are drawn for two datasets (one with day / night subsets), three
 descriptors (netvlad, oracle, random) and k = 1, 2, 5, 10; P@k, R@k and accuracies are their
 means per subset (the localization table also has the subset "all", as the evaluation adds it),
-and the correlation table comes from the real ``locbench.correlation.correlation_table``.
+and the correlation table comes from the real ``locbench.analysis.correlation.correlation_table``.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import pytest
 from matplotlib.collections import PathCollection
 from matplotlib.colors import to_hex
 
-from locbench import correlation, figures, figures_correlation
-from locbench.figures import descriptor_style
+from locbench.analysis import correlation, figures, figures_correlation
+from locbench.analysis.figures import descriptor_style
 
 DESCRIPTORS = ["netvlad", "oracle", "random"]
 QUALITY = {"netvlad": 0.45, "oracle": 0.9, "random": 0.08}

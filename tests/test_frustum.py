@@ -4,9 +4,9 @@ import itertools
 import numpy as np
 import pytest
 
-from locbench.frustum import (chebyshev_radii, frustum_corners, frustum_halfspaces,
-                              frustum_overlap_radius, select_pairs_by_frustum)
-from locbench.geometry import look_at
+from locbench.geometry.frustum import (chebyshev_radii, frustum_corners, frustum_halfspaces,
+                                       frustum_overlap_radius, select_pairs_by_frustum)
+from locbench.geometry.rigid import look_at
 
 FAR = 50.0  # metres: the paper's far plane
 

@@ -24,12 +24,12 @@ import pandas as pd
 import pytest
 from helpers.analysis import LOW, cell_of, errors_frame
 
-from locbench.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, QUERY_PX, RELEVANT_COLOUR,
-                              THUMB_PX, GalleryError, companion_cells, gallery_page, page_name,
-                              worst_queries, write_gallery)
-from locbench.predictiveness import query_set_from_dataset
-from locbench.relevance import dataset_pose_relevance
-from locbench.retrieval import random_scores, rank_scores
+from locbench.analysis.gallery import (INDEX_NAME, IRRELEVANT_COLOUR, QUERY_PX, RELEVANT_COLOUR,
+                                       THUMB_PX, GalleryError, companion_cells, gallery_page,
+                                       page_name, worst_queries, write_gallery)
+from locbench.analysis.predictiveness import query_set_from_dataset
+from locbench.retrieval.relevance import dataset_pose_relevance
+from locbench.retrieval.ranking import random_scores, rank_scores
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",

@@ -14,7 +14,7 @@ import torch
 from locbench.global_descriptors import (KINDS, WeightsError, effective_dim, encode_images,
                                          fit_descriptor)
 from locbench.global_descriptors import _common, densevlad, nets, paper
-from locbench.kapture import read_kapture_dataset
+from locbench.formats.kapture import read_kapture_dataset
 
 STRECHA = Path("/work/shared/data/strecha")
 SCENES = ("fountain-P11", "Herz-Jesus-P25", "entry-P10")
@@ -417,8 +417,8 @@ def test_backbone_maps_files_serve_netvlad_without_the_network(strecha_small, tm
     once per dataset: the same local descriptors, bit for bit, as a one-thread job computes,
     so the same fit and the same vectors; a map at another size is computed."""
     from locbench.global_descriptors import cnn
-    from locbench.training import extract_features, save_features
-    from locbench.training.features import use_backbone_maps
+    from locbench.global_descriptors.training import extract_features, save_features
+    from locbench.global_descriptors.training.features import use_backbone_maps
 
     mapping, queries = strecha_small
     pairs = mapping + queries

@@ -1,6 +1,6 @@
 """hloc interchange: its HDF5 layouts (global descriptors, local features, matches) and pairs
-lists, written by locbench.hloc and read back with plain h5py following hloc's layout, and
-written with plain h5py as hloc does and read by locbench.hloc; converters both ways; and
+lists, written by locbench.formats.hloc and read back with plain h5py following hloc's layout, and
+written with plain h5py as hloc does and read by locbench.formats.hloc; converters both ways; and
 VPR-methods-evaluation's saved descriptors as precomputed global descriptors."""
 from __future__ import annotations
 
@@ -10,17 +10,19 @@ import h5py
 import numpy as np
 import pytest
 
-from locbench.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
-                                  build_pair_matches, read_global_descriptors, read_matches,
-                                  write_global_descriptors, write_local_features, write_matches)
-from locbench.hloc import (global_descriptors_to_hloc, hloc_to_global_descriptors,
-                           hloc_to_local_features, hloc_to_pair_matches, local_features_to_hloc,
-                           pair_key, pair_matches_to_hloc, read_hloc_features,
-                           read_hloc_global_descriptors, read_hloc_matches, read_hloc_pairs,
-                           retrieval_to_hloc_pairs, write_hloc_features,
-                           write_hloc_global_descriptors, write_hloc_matches, write_hloc_pairs)
-from locbench.precomputed import detect_layout, read_precomputed_descriptors
-from locbench.retrieval import Retrieval
+from locbench.formats.features_io import (FeatureFileError, LocalFeatureReader, LocalFeatures,
+                                          build_pair_matches, read_global_descriptors, read_matches,
+                                          write_global_descriptors, write_local_features,
+                                          write_matches)
+from locbench.formats.hloc import (global_descriptors_to_hloc, hloc_to_global_descriptors,
+                                   hloc_to_local_features, hloc_to_pair_matches,
+                                   local_features_to_hloc, pair_key, pair_matches_to_hloc,
+                                   read_hloc_features, read_hloc_global_descriptors,
+                                   read_hloc_matches, read_hloc_pairs, retrieval_to_hloc_pairs,
+                                   write_hloc_features, write_hloc_global_descriptors,
+                                   write_hloc_matches, write_hloc_pairs)
+from locbench.formats.precomputed import detect_layout, read_precomputed_descriptors
+from locbench.retrieval.ranking import Retrieval
 
 NAMES = ["db/1.jpg", "db/sub/2.jpg", "query/night/3.jpg", "top.jpg"]
 

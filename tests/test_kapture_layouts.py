@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from helpers.kapture_layouts import HEADER, build_dataset, matches_items, write_feature_folder
-from locbench.dataset import DatasetError
-from locbench.features_io import FeatureFileError
-from locbench.kapture import read_kapture_dataset
-from locbench.kapture_features import find_feature_folder, read_kapture_matches
+from locbench.formats.dataset import DatasetError
+from locbench.formats.features_io import FeatureFileError
+from locbench.formats.kapture import read_kapture_dataset
+from locbench.formats.kapture_features import find_feature_folder, read_kapture_matches
 from locbench.local_features.precomputed import PrecomputedFeatures
-from locbench.precomputed import read_precomputed_descriptors
+from locbench.formats.precomputed import read_precomputed_descriptors
 
 MAPPING = ["fountain-P11/0000.jpg", "fountain-P11/0001.jpg", "Herz-Jesus-P25/0000.jpg"]
 QUERY = ["fountain-P11/0002.jpg", "Herz-Jesus-P25/0002.jpg"]

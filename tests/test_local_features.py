@@ -14,8 +14,8 @@ from conftest import WEIGHTS, require
 from locbench.local_features import KINDS, check_params, check_weights, extract_features
 from locbench.local_features import aliked as aliked_module
 from locbench.local_features import r2d2 as r2d2_module
-from locbench.matching import match_descriptors
-from locbench.verification import fundamental_from_poses, sampson_error, verify_ransac
+from locbench.matching.mutual_nn import match_descriptors
+from locbench.matching.verification import fundamental_from_poses, sampson_error, verify_ransac
 
 R2D2_WEIGHTS = WEIGHTS / "r2d2_WASF_N16.pt"
 ALIKED_WEIGHTS = WEIGHTS / "aliked-n16.pth"

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 import torch
 
-from locbench.features_io import LocalFeatures
-from locbench.geometry import look_at
-from locbench import matching
-from locbench.matching import (assign_pairs, canonical_unique_pairs, match_descriptors,
-                               match_pairs, row_chunks, stack_partners)
-from locbench.matching import MIN_CHUNK_ROWS
-from locbench.verification import (fundamental_from_poses, sampson_error, verify_ransac,
-                                   verify_with_poses)
+from locbench.formats.features_io import LocalFeatures
+from locbench.geometry.rigid import look_at
+from locbench.matching import mutual_nn as matching
+from locbench.matching.mutual_nn import (assign_pairs, canonical_unique_pairs, match_descriptors,
+                                         match_pairs, row_chunks, stack_partners)
+from locbench.matching.mutual_nn import MIN_CHUNK_ROWS
+from locbench.matching.verification import (fundamental_from_poses, sampson_error, verify_ransac,
+                                            verify_with_poses)
 
 
 def unit(*rows):
@@ -381,9 +381,9 @@ def test_query_pairs_verified_by_ransac_keep_true_matches_and_drop_shuffled_ones
     SIFT matches of a Strecha query with its neighbour keep most of their inliers under the
     true epipolar geometry; the same pair with shuffled matches keeps none; database pairs are
     left alone."""
-    from locbench.features_io import build_pair_matches
+    from locbench.formats.features_io import build_pair_matches
     from locbench.local_features import extract_features
-    from locbench.verification import verify_query_pairs_by_ransac
+    from locbench.matching.verification import verify_query_pairs_by_ransac
 
     query = strecha.queries[0]
     scene = query.name.split("/")[0]

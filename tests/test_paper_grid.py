@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from conftest import REPO, copy_paper_placeholders
-from locbench.dataset import DatasetError
-from locbench.kapture import read_kapture_dataset
+from locbench.formats.dataset import DatasetError
+from locbench.formats.kapture import read_kapture_dataset
 from helpers.placeholder import PAPER_DATASETS, PlaceholderError, PlaceholderSpec, write_placeholder
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).

@@ -5,10 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from locbench.evaluation import pose_errors
-from locbench.geometry import camera_center, look_at, quaternion_to_rotation, rotation_to_quaternion
-from locbench.pose_approximation import (approximate_pose, approximate_poses, bdi_weights,
-                                         csi_weights, ewb_weights)
+from locbench.localization.evaluation import pose_errors
+from locbench.geometry.rigid import (camera_center, look_at, quaternion_to_rotation,
+                                     rotation_to_quaternion)
+from locbench.localization.pose_approximation import (approximate_pose, approximate_poses,
+                                                      bdi_weights, csi_weights, ewb_weights)
 
 STRECHA = Path("/work/shared/data/strecha")
 
@@ -194,7 +195,7 @@ def test_strecha_ewb_between_sequence_neighbours():
     """Each Strecha query sits between mapping images n-1 and n+1 of its scene; their EWB pose
     is closer to the ground truth than either neighbour (real poses)."""
     need_data(STRECHA)
-    from locbench.kapture import read_kapture_dataset
+    from locbench.formats.kapture import read_kapture_dataset
 
     dataset = read_kapture_dataset("strecha", STRECHA)
     row = {im.name: i for i, im in enumerate(dataset.mapping)}

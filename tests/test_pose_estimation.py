@@ -8,15 +8,16 @@ import pytest
 
 from tools.harness import defaults
 from helpers import strecha_sfm as data
-from locbench.dataset import Camera
-from locbench.features_io import build_pair_matches
-from locbench.geometry import (camera_center, look_at, quaternion_to_rotation, rotation_error_deg,
-                               rotation_to_quaternion)
-from locbench.pose_estimation import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,
-                                     MODEL_TOO_SMALL, NOT_IN_MODEL, PNP_FAILED, QueryResult,
-                                     estimate_pose, localize_with_global_map,
-                                     localize_with_local_model)
-from locbench.sfm import pycolmap_camera
+from locbench.formats.dataset import Camera
+from locbench.formats.features_io import build_pair_matches
+from locbench.geometry.rigid import (camera_center, look_at, quaternion_to_rotation,
+                                     rotation_error_deg, rotation_to_quaternion)
+from locbench.localization.pose_estimation import (FAILURE_REASONS, FEW_CORRESPONDENCES,
+                                                   FEW_INLIERS, MODEL_TOO_SMALL, NOT_IN_MODEL,
+                                                   PNP_FAILED, QueryResult, estimate_pose,
+                                                   localize_with_global_map,
+                                                   localize_with_local_model)
+from locbench.geometry.sfm import pycolmap_camera
 
 PNP = defaults.pose_estimation  # the default PnP options, with changes
 # Task 2a's default options: PnP, the local model, its triangulation.

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from locbench.features_io import FeatureFileError, write_global_descriptors
-from locbench.precomputed import read_precomputed_descriptors
+from locbench.formats.features_io import FeatureFileError, write_global_descriptors
+from locbench.formats.precomputed import read_precomputed_descriptors
 
 
 def write_kapture_global(root, role, names, values, dtype="float32"):
@@ -67,9 +67,9 @@ def test_single_global_features_folder(tmp_path):
 def test_the_stage_passes_the_layout_keys_of_the_config(tmp_path, strecha):
     """A descriptors entry {kind: precomputed, path, layout, query_path}, as hloc users write
     it (database and queries in two files), reaches the reader through the stage."""
-    from locbench.hloc import write_hloc_global_descriptors
-    from locbench.features_io import read_global_descriptors
-    from locbench.options import DescriptorSpec
+    from locbench.formats.hloc import write_hloc_global_descriptors
+    from locbench.formats.features_io import read_global_descriptors
+    from locbench.infra.options import DescriptorSpec
     from locbench.stages import import_precomputed_descriptors
 
     dataset = tmp_path / "dataset.json"

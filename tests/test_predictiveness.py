@@ -15,10 +15,10 @@ from helpers.analysis import HIGH, LOW, cell_of, errors_frame, line_scene, query
 from matplotlib.colors import to_hex
 from scipy import stats
 
-from locbench import figures_analysis
-from locbench.predictiveness import (BEST_COLUMNS, TABLE_COLUMNS, PredictivenessError, auc,
-                                     best_measures, predictiveness_table, query_auc,
-                                     retrieval_measures, weighted_auc, write_table)
+from locbench.analysis import figures_analysis
+from locbench.analysis.predictiveness import (BEST_COLUMNS, TABLE_COLUMNS, PredictivenessError, auc,
+                                              best_measures, predictiveness_table, query_auc,
+                                              retrieval_measures, weighted_auc, write_table)
 
 # Top 3 of every query. At k = 2, "a" retrieves a covisible image for q0, q2, q4 (q4: two),
 # "b" for q1, q3, q5 (two each); "b" also retrieves db1 for q2, pose-relevant but not covisible.
@@ -256,7 +256,7 @@ def test_errors_name_the_problem(tmp_path):
     path.parent.mkdir(parents=True)
     errors_frame(scene["query_names"], scene["query_centers"], outcomes_for(A_LOC)) \
         .drop(columns=["localized"]).to_csv(path, index=False)
-    from locbench.query_outcomes import read_cell
+    from locbench.analysis.query_outcomes import read_cell
     with pytest.raises(PredictivenessError, match=r"errors\.csv: missing column\(s\) \['localized'\]"):
         read_cell(path, "line", "task2b", "a", "sift", 2)
     with pytest.raises(FileNotFoundError, match="does not exist"):
@@ -270,10 +270,10 @@ def test_errors_name_the_problem(tmp_path):
 def test_query_sets_from_the_workflow_files(strecha, tmp_path):
     """Real Strecha poses through dataset.json, ground_truth/pose.h5, retrieval/*.h5 and
     errors.csv, as the rules write them."""
-    from locbench.dataset import Dataset
-    from locbench.query_outcomes import load_query_set
-    from locbench.relevance import dataset_pose_relevance, write_relevance
-    from locbench.retrieval import random_scores, rank_scores, write_retrieval
+    from locbench.formats.dataset import Dataset
+    from locbench.analysis.query_outcomes import load_query_set
+    from locbench.retrieval.relevance import dataset_pose_relevance, write_relevance
+    from locbench.retrieval.ranking import random_scores, rank_scores, write_retrieval
 
     base = tmp_path / "results" / "strecha"
     Dataset(strecha.name, strecha.cameras, strecha.images, strecha.subsets).write(

@@ -4,8 +4,8 @@ import pandas as pd
 import pytest
 from helpers.analysis import errors_frame, line_scene
 
-from locbench.query_outcomes import (OutcomesTable, PredictivenessError, read_cell,
-                                     write_outcomes_table)
+from locbench.analysis.query_outcomes import (OutcomesTable, PredictivenessError, read_cell,
+                                              write_outcomes_table)
 
 GOOD, COARSE, FAILED = (0.1, 0.5, ""), (3.0, 5.0, ""), (None, None, "too few inliers")
 

@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from locbench.relevance import (covisibility_relevance, dataset_pose_relevance, pose_relevance,
-                                read_relevance, write_relevance)
-from locbench.retrieval import (RetrievalError, oracle_scores, random_scores, rank_database,
-                                rank_scores, read_retrieval, task1_oracle_scores, top_k_rows,
-                                write_pairs_txt, write_retrieval)
-from locbench.precision_recall import per_query_retrieval, precision_recall_at_k
+from locbench.retrieval.relevance import (covisibility_relevance, dataset_pose_relevance,
+                                          pose_relevance, read_relevance, write_relevance)
+from locbench.retrieval.ranking import (RetrievalError, oracle_scores, random_scores, rank_database,
+                                        rank_scores, read_retrieval, task1_oracle_scores,
+                                        top_k_rows, write_pairs_txt, write_retrieval)
+from locbench.retrieval.precision_recall import per_query_retrieval, precision_recall_at_k
 
 STRECHA = Path("/work/shared/data/strecha")
 
@@ -24,7 +24,7 @@ def need_data(path: Path):
 @pytest.fixture(scope="module")
 def strecha():
     need_data(STRECHA)
-    from locbench.kapture import read_kapture_dataset
+    from locbench.formats.kapture import read_kapture_dataset
 
     return read_kapture_dataset("strecha", STRECHA)
 
@@ -213,8 +213,8 @@ def test_covisibility_oracle_breaks_ties_by_pose(strecha):
 def _posed_dataset(query, database):
     """A dataset of one query and database images given as (centre, yaw in degrees), cameras
     looking along +x rotated about the vertical axis."""
-    from locbench.dataset import Camera, Dataset, Image
-    from locbench.geometry import rotation_to_quaternion
+    from locbench.formats.dataset import Camera, Dataset, Image
+    from locbench.geometry.rigid import rotation_to_quaternion
 
     def image(name, role, centre, yaw):
         a = np.radians(yaw)
@@ -260,17 +260,17 @@ def test_task1_oracle_surrounds_a_query_no_database_pose_is_near():
     order = np.argsort(-scores[0], kind="stable")
     assert set(order[:2].tolist()) == {1, 2}
     # The EWB of its top 2 is within the tightest threshold, as no top 1 can be.
-    from locbench.pose_approximation import approximate_poses
+    from locbench.localization.pose_approximation import approximate_poses
     poses = np.array([im.pose for im in data.mapping], dtype=np.float64)
     (qvec, tvec, _), = approximate_poses("ewb", order[None, :2], None, None, poses, 2, alpha=8.0)
-    from locbench.geometry import camera_center
+    from locbench.geometry.rigid import camera_center
     assert np.linalg.norm(camera_center(np.asarray(qvec), np.asarray(tvec)) - [3, 0, 0]) < 1e-9
 
 
 def test_oracle_needs_query_poses(strecha):
     from dataclasses import replace
 
-    from locbench.dataset import Dataset
+    from locbench.formats.dataset import Dataset
 
     images = [replace(im, pose=None) if im.role == "query" else im for im in strecha.images]
     no_gt = Dataset("nogt", strecha.cameras, images, strecha.subsets)
@@ -321,8 +321,8 @@ def test_k_beyond_the_list():
 def test_pose_relevance_angle_of_the_optical_axes_or_of_the_whole_rotation(strecha):
     """A camera rolled 60 degrees about its optical axis looks the same way: relevant by the
     optical axes, not by the full relative rotation (the authors' reading)."""
-    from locbench.dataset import Dataset, Image
-    from locbench.geometry import rotation_to_quaternion
+    from locbench.formats.dataset import Dataset, Image
+    from locbench.geometry.rigid import rotation_to_quaternion
 
     mapping = strecha.mapping[0]
     roll = np.radians(60.0)

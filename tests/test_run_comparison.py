@@ -1,11 +1,11 @@
-"""Two runs' tables side by side (locbench.run_comparison, python -m tools.compare_runs)."""
+"""Two runs' tables side by side (locbench.analysis.run_comparison, python -m tools.compare_runs)."""
 import subprocess
 import sys
 
 import pandas as pd
 import pytest
 from conftest import REPO
-from locbench.run_comparison import RunComparisonError, compare_runs, summary
+from locbench.analysis.run_comparison import RunComparisonError, compare_runs, summary
 
 KEYS = {"dataset": "d", "subset": "all", "descriptor": "gem", "feature": "none", "task": "task1",
         "method": "ewb", "threshold": "5m,10deg"}

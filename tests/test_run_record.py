@@ -8,8 +8,8 @@ import pytest
 import yaml
 
 from conftest import REPO
-from locbench import run_record
-from locbench.run_record import RunFolderTaken, claim, derived_name, sanitise
+from locbench.infra import run_record
+from locbench.infra.run_record import RunFolderTaken, claim, derived_name, sanitise
 
 DEFAULT = str(REPO / "config" / "config.yaml")
 

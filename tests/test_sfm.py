@@ -8,14 +8,14 @@ import pytest
 
 from tools.harness import defaults
 from helpers import strecha_sfm as data
-from locbench.dataset import Camera
-from locbench.features_io import (LocalFeatureReader, LocalFeatures, build_pair_matches,
-                                  write_local_features)
-from locbench.geometry import look_at, rotation_to_quaternion
-from locbench.sfm import (ColmapSettings, MapIndex, PosedImage, TriangulationError,
-                          model_statistics, point_observations, pose_from_rigid, read_model,
-                          refine_points, reprojection_errors, triangulate_known_poses,
-                          write_model)
+from locbench.formats.dataset import Camera
+from locbench.formats.features_io import (LocalFeatureReader, LocalFeatures, build_pair_matches,
+                                          write_local_features)
+from locbench.geometry.rigid import look_at, rotation_to_quaternion
+from locbench.geometry.sfm import (ColmapSettings, MapIndex, PosedImage, TriangulationError,
+                                   model_statistics, point_observations, pose_from_rigid,
+                                   read_model, refine_points, reprojection_errors,
+                                   triangulate_known_poses, write_model)
 
 FILTERS = defaults.triangulation  # the default filters, with changes
 

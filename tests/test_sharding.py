@@ -1,7 +1,7 @@
 """How a dataset's work is split into shards: names, bounds, and counts from the config."""
 import pytest
 
-from locbench.sharding import ShardCounts, parse_part, part_bounds, part_names, part_of, split
+from locbench.infra.sharding import ShardCounts, parse_part, part_bounds, part_names, part_of, split
 
 CAPACITIES = {"images_per_feature_shard": 2000, "database_images_per_match_part": 500,
               "queries_per_localization_shard": 250}

@@ -9,7 +9,7 @@ import pytest
 
 from locbench import synthetic
 from locbench.synthetic import generate, renderer, views
-from locbench.kapture import read_kapture_dataset, read_observed_points
+from locbench.formats.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import (SCENE_KINDS, SUBSETS, build_scene, generate_scene, intrinsics,
                                 render, scene_extent, view_rng, visible_points)
 

@@ -7,13 +7,13 @@ import zipfile
 import numpy as np
 import pytest
 import torch
-from locbench.dataset import Camera, Dataset, Image
-from locbench.geometry import look_at, rotation_to_quaternion
+from locbench.formats.dataset import Camera, Dataset, Image
+from locbench.geometry.rigid import look_at, rotation_to_quaternion
 from locbench.global_descriptors import TRAINED_KINDS, fit_descriptor
 from locbench.global_descriptors import encode_images as gd_encode
-from locbench.kapture import read_kapture_dataset, read_observed_points
+from locbench.formats.kapture import read_kapture_dataset, read_observed_points
 from locbench.synthetic import generate_scene
-from locbench.training import (
+from locbench.global_descriptors.training import (
     ModelFileError,
     build_supervision,
     encode_images,
@@ -29,8 +29,8 @@ from locbench.training import (
     train_descriptor,
     training_set,
 )
-from locbench.training.store import read_npz, write_npz
-from locbench.training.train import _batches
+from locbench.global_descriptors.training.store import read_npz, write_npz
+from locbench.global_descriptors.training.train import _batches
 
 # Small enough for a test: 8 x 10 backbone maps, 16 clusters, 16 dimensions.
 TINY = {"max_side": 320, "clusters": 16, "dim": 16, "epochs": 3, "batch": 16,
@@ -238,7 +238,7 @@ def test_training_is_deterministic_and_the_seed_matters(tiny_scene, tiny_feature
                                                         caplog):
     params = dict(TINY, objective="localization")
     sets = [_tiny_set(tiny_scene, tiny_features, params)]
-    with caplog.at_level(logging.INFO, logger="locbench.training"):
+    with caplog.at_level(logging.INFO, logger="locbench.global_descriptors.training"):
         a = train_descriptor(sets, params, seed=1, out_path=tmp_path / "a.npz")
     assert "epoch 3/3: loss" in caplog.text                 # the loss per epoch is logged
     b = train_descriptor(sets, params, seed=1, out_path=tmp_path / "b.npz")

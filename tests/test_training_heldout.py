@@ -6,20 +6,21 @@ from 1.19 (the untrained head: k-means + PCA whitening of the training scene) to
 held-out localization objective from 20.3 to 9.9. Held-out R@1 / R@5 stay where the untrained
 head is (0.47 / 0.78 under pose relevance, 40 queries): at this scale the gain does not yet
 reach the ranking. R@k gains need the default training split (three scenes, 300 images of
-640 x 480): ``python -m locbench.training.experiment`` measures them (README table).
+640 x 480): ``python -m locbench.global_descriptors.training.experiment`` measures them (README table).
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import torch
-from locbench.kapture import read_kapture_dataset
+from locbench.formats.kapture import read_kapture_dataset
 from locbench.synthetic import generate_scene
-from locbench.training import read_observations, resolve, train_descriptor, training_set
+from locbench.global_descriptors.training import (read_observations, resolve, train_descriptor,
+                                                  training_set)
 from tools.harness.training_check import retrieval_report
-from locbench.training.features import stack
-from locbench.training.head import initial_head
-from locbench.training.train import _evaluate
+from locbench.global_descriptors.training.features import stack
+from locbench.global_descriptors.training.head import initial_head
+from locbench.global_descriptors.training.train import _evaluate
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tools.harness import acceptance as wf
-from locbench.features_io import read_global_descriptors
+from locbench.formats.features_io import read_global_descriptors
 
 # Seconds to minutes a test (workflows, networks, whole scenes): the slow tier (README, Tests).
 pytestmark = pytest.mark.slow

@@ -14,7 +14,7 @@ import yaml
 
 from tools.harness.defaults import config as default_config
 from locbench import stages
-from locbench.options import FrustumOptions, TriangulationOptions
+from locbench.infra.options import FrustumOptions, TriangulationOptions
 from locbench.wiring.options import (MissingWildcard, UnknownRule, rules_with_options,
                                      stage_options, with_dataset)
 from test_stage_table import RULES, SCRIPTS, script_rules
@@ -75,7 +75,7 @@ def test_every_rule_with_options_is_a_script_rule_that_passes_them_to_its_stage(
         adapter = (SCRIPTS / f"{script}.py").read_text()
         assert re.search(r"\*\*(snakemake\.params|p)\.options\b", adapter), \
             f"workflow/scripts/{script}.py does not hand params.options to its stage"
-        assert "locbench.options" not in adapter and "from_config" not in adapter, \
+        assert "locbench.infra.options" not in adapter and "from_config" not in adapter, \
             f"workflow/scripts/{script}.py builds options itself"
 
 

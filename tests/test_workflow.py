@@ -225,7 +225,7 @@ def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     snakemake(finished, target, config=config)
     results = finished / "results"
     assert not (results / "training" / "tpr-ft").exists()
-    from locbench.training import load_model
+    from locbench.global_descriptors.training import load_model
 
     tuned = load_model(results / "tiny" / "training" / "tpr-ft" / "model.npz")
     fine = tuned.meta["fine_tuned"]

@@ -14,8 +14,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 
-from locbench.io_utils import atomic_path  # noqa: E402
-from locbench.run_comparison import (  # noqa: E402
+from locbench.infra.io_utils import atomic_path  # noqa: E402
+from locbench.analysis.run_comparison import (  # noqa: E402
     TABLES,
     RunComparisonError,
     compare_runs,

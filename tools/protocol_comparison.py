@@ -21,8 +21,8 @@ sys.path.insert(0, str(REPO))  # tools.harness, when run as python tools/protoco
 import pandas as pd  # noqa: E402
 
 from locbench import stages  # noqa: E402
-from locbench.features_io import read_matches, write_matches  # noqa: E402
-from locbench.verification import verify_query_pairs_by_ransac  # noqa: E402
+from locbench.formats.features_io import read_matches, write_matches  # noqa: E402
+from locbench.matching.verification import verify_query_pairs_by_ransac  # noqa: E402
 from tools.harness import acceptance as wf  # noqa: E402
 
 K = 5
@@ -38,8 +38,8 @@ VARIANTS = {
 
 def ransac_verified(run: "wf.Run", shard: str, feature: str) -> str:
     """A copy of a retrieval shard whose query pairs keep only their two-view RANSAC inliers."""
-    from locbench.dataset import Dataset
-    from locbench.features_io import LocalFeatureReader
+    from locbench.formats.dataset import Dataset
+    from locbench.formats.features_io import LocalFeatureReader
 
     matching = run.options("match_features", feature=feature)["options"]
     matches = read_matches(shard)
@@ -119,7 +119,7 @@ def main() -> int:
     wide = table.pivot_table(index=["dataset", "descriptor", "task", "threshold"],
                              columns="variant", values="accuracy")
     print(wide.round(3).to_string())
-    from locbench.relevance import dataset_pose_relevance
+    from locbench.retrieval.relevance import dataset_pose_relevance
 
     for run in runs:
         r = run.options("pose_relevance")["options"]

@@ -23,13 +23,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 
-from locbench.features_io import LocalFeatureReader, write_local_features  # noqa: E402
-from locbench.frustum import select_pairs_by_frustum  # noqa: E402
-from locbench.kapture import read_kapture_dataset  # noqa: E402
-from locbench.lightglue import load_lightglue, match_pairs_lightglue  # noqa: E402
+from locbench.formats.features_io import LocalFeatureReader, write_local_features  # noqa: E402
+from locbench.geometry.frustum import select_pairs_by_frustum  # noqa: E402
+from locbench.formats.kapture import read_kapture_dataset  # noqa: E402
+from locbench.matching.lightglue import load_lightglue, match_pairs_lightglue  # noqa: E402
 from locbench.local_features import extract_features  # noqa: E402
-from locbench.matching import match_pairs  # noqa: E402
-from locbench.verification import fundamental_from_poses, sampson_error  # noqa: E402
+from locbench.matching.mutual_nn import match_pairs  # noqa: E402
+from locbench.matching.verification import fundamental_from_poses, sampson_error  # noqa: E402
 
 FEATURE_PARAMS = {
     "aliked": {"weights": str(REPO.parent / "shared" / "weights" / "aliked-n16.pth")},

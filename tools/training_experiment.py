@@ -33,9 +33,9 @@ import torch
 
 from locbench.global_descriptors import encode_images as gd_encode
 from locbench.global_descriptors import fit_descriptor
-from locbench.kapture import read_kapture_dataset
+from locbench.formats.kapture import read_kapture_dataset
 from locbench.synthetic import SUBSETS, generate_scene
-from locbench.training import (
+from locbench.global_descriptors.training import (
     extract_features,
     fine_tune,
     load_features,
@@ -46,9 +46,9 @@ from locbench.training import (
     train_descriptor,
     training_set,
 )
-from locbench.training.features import stack
-from locbench.training.head import initial_head
-from locbench.training.model import TrainedModel
+from locbench.global_descriptors.training.features import stack
+from locbench.global_descriptors.training.head import initial_head
+from locbench.global_descriptors.training.model import TrainedModel
 from tools.harness.training_check import retrieval_report
 
 TRAIN = (("handheld", 101, 80, 20), ("driving", 102, 80, 20), ("indoor", 103, 80, 20))
@@ -90,7 +90,7 @@ def _encode_head(head, features, names):
 
 
 def run(work: Path, seed: int = 0, params: dict | None = None, log=None) -> dict:
-    log = log or logging.getLogger("locbench.training.experiment")
+    log = log or logging.getLogger("locbench.global_descriptors.training.experiment")
     work.mkdir(parents=True, exist_ok=True)
     params = dict(params or {})
     base = resolve({"objective": "localization", **params})

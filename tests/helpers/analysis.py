@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from locbench.evaluation import evaluate_queries
-from locbench.query_outcomes import Cell, QuerySet, cell_labels, read_cell
+from locbench.localization.evaluation import evaluate_queries
+from locbench.analysis.query_outcomes import Cell, QuerySet, cell_labels, read_cell
 
 THRESHOLDS = [(0.25, 2.0), (5.0, 10.0)]
 LOW, HIGH = "5m,10deg", "0.25m,2deg"

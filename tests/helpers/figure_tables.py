@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 
 from helpers.analysis import cell_of, evaluated_cell, line_scene, query_set
-from locbench import correlation, failures, predictiveness
-from locbench.evaluation import format_threshold
-from locbench.pose_estimation import FAILURE_REASONS
-from locbench.precision_recall import per_query_retrieval, precision_recall_at_k
-from locbench.retrieval import random_scores, rank_scores
+from locbench.analysis import correlation, failures, predictiveness
+from locbench.localization.evaluation import format_threshold
+from locbench.localization.pose_estimation import FAILURE_REASONS
+from locbench.retrieval.precision_recall import per_query_retrieval, precision_recall_at_k
+from locbench.retrieval.ranking import random_scores, rank_scores
 
 BOUNDS = ("oracle", "random")
 RELEVANCE_KINDS = ("covisibility", "pose")

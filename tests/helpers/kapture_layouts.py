@@ -175,7 +175,7 @@ def build_dataset(strecha_root: Path, root: Path, mapping: list[str], query: lis
 
 def _make_rig(kapture: Path, name: str, out: dict) -> None:
     """Give ``name``'s pose through a rig that also names two sensors the kapture lacks."""
-    from locbench.geometry import compose, quaternion_to_rotation, rotation_to_quaternion
+    from locbench.geometry.rigid import compose, quaternion_to_rotation, rotation_to_quaternion
 
     sensors = kapture / "sensors"
     records = [l.split(",") for l in (sensors / "records_camera.txt").read_text().splitlines()

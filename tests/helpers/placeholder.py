@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from locbench.dataset import Camera
-from locbench.geometry import look_at, pose_from_center, rotation_to_quaternion
-from locbench.io_utils import atomic_write_text
-from locbench.kapture import write_kapture
+from locbench.formats.dataset import Camera
+from locbench.geometry.rigid import look_at, pose_from_center, rotation_to_quaternion
+from locbench.infra.io_utils import atomic_write_text
+from locbench.formats.kapture import write_kapture
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from locbench.features_io import LocalFeatures, build_pair_matches, canonical_pair
-from locbench.frustum import select_pairs_by_frustum
-from locbench.kapture import read_kapture_dataset
-from locbench.sfm import MapIndex, triangulate_known_poses
+from locbench.formats.features_io import LocalFeatures, build_pair_matches, canonical_pair
+from locbench.geometry.frustum import select_pairs_by_frustum
+from locbench.formats.kapture import read_kapture_dataset
+from locbench.geometry.sfm import MapIndex, triangulate_known_poses
 
 from tools.harness import defaults
 

@@ -38,15 +38,15 @@ import numpy as np
 import pandas as pd
 
 from locbench import stages
-from locbench.dataset import Dataset
-from locbench.evaluation import cell_labels
-from locbench.features_io import read_pairs
-from locbench.options import DescriptorSpec
-from locbench.query_results import read_query_poses
-from locbench.relevance import read_relevance
-from locbench.retrieval import ORACLE_RELEVANCE, read_retrieval
-from locbench.sfm import read_model
-from locbench.sharding import part_names
+from locbench.formats.dataset import Dataset
+from locbench.localization.evaluation import cell_labels
+from locbench.formats.features_io import read_pairs
+from locbench.infra.options import DescriptorSpec
+from locbench.localization.query_results import read_query_poses
+from locbench.retrieval.relevance import read_relevance
+from locbench.retrieval.ranking import ORACLE_RELEVANCE, read_retrieval
+from locbench.geometry.sfm import read_model
+from locbench.infra.sharding import part_names
 from locbench.wiring.layout import Layout
 from locbench.wiring.options import stage_options
 
@@ -383,7 +383,7 @@ def read_outputs(outputs):
 
 def accuracy_of(outputs, subset: str, threshold: tuple[float, float]) -> tuple[float, int, int]:
     """(accuracy, localized within the threshold, queries) of a subset at (m, deg)."""
-    from locbench.evaluation import format_threshold
+    from locbench.localization.evaluation import format_threshold
 
     _, _, accuracy = read_outputs(outputs)
     row = accuracy[(accuracy.subset == subset)
@@ -535,7 +535,7 @@ def check_one_row_per_query(run: Run, outputs) -> None:
     """poses.csv and errors.csv hold exactly one row per dataset query, in dataset order; a
     failed query has a reason from the fixed vocabulary, a localized one a finite pose; the
     submission lists each localized query once."""
-    from locbench.pose_estimation import FAILURE_REASONS
+    from locbench.localization.pose_estimation import FAILURE_REASONS
 
     names = [q.name for q in run.dataset.queries]
     poses, errors, _ = read_outputs(outputs)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import yaml
 
-from locbench.options import (LocalModelOptions, MatchingOptions, PoseEstimationOptions,
-                              TriangulationOptions)
+from locbench.infra.options import (LocalModelOptions, MatchingOptions, PoseEstimationOptions,
+                                    TriangulationOptions)
 from locbench.wiring.options import stage_options, with_dataset
 
 REPO = Path(__file__).resolve().parents[2]

@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from locbench.evaluation import evaluate_queries
-from locbench.geometry import viewing_direction
-from locbench.pose_approximation import approximate_poses
-from locbench.relevance import covisibility_relevance, pose_relevance
-from locbench.retrieval import rank_database
-from locbench.precision_recall import precision_recall_at_k
+from locbench.localization.evaluation import evaluate_queries
+from locbench.geometry.rigid import viewing_direction
+from locbench.localization.pose_approximation import approximate_poses
+from locbench.retrieval.relevance import covisibility_relevance, pose_relevance
+from locbench.retrieval.ranking import rank_database
+from locbench.retrieval.precision_recall import precision_recall_at_k
 
 
 def retrieval_report(dataset, db_desc: np.ndarray, query_desc: np.ndarray,

@@ -4,7 +4,7 @@ so this cost is paid once per dataset x descriptor x feature.
 
 (a) a fresh interpreter importing what the job imports, as Snakemake runs the adapter script
 (Snakemake's preamble unpickles its ``snakemake`` object, which imports snakemake.script; the
-adapter's imports; the stage's first-use import of locbench.pose_estimation, which loads
+adapter's imports; the stage's first-use import of locbench.localization.pose_estimation, which loads
 pycolmap); (b) reading the job's inputs (dataset.json, the retrieval file, opening the features
 file, the match shards, and Task 2b's map), timed in-process on the harness's scene.
 """
@@ -19,24 +19,24 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-from locbench.dataset import Dataset
+from locbench.formats.dataset import Dataset
 
 from .measure import Recorder, measure
 
 # The import statements of each job, in the order the job runs them (the preamble's unpickling
-# of params.options imports locbench.options, whose classes the options are).
+# of params.options imports locbench.infra.options, whose classes the options are).
 JOB_IMPORTS = {
     "task2a": ("import snakemake.script",
-               "import locbench.options",
-               "from locbench import logs",
+               "import locbench.infra.options",
+               "from locbench.infra import logs",
                "from locbench.stages import localize_local_sfm",
-               "import locbench.pose_estimation",
+               "import locbench.localization.pose_estimation",
                "import pycolmap"),
     "task2b": ("import snakemake.script",
-               "import locbench.options",
-               "from locbench import logs",
+               "import locbench.infra.options",
+               "from locbench.infra import logs",
                "from locbench.stages import localize_global_map",
-               "import locbench.pose_estimation, locbench.sfm",
+               "import locbench.localization.pose_estimation, locbench.geometry.sfm",
                "import pycolmap"),
 }
 
@@ -75,9 +75,9 @@ def write_job_inputs(dataset, dataset_path: str, features_path: str, loc, map_ma
                      map_index: str, folder: Path) -> JobInputs:
     """The ranking (the pose oracle's, every query) and the retrieval shard (the query and top-k
     pairs not in the map's shard, as rule retrieval_pairs lists them) beside the map's files."""
-    from locbench.features_io import (build_pair_matches, canonical_pair, read_matches,
-                                      write_matches)
-    from locbench.retrieval import write_retrieval
+    from locbench.formats.features_io import (build_pair_matches, canonical_pair, read_matches,
+                                              write_matches)
+    from locbench.retrieval.ranking import write_retrieval
 
     folder.mkdir(parents=True, exist_ok=True)
     index = {im.name: j for j, im in enumerate(dataset.mapping)}
@@ -104,9 +104,9 @@ def write_job_inputs(dataset, dataset_path: str, features_path: str, loc, map_ma
 def read_job_inputs(task: str, inputs: JobInputs, parts: dict | None = None):
     """What the stage reads before its first query (localization.localize_local_sfm /
     localize_global_map), each part timed into ``parts``."""
-    from locbench.features_io import LocalFeatureReader, merge_matches, read_matches
-    from locbench.retrieval import read_retrieval
-    from locbench.sfm import MapIndex
+    from locbench.formats.features_io import LocalFeatureReader, merge_matches, read_matches
+    from locbench.retrieval.ranking import read_retrieval
+    from locbench.geometry.sfm import MapIndex
 
     parts = {} if parts is None else parts
     t0 = time.perf_counter()

@@ -23,9 +23,9 @@ from .measure import Recorder
 
 # Imported by every child before its work (the baseline imports only these): the increment of
 # a stage is then its data and work, not its libraries.
-BASE_IMPORTS = ("numpy", "torch", "cv2", "h5py", "pycolmap", "locbench.features_io",
-                "locbench.matching", "locbench.retrieval", "locbench.local_features",
-                "locbench.global_descriptors", "locbench.pose_estimation", "locbench.sfm",
+BASE_IMPORTS = ("numpy", "torch", "cv2", "h5py", "pycolmap", "locbench.formats.features_io",
+                "locbench.matching.mutual_nn", "locbench.retrieval.ranking", "locbench.local_features",
+                "locbench.global_descriptors", "locbench.localization.pose_estimation", "locbench.geometry.sfm",
                 "locbench.stages.localization", "locbench.stages.maps",
                 "locbench.stages.matching")
 CHILD_TIMEOUT_S = 600.0
@@ -64,8 +64,8 @@ def _local_features(kind, params, paths, names, threads) -> None:
 
 
 def _matching(features, pairs, ratio, batch_size, threads) -> None:
-    from locbench.features_io import LocalFeatureReader
-    from locbench.matching import match_pairs
+    from locbench.formats.features_io import LocalFeatureReader
+    from locbench.matching.mutual_nn import match_pairs
 
     with LocalFeatureReader(features) as reader:
         match_pairs(reader, pairs, ratio=ratio, batch_size=batch_size, threads=threads)
@@ -74,7 +74,7 @@ def _matching(features, pairs, ratio, batch_size, threads) -> None:
 def _retrieval(queries, database, dim, top_k, chunk_size, seed) -> None:
     import numpy as np
 
-    from locbench.retrieval import rank_database
+    from locbench.retrieval.ranking import rank_database
 
     # The job holds both descriptor sets (read from its file) and the block of similarities.
     rng = np.random.default_rng(seed)

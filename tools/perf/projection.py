@@ -18,7 +18,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from locbench.io_utils import atomic_path, atomic_write_text
+from locbench.infra.io_utils import atomic_path, atomic_write_text
 from locbench.wiring.options import stage_options
 
 from .plan import PAPER_CONFIG, PAPER_DATASETS, PerfError
@@ -339,7 +339,7 @@ def _local_features(g: _Grid) -> None:
 
 def _matching(g: _Grid) -> None:
     """The map's frustum pairs, then each descriptor's retrieval shard."""
-    from locbench.matching import row_chunks, stack_partners
+    from locbench.matching.mutual_nn import row_chunks, stack_partners
 
     m = g.measured.matching
     rate = m["matching_gflops"] * 1e9

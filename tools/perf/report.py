@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from locbench.io_utils import atomic_path
+from locbench.infra.io_utils import atomic_path
 
 from .measure import Recorder
 from .plan import (CSV_COLUMNS, PANELS, TARGET_JOB_FIXED_S, TARGET_MATCHING_RATIO,

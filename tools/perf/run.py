@@ -11,8 +11,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from locbench.features_io import LocalFeatureReader, read_matches
-from locbench.io_utils import atomic_write_text
+from locbench.formats.features_io import LocalFeatureReader, read_matches
+from locbench.infra.io_utils import atomic_write_text
 from locbench.wiring.layout import Layout
 from locbench.wiring.options import stage_options
 
@@ -107,8 +107,8 @@ def run_performance(out_dir: str | os.PathLike, quick: bool = False, threads: in
                 time.perf_counter() - t0, "s", note="one run: features of the later stages")
         with LocalFeatureReader(features_path) as features:
             phase("matching")
-            from locbench.features_io import canonical_unique_pairs
-            from locbench.frustum import frustum_pairs
+            from locbench.formats.features_io import canonical_unique_pairs
+            from locbench.geometry.frustum import frustum_pairs
 
             map_pairs = frustum_pairs(dataset, stage_options("map_pairs", config)["options"],
                                       include_queries=False)
@@ -221,7 +221,7 @@ def unique_query_pairs(dataset, loc, map_pairs) -> float:
     """Share of the pairs the queries' rankings ask for (each query with its top k, and the
     pairs among its top k, at the harness's largest k) that are new: not asked by an earlier
     query, not in the map (rule retrieval_pairs lists those only)."""
-    from locbench.features_io import canonical_pair, pairs_among
+    from locbench.formats.features_io import canonical_pair, pairs_among
 
     seen = {canonical_pair(a, b) for a, b in map_pairs}
     asked, new = 0, 0
@@ -236,7 +236,7 @@ def unique_query_pairs(dataset, loc, map_pairs) -> float:
 
 def pairs_per_image(dataset, options) -> float:
     """Frustum pairs per database image of the harness scene under a dataset's FrustumOptions."""
-    from locbench.frustum import frustum_pairs
+    from locbench.geometry.frustum import frustum_pairs
 
     pairs = frustum_pairs(dataset, options, include_queries=False)
     return 2.0 * len(pairs) / max(1, len(dataset.mapping))

@@ -151,7 +151,7 @@ class Street:
         return seen, uv[seen]
 
     def features(self, index: int):
-        from locbench.features_io import LocalFeatures
+        from locbench.formats.features_io import LocalFeatures
 
         rng = np.random.default_rng(self.seed * 100003 + index + 1)
         ids, uv = self.observed(index)
@@ -169,8 +169,8 @@ class Street:
     def write(self, folder: Path) -> dict:
         """dataset.json and features.h5 under ``folder``; returns their paths and each image's
         observed point ids (keypoint i of an image is its i-th observed point)."""
-        from locbench.dataset import Camera, Dataset, Image
-        from locbench.features_io import LocalFeatureWriter
+        from locbench.formats.dataset import Camera, Dataset, Image
+        from locbench.formats.features_io import LocalFeatureWriter
 
         folder.mkdir(parents=True, exist_ok=True)
         camera = Camera("PINHOLE", WIDTH, HEIGHT, (FOCAL, FOCAL, WIDTH / 2, HEIGHT / 2))
@@ -194,7 +194,7 @@ class Street:
 def pair_matches(observed: dict, pairs, seed: int = 0, max_matches: int | None = None):
     """Verified PairMatches of ``pairs`` from the geometry: the keypoints of the points both
     images see (inliers), plus OUTLIER_SHARE random pairs of keypoints (outliers)."""
-    from locbench.features_io import build_pair_matches
+    from locbench.formats.features_io import build_pair_matches
 
     rng = np.random.default_rng(seed)
     per, scores, inl = [], [], []
@@ -230,7 +230,7 @@ def _config(paper: bool = True) -> dict:
 
 def work_extract(dataset, features, params, part, threads, batch) -> None:
     from locbench import stages
-    from locbench.options import FeatureSpec
+    from locbench.infra.options import FeatureSpec
     from locbench.stages import features as feature_stage
 
     feature_stage.IMAGES_PER_BATCH = int(batch)
@@ -250,9 +250,9 @@ def work_match(dataset, features, pairs, matches, threads) -> None:
 
 
 def work_ransac(dataset, features, matches) -> None:
-    from locbench.dataset import Dataset
-    from locbench.features_io import LocalFeatureReader, read_matches
-    from locbench.verification import verify_query_pairs_by_ransac
+    from locbench.formats.dataset import Dataset
+    from locbench.formats.features_io import LocalFeatureReader, read_matches
+    from locbench.matching.verification import verify_query_pairs_by_ransac
     from locbench.wiring.options import stage_options
 
     options = stage_options("match_features", _config(), feature="sift")["options"]
@@ -272,7 +272,7 @@ def work_task2(task, dataset, features, ranking, matches, ks, part, folder, inde
 
 
 def work_map_index(index) -> None:
-    from locbench.sfm import MapIndex
+    from locbench.geometry.sfm import MapIndex
 
     MapIndex.read(index)
 
@@ -379,7 +379,7 @@ def strecha_images(n: int) -> list[str]:
 
 
 def bench_extraction(b: Bench) -> None:
-    from locbench.dataset import Camera, Dataset, Image
+    from locbench.formats.dataset import Camera, Dataset, Image
 
     n = max(b.plan.extract_images)
     paths = strecha_images(n)
@@ -405,7 +405,7 @@ def bench_extraction(b: Bench) -> None:
 
 
 def bench_matching(b: Bench) -> None:
-    from locbench.features_io import write_pairs
+    from locbench.formats.features_io import write_pairs
 
     plan = b.plan
     for variant, kp, sizes in (("pairs", plan.match_keypoints, plan.match_pairs),
@@ -431,7 +431,7 @@ def bench_matching(b: Bench) -> None:
 
 
 def bench_ransac(b: Bench) -> None:
-    from locbench.features_io import write_matches
+    from locbench.formats.features_io import write_matches
 
     plan = b.plan
     n = max(plan.ransac_pairs)
@@ -454,8 +454,8 @@ def bench_ransac(b: Bench) -> None:
 def _task2_inputs(b: Bench):
     """A street of task2_db database images and the largest query count of either task, their
     ranking (nearest database images first), and the matches both tasks read."""
-    from locbench.features_io import canonical_unique_pairs, pairs_among, write_matches
-    from locbench.retrieval import write_retrieval
+    from locbench.formats.features_io import canonical_unique_pairs, pairs_among, write_matches
+    from locbench.retrieval.ranking import write_retrieval
 
     plan = b.plan
     nq = max(plan.task2a_queries + plan.task2b_queries)
@@ -488,7 +488,7 @@ def _parts(count: int, nq: int) -> str:
 
 
 def bench_task2(b: Bench) -> None:
-    from locbench.sfm import MapIndex
+    from locbench.geometry.sfm import MapIndex
 
     plan = b.plan
     inputs = _task2_inputs(b)
@@ -538,7 +538,7 @@ def bench_task2(b: Bench) -> None:
 
 
 def bench_global_map(b: Bench) -> None:
-    from locbench.features_io import write_matches, write_pairs
+    from locbench.formats.features_io import write_matches, write_pairs
 
     plan = b.plan
     for size in plan.map_images:
@@ -563,8 +563,8 @@ def bench_global_map(b: Bench) -> None:
 def bench_retrieval_pairs(b: Bench) -> None:
     """Rankings of queries along RobotCar's route: each descriptor's top k the nearest database
     images, perturbed per descriptor (the pose oracle's locality, the best case of sharing)."""
-    from locbench.features_io import write_pairs
-    from locbench.retrieval import write_retrieval
+    from locbench.formats.features_io import write_pairs
+    from locbench.retrieval.ranking import write_retrieval
 
     plan = b.plan
     n = plan.retrieval_db
@@ -596,7 +596,7 @@ def bench_retrieval_pairs(b: Bench) -> None:
                  "local_sfm_k": k},
                 note=f"{plan.descriptors} rankings at k = {k}, {n} database names, "
                      f"{len(map_pairs)} map pairs")
-        from locbench.features_io import iter_pairs
+        from locbench.formats.features_io import iter_pairs
 
         new_db = sum(1 for _ in iter_pairs(folder / f"d{size}.txt"))
         b.points[-1].note += (f"; the 4th descriptor's new database pairs: {new_db} "

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from locbench import stages
-from locbench.dataset import Dataset
+from locbench.formats.dataset import Dataset
 from locbench.wiring.options import stage_options
 
 from .measure import Recorder
@@ -58,7 +58,7 @@ def strecha_entry(config: dict, repo_root: Path) -> tuple[dict | None, str]:
 def _truncate(features: dict, n: int) -> dict:
     """The first ``n`` keypoints of each image: R2D2 sorts them by score (stable), so these are
     exactly what extraction with max_keypoints = n returns."""
-    from locbench.features_io import LocalFeatures
+    from locbench.formats.features_io import LocalFeatures
 
     return {name: LocalFeatures(f.keypoints[:n], f.descriptors[:n], f.scores[:n])
             for name, f in features.items()}
@@ -73,9 +73,9 @@ def bench_r2d2_precision(rec: Recorder, plan: Plan, config: dict, repo_root: Pat
     ``uncapped_budget``: a larger max_keypoints to count keypoints at (the paper grid's R2D2
     budget) from the same extraction, whose first max_keypoints are then the default's."""
     from locbench.local_features import check_weights, extract_features
-    from locbench.matching import match_pairs
-    from locbench.frustum import frustum_pairs
-    from locbench.verification import verify_pairs_with_known_poses
+    from locbench.matching.mutual_nn import match_pairs
+    from locbench.geometry.frustum import frustum_pairs
+    from locbench.matching.verification import verify_pairs_with_known_poses
 
     from .timings import feature_params
 

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from locbench import stages
-from locbench.dataset import Dataset
+from locbench.formats.dataset import Dataset
 from locbench.wiring.options import stage_options, with_dataset
 
-from locbench.sharding import part_names
+from locbench.infra.sharding import part_names
 from locbench.wiring.layout import Layout
 
 from .machine import set_compute_threads
@@ -222,8 +222,8 @@ def matmul_rates(n0: int, n1: int, d: int, threads: int, repeats: int = 5, seed:
 def largest_block_entries(features, pairs, batch_size: int) -> int:
     """Entries of the largest similarity block match_pairs forms on ``pairs``: an owner's rows
     (a row chunk of them when a pair is over the budget) x its stacked partners' keypoints."""
-    from locbench.features_io import canonical_unique_pairs
-    from locbench.matching import assign_pairs, row_chunks, stack_partners
+    from locbench.formats.features_io import canonical_unique_pairs
+    from locbench.matching.mutual_nn import assign_pairs, row_chunks, stack_partners
 
     largest = 0
     for owner, partners in assign_pairs(canonical_unique_pairs(pairs)).items():
@@ -240,8 +240,8 @@ def largest_block_entries(features, pairs, batch_size: int) -> int:
 
 def bench_matching(rec: Recorder, plan: Plan, config: dict, features, pairs, threads: int
                    ) -> dict:
-    from locbench.features_io import canonical_unique_pairs
-    from locbench.matching import match_pairs, stack_partners
+    from locbench.formats.features_io import canonical_unique_pairs
+    from locbench.matching.mutual_nn import match_pairs, stack_partners
 
     options = stage_options("match_features", config, feature="sift")["options"]
     pairs = canonical_unique_pairs(pairs)
@@ -297,7 +297,7 @@ def bench_retrieval(rec: Recorder, plan: Plan, config: dict, seed: int, threads:
     the same shapes (queries x dim) x (dim x database) by numpy and torch. Returns {queries,
     dim, database, seconds, gflops, numpy_gflops, torch_gflops, top_k, chunk_size} of the
     largest size."""
-    from locbench.retrieval import rank_database
+    from locbench.retrieval.ranking import rank_database
 
     top_k, chunk = config["retrieval"]["top_k"], config["retrieval"]["chunk_size"]
     rng = np.random.default_rng(seed)
@@ -337,7 +337,7 @@ def _build_map(dataset_path: str, features: str, config: dict, threads: int, lay
                name: str, parts: dict):
     """The workflow's map stages on one dataset file (the layout's dataset ``name``):
     map_pairs, match_features (with the verification of database pairs), build_global_map."""
-    from locbench.sfm import read_model
+    from locbench.geometry.sfm import read_model
 
     data = Dataset.read(dataset_path)
     pairs = _made(layout.pairs(name, "map"))
@@ -420,12 +420,13 @@ class LocalizationBench:
 
 def bench_localization(rec: Recorder, plan: Plan, config: dict, dataset, features, model,
                        s_per_pair: float, threads: int, work_dir: Path) -> LocalizationBench:
-    from locbench.features_io import canonical_pair, pairs_among
-    from locbench.matching import match_pairs
-    from locbench.pose_estimation import localize_with_global_map, localize_with_local_model
-    from locbench.retrieval import oracle_scores, rank_scores
-    from locbench.sfm import MapIndex
-    from locbench.verification import verify_pairs_with_known_poses
+    from locbench.formats.features_io import canonical_pair, pairs_among
+    from locbench.matching.mutual_nn import match_pairs
+    from locbench.localization.pose_estimation import (localize_with_global_map,
+                                                       localize_with_local_model)
+    from locbench.retrieval.ranking import oracle_scores, rank_scores
+    from locbench.geometry.sfm import MapIndex
+    from locbench.matching.verification import verify_pairs_with_known_poses
 
     matching = stage_options("match_features", config, feature="sift")["options"]
     k_max = max(plan.loc_ks + (plan.loc_queries_k,))

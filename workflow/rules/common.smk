@@ -1,8 +1,8 @@
 # The layout, wildcard constraints, and what the grid asks of every stage.
 import os
 
-from locbench.evaluation import format_threshold, cell_labels
-from locbench.sharding import PART_PATTERN, ShardCounts, part_names
+from locbench.localization.evaluation import format_threshold, cell_labels
+from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
 from locbench.wiring.layout import Layout
 from locbench.wiring.options import stage_options

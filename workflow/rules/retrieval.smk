@@ -1,6 +1,6 @@
 # Retrieval: every query's ranked top-K database images, and P@k / R@k on the same queries.
 
-from locbench.retrieval import ORACLE_RELEVANCE
+from locbench.retrieval.ranking import ORACLE_RELEVANCE
 
 def retrieval_inputs(wildcards):
     kind = descriptor_kind(wildcards.descriptor)

@@ -1,5 +1,5 @@
 """Rules approximate_poses and approximate_poses_of_bound: locbench.stages.approximate_poses."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import approximate_poses
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule build_global_map: locbench.stages.build_global_map."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import build_global_map
 
 logs.setup(snakemake.log[0], snakemake.threads)

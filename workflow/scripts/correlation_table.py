@@ -1,5 +1,5 @@
 """Rule correlation_table: locbench.stages.correlation_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import correlation_table
 
 p = snakemake.params

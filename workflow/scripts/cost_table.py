@@ -1,5 +1,5 @@
 """Rule cost_table: locbench.stages.cost_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import cost_table
 
 logs.setup(snakemake.log[0], snakemake.threads)

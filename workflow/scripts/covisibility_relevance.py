@@ -1,5 +1,5 @@
 """Rule covisibility_relevance: locbench.stages.covisibility_relevance."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import covisibility_relevance
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule describe_images: locbench.stages.describe_images."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import describe_images
 
 logs.setup(snakemake.log[0], snakemake.threads)

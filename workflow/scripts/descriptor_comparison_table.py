@@ -1,5 +1,5 @@
 """Rule descriptor_comparison_table: locbench.stages.descriptor_comparison_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import descriptor_comparison_table
 
 p = snakemake.params

@@ -1,5 +1,5 @@
 """Rule encode_global_descriptors: locbench.stages.encode_global_descriptors."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import encode_global_descriptors
 
 logs.setup(snakemake.log[0], snakemake.threads)

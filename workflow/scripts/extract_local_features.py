@@ -1,5 +1,5 @@
 """Rule extract_local_features: locbench.stages.extract_local_features."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import extract_local_features
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule failures_table: locbench.stages.failures_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import failures_table
 
 p = snakemake.params

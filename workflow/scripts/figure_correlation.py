@@ -1,5 +1,5 @@
 """Rule figure_correlation: locbench.stages.figure_correlation."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_correlation
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule figure_failures: locbench.stages.figure_failures."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_failures
 
 logs.setup(snakemake.log[0], snakemake.threads)

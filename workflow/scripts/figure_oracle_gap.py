@@ -1,5 +1,5 @@
 """Rule figure_oracle_gap: locbench.stages.figure_oracle_gap."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_oracle_gap
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule figure_predictiveness: locbench.stages.figure_predictiveness."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_predictiveness
 
 logs.setup(snakemake.log[0], snakemake.threads)

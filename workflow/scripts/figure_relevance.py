@@ -1,5 +1,5 @@
 """Rule figure_relevance: locbench.stages.figure_relevance."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_relevance
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule figure_retrieval: locbench.stages.figure_retrieval."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_retrieval
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule figure_task1: locbench.stages.figure_task1."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import figure_task1
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule fine_tune_global_descriptor: locbench.stages.fine_tune_global_descriptor."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import fine_tune_global_descriptor
 
 p, i = snakemake.params, snakemake.input

@@ -1,5 +1,5 @@
 """Rule fit_global_descriptor: locbench.stages.fit_global_descriptor."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import fit_global_descriptor
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule gallery: locbench.stages.gallery."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import gallery
 
 p = snakemake.params

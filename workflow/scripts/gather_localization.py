@@ -1,5 +1,5 @@
 """Rule gather_localization: locbench.stages.gather_localization."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import gather_localization
 
 w = snakemake.wildcards

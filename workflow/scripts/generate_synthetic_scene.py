@@ -1,5 +1,5 @@
 """Rule generate_synthetic_scene: locbench.stages.generate_synthetic_scene."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import generate_synthetic_scene
 
 logs.setup(snakemake.log[0], snakemake.threads)

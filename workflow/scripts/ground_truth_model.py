@@ -1,5 +1,5 @@
 """Rule ground_truth_model: locbench.stages.ground_truth_model."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import ground_truth_model
 
 logs.setup(snakemake.log[0], snakemake.threads)

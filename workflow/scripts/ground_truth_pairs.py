@@ -1,5 +1,5 @@
 """Rule ground_truth_pairs: locbench.stages.ground_truth_pairs."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import ground_truth_pairs
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule import_dataset: locbench.stages.import_dataset."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import import_dataset
 
 logs.setup(snakemake.log[0], snakemake.threads)

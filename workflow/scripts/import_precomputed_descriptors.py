@@ -1,5 +1,5 @@
 """Rule import_precomputed_descriptors: locbench.stages.import_precomputed_descriptors."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import import_precomputed_descriptors
 
 logs.setup(snakemake.log[0], snakemake.threads)

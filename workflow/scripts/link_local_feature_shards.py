@@ -1,5 +1,5 @@
 """Rule link_local_feature_shards: locbench.stages.link_local_feature_shards."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import link_local_feature_shards
 
 logs.setup(snakemake.log[0], snakemake.threads)

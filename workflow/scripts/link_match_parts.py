@@ -1,5 +1,5 @@
 """Rule link_match_parts: locbench.stages.link_match_parts."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import link_match_parts
 
 logs.setup(snakemake.log[0], snakemake.threads)

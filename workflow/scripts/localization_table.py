@@ -1,5 +1,5 @@
 """Rule localization_table: locbench.stages.localization_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import localization_table
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule localize_global_map: locbench.stages.localize_global_map."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import localize_global_map
 
 w = snakemake.wildcards

@@ -1,5 +1,5 @@
 """Rule localize_local_sfm: locbench.stages.localize_local_sfm."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import localize_local_sfm
 
 w = snakemake.wildcards

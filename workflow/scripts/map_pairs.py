@@ -1,5 +1,5 @@
 """Rule map_pairs: locbench.stages.map_pairs."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import map_pairs
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule maps_table: locbench.stages.maps_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import maps_table
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule match_features: locbench.stages.match_features."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import match_features
 
 p, w = snakemake.params, snakemake.wildcards

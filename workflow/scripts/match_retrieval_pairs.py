@@ -1,5 +1,5 @@
 """Rule match_retrieval_pairs: locbench.stages.match_retrieval_pairs."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import match_retrieval_pairs
 
 w = snakemake.wildcards

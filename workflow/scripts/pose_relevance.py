@@ -1,5 +1,5 @@
 """Rule pose_relevance: locbench.stages.pose_relevance."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import pose_relevance
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule predictiveness_table: locbench.stages.predictiveness_table."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import predictiveness_table
 
 p = snakemake.params

@@ -1,5 +1,5 @@
 """Rule retrieval_metrics: locbench.stages.retrieval_metrics."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import retrieval_metrics
 
 logs.setup(snakemake.log[0], snakemake.threads)

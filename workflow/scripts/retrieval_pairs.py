@@ -1,5 +1,5 @@
 """Rule retrieval_pairs: locbench.stages.retrieval_pairs."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import retrieval_pairs
 
 logs.setup(snakemake.log[0], snakemake.threads)

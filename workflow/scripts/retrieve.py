@@ -1,5 +1,5 @@
 """Rules retrieve and retrieve_for_task1: locbench.stages.retrieve."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import retrieve
 
 logs.setup(snakemake.log[0], snakemake.threads)

@@ -1,5 +1,5 @@
 """Rule train_global_descriptor: locbench.stages.train_global_descriptor."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import train_global_descriptor
 
 p = snakemake.params

@@ -1,5 +1,5 @@
 """Rule write_submission: locbench.stages.write_submission."""
-from locbench import logs
+from locbench.infra import logs
 from locbench.stages import write_submission
 
 p = snakemake.params

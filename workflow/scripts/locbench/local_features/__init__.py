@@ -20,7 +20,7 @@ Parameters (the config entry minus ``kind``; unknown names and bad values raise 
 """
 from __future__ import annotations
 
-from ..features_io import LocalFeatures
+from ..formats.features_io import LocalFeatures
 from ._common import Progress
 
 KINDS = ("sift", "r2d2", "aliked", "disk", "precomputed")

@@ -1,7 +1,7 @@
 """Local features that another tool wrote in kapture format.
 
 Found in any of the layouts that kapture and kapture-localization use (see
-``locbench.kapture_features.find_feature_folder``): inside a kapture, ``reconstruction/keypoints/<type>/``
+``locbench.formats.kapture_features.find_feature_folder``): inside a kapture, ``reconstruction/keypoints/<type>/``
 and ``reconstruction/descriptors/<type>/`` (kapture 1.1); or beside the kaptures,
 ``<dataset>/local_features/<type>/keypoints/`` and ``.../descriptors/`` (kapture-localization's
 pipelines, and the features of kapture's dataset downloader). Keypoints: ``keypoints.txt``
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..features_io import LocalFeatures
-from ..kapture_features import find_feature_folder
+from ..formats.features_io import LocalFeatures
+from ..formats.kapture_features import find_feature_folder
 from ._common import ParamSpec, Progress, l2_normalize_rows, str_list_param, str_param
 
 PARAMS = ParamSpec(

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..features_io import LocalFeatures
+from ..formats.features_io import LocalFeatures
 from ._common import (ParamSpec, Progress, float_param, int_param, read_image, str_param,
                       torch_threads, weights_missing_message)
 

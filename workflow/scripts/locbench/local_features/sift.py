@@ -6,7 +6,7 @@ from concurrent.futures import ThreadPoolExecutor
 import cv2
 import numpy as np
 
-from ..features_io import LocalFeatures
+from ..formats.features_io import LocalFeatures
 from ._common import (ParamSpec, Progress, bool_param, int_param, l2_normalize_rows, read_image,
                       resize_max_side)
 

@@ -1,7 +1,7 @@
 """The stage layer: the functions the workflow's rules run, named as their rules.
 
 A stage takes paths (its rule's inputs and outputs, by the rule's names for them) and typed
-options (``locbench.options``, built for each rule from the configuration by
+options (``locbench.infra.options``, built for each rule from the configuration by
 ``locbench.wiring.options.stage_options``), and writes its outputs. The rule scripts in workflow/scripts/ are adapters that hand a job's
 input, params, output and threads to their stage; the tests and the performance harness call
 the same functions. Each rule ``X`` of workflow/rules/<file>.smk that runs a script runs

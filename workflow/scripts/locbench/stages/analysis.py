@@ -6,8 +6,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..evaluation import format_threshold
-from ..options import BootstrapOptions
+from ..localization.evaluation import format_threshold
+from ..infra.options import BootstrapOptions
 
 log = logging.getLogger("locbench")
 
@@ -15,7 +15,7 @@ log = logging.getLogger("locbench")
 def _cells(outcomes: str, *record_lists: list[dict]):
     """The Cells of each list of cell records ({dataset, task, descriptor, variant, k}), from the
     gathered per-query outcomes table (read once)."""
-    from ..query_outcomes import OutcomesTable
+    from ..analysis.query_outcomes import OutcomesTable
 
     table = OutcomesTable(outcomes)
     found = [[table.cell(r) for r in records] for records in record_lists]
@@ -24,7 +24,7 @@ def _cells(outcomes: str, *record_lists: list[dict]):
 
 def _query_sets(datasets: dict, relevance: dict, rankings: dict) -> dict:
     """QuerySet per dataset from its dataset, relevance (kind -> path) and ranking files."""
-    from ..query_outcomes import load_query_set
+    from ..analysis.query_outcomes import load_query_set
 
     return {name: load_query_set(path, relevance[name], rankings[name])
             for name, path in datasets.items()}
@@ -38,8 +38,8 @@ def predictiveness_table(*, predictiveness: str, best: str, outcomes: str, cells
     dataset, subset, k, threshold and measure over the (query, descriptor) points of the
     descriptors under test (the bounds as separate references), and the best measure of each
     group (``best``)."""
-    from ..predictiveness import BEST_COLUMNS, TABLE_COLUMNS, best_measures, write_table
-    from ..predictiveness import predictiveness_table as auc_rows
+    from ..analysis.predictiveness import BEST_COLUMNS, TABLE_COLUMNS, best_measures, write_table
+    from ..analysis.predictiveness import predictiveness_table as auc_rows
 
     rows = auc_rows(_cells(outcomes, cells), _query_sets(datasets, relevance, rankings),
                     [format_threshold(m, d) for m, d in thresholds], bounds=bounds,
@@ -60,10 +60,11 @@ def descriptor_comparison_table(*, accuracy: str, comparisons: str, retrieval: s
     per task, dataset, subset, k and threshold), the same for P@k and R@k (``retrieval``), and
     each descriptor's best accuracy against each oracle's (``bound_check``: a descriptor that
     beats an upper bound is logged as an error)."""
-    from ..descriptor_comparison import (ACCURACY_COLUMNS, BOUND_COLUMNS, COMPARISON_COLUMNS,
-                                         RETRIEVAL_COLUMNS, bound_check_table,
-                                         comparison_tables, retrieval_comparison_table)
-    from ..predictiveness import write_table
+    from ..analysis.descriptor_comparison import (ACCURACY_COLUMNS, BOUND_COLUMNS,
+                                                  COMPARISON_COLUMNS, RETRIEVAL_COLUMNS,
+                                                  bound_check_table, comparison_tables,
+                                                  retrieval_comparison_table)
+    from ..analysis.predictiveness import write_table
 
     query_sets = _query_sets(datasets, relevance, rankings)
     bootstrap = {"n_boot": options.bootstrap, "seed": options.seed,
@@ -99,8 +100,8 @@ def failures_table(*, failures: str, oracle_gap: str, outcomes: str, cells: list
     """One cause for every query of Tasks 2a and 2b not localized within a threshold
     (``failures``), and each descriptor's gap to the oracle split into its retrieval- and
     downstream-caused parts (``oracle_gap``; no rows without an oracle)."""
-    from ..failures import FAILURE_COLUMNS, GAP_COLUMNS, failure_table, oracle_gap_table
-    from ..predictiveness import write_table
+    from ..analysis.failures import FAILURE_COLUMNS, GAP_COLUMNS, failure_table, oracle_gap_table
+    from ..analysis.predictiveness import write_table
 
     analysed, query_sets = _cells(outcomes, cells), _query_sets(datasets, relevance, rankings)
     labels = [format_threshold(m, d) for m, d in thresholds]
@@ -119,9 +120,9 @@ def gallery(*, gallery: str, outcomes: str, cells: list[dict], pages: list[dict]
     """The worst queries of each page's cell (one page per task, method or feature and
     descriptor): the query, its top k with relevance marks, every task's outcome; the folder
     appears complete or not at all."""
-    from ..gallery import write_gallery
-    from ..io_utils import replace_directory
-    from ..query_outcomes import load_query_set
+    from ..analysis.gallery import write_gallery
+    from ..infra.io_utils import replace_directory
+    from ..analysis.query_outcomes import load_query_set
 
     query_set = load_query_set(dataset, relevance, rankings)
     all_cells, page_cells = _cells(outcomes, cells, pages)

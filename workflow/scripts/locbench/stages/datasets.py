@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import logging
 
-from ..options import SyntheticSceneOptions
+from ..infra.options import SyntheticSceneOptions
 
 log = logging.getLogger("locbench")
 
@@ -27,9 +27,9 @@ def import_dataset(*, dataset: str, name: str, entry: dict, kapture: str | None 
     one. The files the entry names are also the rule's inputs (so that an edit reruns it);
     they arrive as ``_listed_inputs`` and are read through the entry.
     """
-    from ..colmap_io import read_colmap_dataset
-    from ..image_check import check_dataset_images
-    from ..kapture import read_kapture_dataset
+    from ..formats.colmap_io import read_colmap_dataset
+    from ..formats.image_check import check_dataset_images
+    from ..formats.kapture import read_kapture_dataset
     from ..synthetic import SUBSETS
 
     if entry["format"] == "synthetic":

@@ -13,14 +13,14 @@ def _done(pdf: str, figure) -> None:
 def figure_retrieval(*, retrieval: str, pdf: str, png: str, descriptors: list[str],
                      relevance: str) -> None:
     """P@k and R@k per dataset and subset, one line per descriptor."""
-    from ..figures import plot_retrieval
+    from ..analysis.figures import plot_retrieval
 
     _done(pdf, plot_retrieval(retrieval, pdf, png, relevance=relevance, descriptors=descriptors))
 
 
 def figure_relevance(*, retrieval: str, pdf: str, png: str, descriptors: list[str]) -> None:
     """P@k and R@k under both relevance definitions."""
-    from ..figures import plot_relevance
+    from ..analysis.figures import plot_relevance
 
     _done(pdf, plot_relevance(retrieval, pdf, png, descriptors=descriptors))
 
@@ -28,7 +28,7 @@ def figure_relevance(*, retrieval: str, pdf: str, png: str, descriptors: list[st
 def figure_task1(*, localization: str, pdf: str, png: str, descriptors: list[str],
                  methods: list[str], threshold: str) -> None:
     """Task 1 accuracy at one threshold against k, one row per method."""
-    from ..figures import plot_task1
+    from ..analysis.figures import plot_task1
 
     _done(pdf, plot_task1(localization, pdf, png, threshold=threshold, methods=tuple(methods),
                           descriptors=descriptors))
@@ -37,7 +37,7 @@ def figure_task1(*, localization: str, pdf: str, png: str, descriptors: list[str
 def figure_task2(*, localization: str, pdf: str, png: str, descriptors: list[str], task: str,
                  feature: str, thresholds: list[str]) -> None:
     """Task 2a or 2b accuracy against k for one local feature, one row per threshold."""
-    from ..figures import plot_task2
+    from ..analysis.figures import plot_task2
 
     _done(pdf, plot_task2(localization, task, feature, pdf, png, thresholds=tuple(thresholds),
                           descriptors=descriptors))
@@ -48,7 +48,7 @@ def figure_correlation(*, localization: str, retrieval: str, correlation: str, p
                        threshold: str, feature: str | None) -> None:
     """Each task's accuracy against P@k and R@k, with the correlation coefficients; the
     bounds drawn as references."""
-    from ..figures_correlation import plot_correlation
+    from ..analysis.figures_correlation import plot_correlation
 
     _done(pdf, plot_correlation(localization, retrieval, correlation, pdf, png,
                                 relevance=relevance, threshold=threshold, feature=feature,
@@ -57,7 +57,7 @@ def figure_correlation(*, localization: str, retrieval: str, correlation: str, p
 
 def figure_predictiveness(*, predictiveness: str, pdf: str, png: str, threshold: str) -> None:
     """AUC of each per-query retrieval measure for each task's localization, with its CI."""
-    from ..figures_analysis import plot_predictiveness
+    from ..analysis.figures_analysis import plot_predictiveness
 
     _done(pdf, plot_predictiveness(predictiveness, pdf, png, threshold=threshold))
 
@@ -65,7 +65,7 @@ def figure_predictiveness(*, predictiveness: str, pdf: str, png: str, threshold:
 def figure_failures(*, failures: str, pdf: str, png: str, threshold: str, relevance: str
                     ) -> None:
     """The cause of each query of Tasks 2a and 2b not localized, per descriptor and k."""
-    from ..figures_analysis import plot_failures
+    from ..analysis.figures_analysis import plot_failures
 
     _done(pdf, plot_failures(failures, pdf, png, threshold=threshold, relevance=relevance))
 
@@ -73,6 +73,6 @@ def figure_failures(*, failures: str, pdf: str, png: str, threshold: str, releva
 def figure_oracle_gap(*, oracle_gap: str, pdf: str, png: str, threshold: str, relevance: str
                       ) -> None:
     """Each descriptor's gap to the oracle, split into retrieval- and downstream-caused parts."""
-    from ..figures_analysis import plot_oracle_gap
+    from ..analysis.figures_analysis import plot_oracle_gap
 
     _done(pdf, plot_oracle_gap(oracle_gap, pdf, png, threshold=threshold, relevance=relevance))

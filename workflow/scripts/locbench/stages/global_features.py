@@ -5,17 +5,17 @@ import logging
 
 import numpy as np
 
-from ..dataset import Dataset
-from ..features_io import write_global_descriptors
-from ..logs import Progress
-from ..options import DescriptorSpec
+from ..formats.dataset import Dataset
+from ..formats.features_io import write_global_descriptors
+from ..infra.logs import Progress
+from ..infra.options import DescriptorSpec
 
 log = logging.getLogger("locbench")
 
 
 def _use_backbone_maps(paths: list[str]) -> None:
     if paths:
-        from ..training.features import use_backbone_maps
+        from ..global_descriptors.training.features import use_backbone_maps
 
         log.info("backbone maps of %d images from %s", use_backbone_maps(paths),
                  ", ".join(paths))
@@ -28,7 +28,7 @@ def fit_global_descriptor(*, datasets: list[str], model: str, descriptor: Descri
     Tokyo: nothing is fitted on a dataset that is evaluated. ``backbone``: the split's
     backbone-maps files, for a descriptor that reads them (NetVLAD)."""
     from ..global_descriptors import fit_descriptor
-    from ..io_utils import write_npz
+    from ..infra.io_utils import write_npz
 
     _use_backbone_maps(list(backbone))
     splits = [Dataset.read(path) for path in datasets]
@@ -73,8 +73,8 @@ def encode_global_descriptors(*, dataset: str, model: str, descriptors: str,
 def import_precomputed_descriptors(*, dataset: str, descriptors: str,
                                    descriptor: DescriptorSpec) -> None:
     """Read global descriptors another tool wrote (kapture global_features, hloc's or this
-    workflow's HDF5, VPR-methods-evaluation's arrays: locbench.precomputed)."""
-    from ..precomputed import read_precomputed_descriptors
+    workflow's HDF5, VPR-methods-evaluation's arrays: locbench.formats.precomputed)."""
+    from ..formats.precomputed import read_precomputed_descriptors
 
     data = Dataset.read(dataset)
     mapping_names = [im.name for im in data.mapping]

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import logging
 
-from ..dataset import Dataset
-from ..features_io import write_pairs
-from ..options import FrustumOptions, PoseRelevanceOptions, TriangulationOptions
-from ..relevance import covisibility_relevance as relevance_by_covisibility
-from ..relevance import dataset_pose_relevance
-from ..relevance import write_relevance
+from ..formats.dataset import Dataset
+from ..formats.features_io import write_pairs
+from ..infra.options import FrustumOptions, PoseRelevanceOptions, TriangulationOptions
+from ..retrieval.relevance import covisibility_relevance as relevance_by_covisibility
+from ..retrieval.relevance import dataset_pose_relevance
+from ..retrieval.relevance import write_relevance
 from .maps import _triangulate  # the global map's triangulation, shared with build_global_map
 
 log = logging.getLogger("locbench")
@@ -38,13 +38,13 @@ def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None 
     relevance file and the log."""
     data = Dataset.read(dataset)
     if kapture is not None:
-        from ..kapture import read_observed_points
+        from ..formats.kapture import read_observed_points
 
         observed = read_observed_points(f"{kapture}/mapping")
         observed.update(read_observed_points(f"{kapture}/query"))
         source = source or "exact visibility"
     else:
-        from ..sfm import point_observations, read_model
+        from ..geometry.sfm import point_observations, read_model
 
         observed = point_observations(read_model(model))
         source = source or f"a known-pose triangulation of {feature} features"
@@ -61,7 +61,7 @@ def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None 
 
 def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
     """Pairs of all images, database and queries, whose frusta overlap (for the GT model)."""
-    from ..frustum import frustum_pairs
+    from ..geometry.frustum import frustum_pairs
 
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=True))
 

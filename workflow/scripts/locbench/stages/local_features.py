@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import logging
 
-from ..dataset import Dataset
-from ..features_io import LocalFeatureWriter, link_local_features
-from ..logs import Progress
-from ..options import FeatureSpec
-from ..sharding import part_of
+from ..formats.dataset import Dataset
+from ..formats.features_io import LocalFeatureWriter, link_local_features
+from ..infra.logs import Progress
+from ..infra.options import FeatureSpec
+from ..infra.sharding import part_of
 
 log = logging.getLogger("locbench")
 

@@ -10,16 +10,16 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..dataset import Dataset
-from ..evaluation import TASK2_METHODS
-from ..features_io import LocalFeatureReader, MatchStore
-from ..logs import Progress
-from ..options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
-                       TriangulationOptions)
-from ..query_results import (QueryPose, read_job_poses, write_cell_submission, write_job,
-                             write_query_poses)
-from ..retrieval import read_retrieval
-from ..sharding import part_of
+from ..formats.dataset import Dataset
+from ..localization.evaluation import TASK2_METHODS
+from ..formats.features_io import LocalFeatureReader, MatchStore
+from ..infra.logs import Progress
+from ..infra.options import (LocalModelOptions, PoseEstimationOptions, SubmissionNaming,
+                             TriangulationOptions)
+from ..localization.query_results import (QueryPose, read_job_poses, write_cell_submission,
+                                          write_job, write_query_poses)
+from ..retrieval.ranking import read_retrieval
+from ..infra.sharding import part_of
 
 log = logging.getLogger("locbench")
 
@@ -34,8 +34,8 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
     """Task 1: each query pose as a combination of its top-k retrieved poses, for each method
     (EWB, BDI, CSI) and each k of ``ks``, into the job's poses, errors and accuracy files;
     without ``descriptors`` (the oracle and random bounds have no vectors) only EWB runs."""
-    from ..features_io import read_global_descriptors
-    from ..pose_approximation import approximate_poses as approximate
+    from ..formats.features_io import read_global_descriptors
+    from ..localization.pose_approximation import approximate_poses as approximate
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
@@ -116,7 +116,7 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
     top-k retrieved images, for each k of ``ks``, into the shard's poses file (``matches``:
     the match parts holding every pair the shard's cells need, read pair by pair). One job
     serves every k: the inputs are read once."""
-    from ..pose_estimation import localize_with_local_model
+    from ..localization.pose_estimation import localize_with_local_model
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
@@ -138,8 +138,8 @@ def localize_global_map(*, dataset: str, features: str, ranking: str, matches: l
     """Task 2b: localize one shard of the queries (``part``) against the global map
     (``index``: its MapIndex file) through their top-k images, for each k of ``ks``, into the
     shard's poses file (``matches``: the query pairs' parts of the shard)."""
-    from ..pose_estimation import localize_with_global_map
-    from ..sfm import MapIndex
+    from ..localization.pose_estimation import localize_with_global_map
+    from ..geometry.sfm import MapIndex
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)

@@ -6,10 +6,10 @@ import json
 import logging
 import tempfile
 
-from ..dataset import Dataset
-from ..features_io import LocalFeatureReader, MatchStore, read_pairs
-from ..io_utils import atomic_write_text
-from ..options import TriangulationOptions
+from ..formats.dataset import Dataset
+from ..formats.features_io import LocalFeatureReader, MatchStore, read_pairs
+from ..infra.io_utils import atomic_write_text
+from ..infra.options import TriangulationOptions
 
 log = logging.getLogger("locbench")
 
@@ -17,7 +17,7 @@ log = logging.getLogger("locbench")
 def _triangulate(dataset: str, features: str, pairs: str, matches: str, model: str,
                  stats: str,
                  feature: str, options: TriangulationOptions, seed: int, threads: int):
-    from ..sfm import model_statistics, triangulate_known_poses, write_model
+    from ..geometry.sfm import model_statistics, triangulate_known_poses, write_model
 
     data = Dataset.read(dataset)
     pair_list = read_pairs(pairs)
@@ -40,7 +40,7 @@ def build_global_map(*, dataset: str, features: str, pairs: str, matches: str, m
     """Triangulate the database images' matches with known poses and bundle-adjust the points
     (Task 2b's map: the COLMAP model, and the index localization reads); ``matches``: the
     map pairs' matches (the index of their parts, or one file)."""
-    from ..sfm import MapIndex
+    from ..geometry.sfm import MapIndex
 
     reconstruction = _triangulate(dataset, features, pairs, matches, model, stats, feature,
                                   options, seed, threads)

@@ -3,20 +3,20 @@ from __future__ import annotations
 
 import logging
 
-from ..dataset import Dataset
-from ..features_io import (LocalFeatureReader, canonical_pair, iter_pairs,
-                           link_match_parts as link_parts, write_matches, write_pairs)
-from ..logs import Progress
-from ..options import FrustumOptions, LightGlueOptions, MatchingOptions
-from ..retrieval import read_retrieval
-from ..sharding import part_bounds, part_of
+from ..formats.dataset import Dataset
+from ..formats.features_io import (LocalFeatureReader, canonical_pair, iter_pairs,
+                                   link_match_parts as link_parts, write_matches, write_pairs)
+from ..infra.logs import Progress
+from ..infra.options import FrustumOptions, LightGlueOptions, MatchingOptions
+from ..retrieval.ranking import read_retrieval
+from ..infra.sharding import part_bounds, part_of
 
 log = logging.getLogger("locbench")
 
 
 def map_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:
     """Select database pairs whose viewing frusta overlap (the global map's pairs)."""
-    from ..frustum import frustum_pairs
+    from ..geometry.frustum import frustum_pairs
 
     write_pairs(pairs, frustum_pairs(Dataset.read(dataset), options, include_queries=False))
 
@@ -27,7 +27,7 @@ def retrieval_pairs(*, map_pairs: str, rankings: list[str], query_pairs: str,
     map's pairs, then those of the earlier rankings): each query with its top ``query_k``
     (grouped by query, in ranking order, query first), and the database pairs among each
     query's top ``local_sfm_k`` (Task 2a's local models; sorted)."""
-    from ..retrieval import database_pairs_needed, query_pairs_needed
+    from ..retrieval.ranking import database_pairs_needed, query_pairs_needed
 
     held_queries: set[tuple[str, str]] = set()
     held_database = {canonical_pair(a, b) for a, b in iter_pairs(map_pairs)}
@@ -86,15 +86,15 @@ def match_features(*, dataset: str, features: str, pairs: str, matches: str, fea
     ``options.verify_query_pairs``, the pairs with a query by two-view RANSAC. With
     ``lightglue`` options, LightGlue matches instead of mutual nearest neighbours, with the
     weights of ``lightglue_weights`` (the feature's kind, aliked or disk, or a file)."""
-    from ..matching import match_pairs
-    from ..verification import verify_pairs_with_known_poses, verify_query_pairs_by_ransac
+    from ..matching.mutual_nn import match_pairs
+    from ..matching.verification import verify_pairs_with_known_poses, verify_query_pairs_by_ransac
 
     data = Dataset.read(dataset)
     pair_list = _pairs_of_part(pairs, part, data, by_query)
     with LocalFeatureReader(features) as reader:
         progress = Progress(log, len(pair_list), "pairs matched")
         if lightglue is not None:
-            from ..lightglue import match_pairs_lightglue
+            from ..matching.lightglue import match_pairs_lightglue
 
             sizes = {im.name: (data.camera_of(im).width, data.camera_of(im).height)
                      for im in data.images}

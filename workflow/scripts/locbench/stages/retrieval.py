@@ -6,11 +6,11 @@ import logging
 import numpy as np
 import pandas as pd
 
-from ..dataset import Dataset
-from ..io_utils import atomic_path
-from ..options import DescriptorSpec, RetrievalOptions
-from ..relevance import read_relevance
-from ..retrieval import read_retrieval
+from ..formats.dataset import Dataset
+from ..infra.io_utils import atomic_path
+from ..infra.options import DescriptorSpec, RetrievalOptions
+from ..retrieval.relevance import read_relevance
+from ..retrieval.ranking import read_retrieval
 
 log = logging.getLogger("locbench")
 
@@ -22,9 +22,9 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     """Rank the database images of every query by descriptor similarity (top K); the oracle
     ranks by the ``relevance`` file, or, given ``task1_thresholds``, by what Task 1 counts as a
     success (its own ranking, ``retrieval/<oracle>@task1.h5``); the random bound by its seed."""
-    from ..features_io import read_global_descriptors
-    from ..retrieval import (oracle_scores, random_scores, rank_database, rank_scores,
-                             task1_oracle_scores, write_pairs_txt, write_retrieval)
+    from ..formats.features_io import read_global_descriptors
+    from ..retrieval.ranking import (oracle_scores, random_scores, rank_database, rank_scores,
+                                     task1_oracle_scores, write_pairs_txt, write_retrieval)
 
     data = Dataset.read(dataset)
     db_names = [im.name for im in data.mapping]
@@ -58,7 +58,7 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
 def retrieval_metrics(*, dataset: str, ranking: str, covisibility: str, pose: str,
                       metrics: str, descriptor: str, ks: list[int]) -> None:
     """P@k and R@k of one descriptor under both relevance definitions, per query subset."""
-    from ..precision_recall import precision_recall_at_k
+    from ..retrieval.precision_recall import precision_recall_at_k
 
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)

@@ -7,8 +7,8 @@ import logging
 import numpy as np
 import pandas as pd
 
-from ..io_utils import atomic_path
-from ..options import BootstrapOptions
+from ..infra.io_utils import atomic_path
+from ..infra.options import BootstrapOptions
 
 log = logging.getLogger("locbench")
 
@@ -60,7 +60,7 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
 def query_outcomes_table(*, table: str, cells: list[dict]) -> None:
     """Gather every cell's per-query outcomes (its errors.csv) into one table under the cell's
     labels: the one input of the per-query analyses."""
-    from ..query_outcomes import write_outcomes_table
+    from ..analysis.query_outcomes import write_outcomes_table
 
     rows = write_outcomes_table(cells, table)
     log.info("%d per-query rows of %d cells", rows, len(cells))
@@ -80,14 +80,14 @@ def correlation_table(*, correlation: str, outcomes: str, cells: list[dict],
     ``datasets[name]`` the dataset file; ``rankings[name][descriptor]``
     the retrieval files; ``relevance[name][kind]`` the ground-truth relevance files.
     """
-    from ..correlation import correlation_table as coefficients
-    from ..dataset import Dataset
-    from ..evaluation import format_threshold
-    from ..precision_recall import per_query_retrieval
-    from ..relevance import read_relevance
-    from ..retrieval import read_retrieval
+    from ..analysis.correlation import correlation_table as coefficients
+    from ..formats.dataset import Dataset
+    from ..localization.evaluation import format_threshold
+    from ..retrieval.precision_recall import per_query_retrieval
+    from ..retrieval.relevance import read_relevance
+    from ..retrieval.ranking import read_retrieval
 
-    from ..query_outcomes import OutcomesTable
+    from ..analysis.query_outcomes import OutcomesTable
 
     labels = [format_threshold(m, d) for m, d in thresholds]
     table = OutcomesTable(outcomes)

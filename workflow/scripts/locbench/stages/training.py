@@ -6,10 +6,10 @@ import logging
 
 import pandas as pd
 
-from ..dataset import Dataset
-from ..io_utils import atomic_path
-from ..logs import Progress
-from ..options import DescriptorSpec
+from ..formats.dataset import Dataset
+from ..infra.io_utils import atomic_path
+from ..infra.logs import Progress
+from ..infra.options import DescriptorSpec
 
 log = logging.getLogger("locbench")
 
@@ -19,7 +19,7 @@ def describe_images(*, dataset: str, features: str, max_side: int, threads: int 
     descriptor that reads them: the training of the heads (on a training dataset's posed
     images), a fine-tuning (on an evaluated dataset's mapping images), NetVLAD's fit, and
     the encodings of NetVLAD and the trained heads."""
-    from ..training import extract_features, save_features
+    from ..global_descriptors.training import extract_features, save_features
 
     data = Dataset.read(dataset)
     images = list(data.images)
@@ -33,7 +33,7 @@ def describe_images(*, dataset: str, features: str, max_side: int, threads: int 
 
 
 def _training_sets(datasets, features, observations, params, roles):
-    from ..training import load_features, read_observations, training_set
+    from ..global_descriptors.training import load_features, read_observations, training_set
 
     sets = []
     for dataset, maps, observed in zip(datasets, features, observations):
@@ -46,7 +46,7 @@ def _training_sets(datasets, features, observations, params, roles):
 
 
 def _write_loss(model, label: str, loss: str, pdf: str, png: str) -> None:
-    from ..training import plot_loss_curves
+    from ..global_descriptors.training import plot_loss_curves
 
     with atomic_path(loss) as tmp:
         pd.DataFrame(model.history).to_csv(tmp, index=False, float_format="%.6g")
@@ -59,7 +59,7 @@ def train_global_descriptor(*, datasets: list[str], features: list[str],
     """Train a descriptor's head on the training split (``datasets[i]`` with its backbone maps
     ``features[i]`` and, where it has them, the observations folder ``observations[i]``): the
     model file, its loss per epoch (loss.csv) and the loss curves."""
-    from ..training import train_descriptor
+    from ..global_descriptors.training import train_descriptor
 
     sets = _training_sets(datasets, features, observations, descriptor.params,
                           ("mapping", "query"))
@@ -73,7 +73,7 @@ def fine_tune_global_descriptor(*, base: str, dataset: str, features: str,
                                 png: str, descriptor: DescriptorSpec) -> None:
     """Fine-tune a trained descriptor on an evaluated dataset's mapping images and their poses
     (never its queries): the variant's own model file and loss curves."""
-    from ..training import fine_tune, load_model, resolve
+    from ..global_descriptors.training import fine_tune, load_model, resolve
 
     p = resolve(descriptor.params)
     sets = _training_sets([dataset], [features], [observations], descriptor.params,

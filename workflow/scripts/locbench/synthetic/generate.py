@@ -11,10 +11,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..dataset import Camera
-from ..geometry import quaternion_to_rotation, rotation_to_quaternion
-from ..io_utils import atomic_write_text, replace_directory
-from ..kapture import HEADER, write_kapture, write_observations
+from ..formats.dataset import Camera
+from ..geometry.rigid import quaternion_to_rotation, rotation_to_quaternion
+from ..infra.io_utils import atomic_write_text, replace_directory
+from ..formats.kapture import HEADER, write_kapture, write_observations
 from .layouts import build_scene
 from .renderer import _add_occluders, _degrade, _render, visible_points
 from .scene import (CAMERA_ID, JPEG_QUALITY, OBSERVATION_INCIDENCE, OBSERVATION_RANGE, SCENE_KINDS,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import look_at
+from ..geometry.rigid import look_at
 from .layouts import _street_centre, _street_slope
 from .scene import SUBSETS
 

@@ -1,12 +1,12 @@
 """What each rule's stage takes from the configuration, built in this one place.
 
 ``stage_options(rule, config, dataset, ...)`` returns the keyword arguments that the stage of
-``rule`` reads from the validated configuration: its typed options (``locbench.options``) and
+``rule`` reads from the validated configuration: its typed options (``locbench.infra.options``) and
 the plain values it is given (ks, methods, seed, thresholds, a descriptor's spec). A dataset's
 own overrides (its ``map_pairs`` and ``triangulation`` sections) are merged here and nowhere else. The rule passes
 the result as one param (``options``) and its adapter hands it to the stage unchanged; the
 acceptance helper, the performance harness and the tools call the same function, so that a
-stage reading one more configuration key changes the schema, ``locbench.options`` (when the
+stage reading one more configuration key changes the schema, ``locbench.infra.options`` (when the
 key belongs to a typed option) and the stage, and nothing that connects them.
 
 What a stage takes from elsewhere stays with the rule: paths (the file layout), the job's
@@ -19,11 +19,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from locbench.options import (BootstrapOptions, DescriptorSpec, FeatureSpec, FrustumOptions,
-                              LightGlueOptions, LocalModelOptions, MatchingOptions,
-                              PoseEstimationOptions, PoseRelevanceOptions, RetrievalOptions,
-                              SubmissionNaming, SyntheticSceneOptions, TriangulationOptions,
-                              thresholds_from_config)
+from locbench.infra.options import (BootstrapOptions, DescriptorSpec, FeatureSpec, FrustumOptions,
+                                    LightGlueOptions, LocalModelOptions, MatchingOptions,
+                                    PoseEstimationOptions, PoseRelevanceOptions, RetrievalOptions,
+                                    SubmissionNaming, SyntheticSceneOptions, TriangulationOptions,
+                                    thresholds_from_config)
 
 
 class UnknownRule(KeyError):

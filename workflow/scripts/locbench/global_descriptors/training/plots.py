@@ -1,0 +1,56 @@
+"""Loss curves of trainings (matplotlib Figure without pyplot; the project's figure style)."""
+from __future__ import annotations
+
+from matplotlib.figure import Figure
+
+from ...analysis.figures import PANEL_SIZE, _style_context, save_figure
+
+# Components drawn beside the total, per objective (dashed), and the running mean (dotted).
+_COMPONENTS = ("listwise", "task1", "triplet")
+
+
+def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | None = None
+                     ) -> Figure:
+    """One panel per training (label -> history, or label -> TrainedModel): the objective over
+    all training queries after each epoch (epoch 0 = the initialisation), its components, and
+    the running mean of the batch losses during the epoch. Writes PDF / PNG if paths are
+    given (through ``atomic_path``, no timestamps: same history, same bytes)."""
+    items = [(str(label), getattr(h, "history", h)) for label, h in histories.items()]
+    if not items:
+        raise ValueError("plot_loss_curves: no training history to plot")
+    with _style_context():
+        fig = Figure(figsize=(max(PANEL_SIZE[0] * len(items) + 0.4, 6.0), PANEL_SIZE[1] + 0.9),
+                     layout="constrained")
+        axes = fig.subplots(1, len(items), squeeze=False)[0]
+        for ax, (label, history) in zip(axes, items):
+            if not history:
+                raise ValueError(f"plot_loss_curves: the history of {label!r} is empty")
+            epochs = [h["epoch"] for h in history]
+            ax.plot(epochs, [h["loss"] for h in history], marker="o", color="#1f77b4",
+                    label="objective, all training queries")
+            colours = {"listwise": "#2ca02c", "task1": "#d62728", "triplet": "#ff7f0e"}
+            for name in _COMPONENTS:
+                # The triplet loss is the whole objective: no separate line.
+                if name in history[0] and name != "triplet":
+                    ax.plot(epochs, [h[name] for h in history], linestyle="--",
+                            color=colours[name], label=name)
+            running = [(h["epoch"], h["running_loss"]) for h in history if "running_loss" in h]
+            if running:
+                ax.plot(*zip(*running), linestyle=":", color="#7f7f7f",
+                        label="batch mean in the epoch (crops)")
+            ax.set_title(label)
+            ax.set_xlabel("epoch")
+            ax.set_ylim(bottom=0)
+        axes[0].set_ylabel("loss")
+        handles, labels = {}, []
+        for ax in axes:
+            for h, l in zip(*ax.get_legend_handles_labels()):
+                if l not in handles:
+                    handles[l] = h
+                    labels.append(l)
+        fig.legend([handles[l] for l in labels], labels, loc="outside upper center",
+                   ncols=2, frameon=False)
+        if title:
+            fig.suptitle(title)
+    save_figure(fig, out_pdf, out_png)
+    return fig
