@@ -1,4 +1,5 @@
-"""Two runs' tables side by side (locbench.analysis.run_comparison, python -m tools.compare_runs)."""
+"""Two runs' tables side by side (locbench.analysis.run_comparison,
+python -m tools.compare_runs)."""
 import subprocess
 import sys
 

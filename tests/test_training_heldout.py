@@ -6,7 +6,7 @@ from 1.19 (the untrained head: k-means + PCA whitening of the training scene) to
 held-out localization objective from 20.3 to 9.9. Held-out R@1 / R@5 stay where the untrained
 head is (0.47 / 0.78 under pose relevance, 40 queries): at this scale the gain does not yet
 reach the ranking. R@k gains need the default training split (three scenes, 300 images of
-640 x 480): ``python -m locbench.global_descriptors.training.experiment`` measures them (README table).
+640 x 480): ``tools/training_experiment.py`` measures them (README table).
 """
 from __future__ import annotations
 

@@ -4,9 +4,9 @@ so this cost is paid once per dataset x descriptor x feature.
 
 (a) a fresh interpreter importing what the job imports, as Snakemake runs the adapter script
 (Snakemake's preamble unpickles its ``snakemake`` object, which imports snakemake.script; the
-adapter's imports; the stage's first-use import of locbench.localization.pose_estimation, which loads
-pycolmap); (b) reading the job's inputs (dataset.json, the retrieval file, opening the features
-file, the match shards, and Task 2b's map), timed in-process on the harness's scene.
+adapter's imports; the stage's first-use import of locbench.localization.pose_estimation, which
+loads pycolmap); (b) reading the job's inputs (dataset.json, the retrieval file, opening the
+features file, the match shards, and Task 2b's map), timed in-process on the harness's scene.
 """
 from __future__ import annotations
 

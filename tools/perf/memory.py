@@ -24,8 +24,9 @@ from .measure import Recorder
 # Imported by every child before its work (the baseline imports only these): the increment of
 # a stage is then its data and work, not its libraries.
 BASE_IMPORTS = ("numpy", "torch", "cv2", "h5py", "pycolmap", "locbench.formats.features_io",
-                "locbench.matching.mutual_nn", "locbench.retrieval.ranking", "locbench.local_features",
-                "locbench.global_descriptors", "locbench.localization.pose_estimation", "locbench.geometry.sfm",
+                "locbench.matching.mutual_nn", "locbench.retrieval.ranking",
+                "locbench.local_features", "locbench.global_descriptors",
+                "locbench.localization.pose_estimation", "locbench.geometry.sfm",
                 "locbench.stages.localization", "locbench.stages.maps",
                 "locbench.stages.matching")
 CHILD_TIMEOUT_S = 600.0

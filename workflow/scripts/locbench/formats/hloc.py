@@ -437,9 +437,9 @@ def retrieval_to_hloc_pairs(retrieval, path: str | os.PathLike, k: int | None = 
                             min_score: float | None = None) -> None:
     """hloc pairs-from-retrieval list: each query with its top-k database images, best first.
 
-    ``retrieval`` is a locbench.retrieval.ranking.Retrieval. hloc's own pairs_from_retrieval also drops
-    pairs whose similarity is below 0 (``min_score=0``); by default every top-k image is kept,
-    as the benchmark uses them.
+    ``retrieval`` is a locbench.retrieval.ranking.Retrieval. hloc's own pairs_from_retrieval
+    also drops pairs whose similarity is below 0 (``min_score=0``); by default every top-k
+    image is kept, as the benchmark uses them.
     """
     k = retrieval.top_k if k is None else int(k)
     if k < 1 or k > retrieval.top_k:

@@ -13,8 +13,8 @@
 - ``locbench``: this workflow's HDF5 file (groups ``mapping`` and ``query`` with ``names`` and
   ``descriptors``).
 - ``hloc``: hloc's global-features HDF5 file, one group per image name (nested where the name
-  has '/') holding a ``global_descriptor`` dataset of size D (see locbench.formats.hloc). Mapping and
-  query images may be in one file or, with ``query_path``, in two.
+  has '/') holding a ``global_descriptor`` dataset of size D (see locbench.formats.hloc).
+  Mapping and query images may be in one file or, with ``query_path``, in two.
 - ``vpr-methods-evaluation``: the folder where VPR-methods-evaluation's ``main.py
   --save_descriptors`` saved ``database_descriptors.npy`` and ``queries_descriptors.npy``
   (float32, one row per image). The files hold no names: rows follow the order in which that

@@ -1,12 +1,12 @@
 """Local features that another tool wrote in kapture format.
 
 Found in any of the layouts that kapture and kapture-localization use (see
-``locbench.formats.kapture_features.find_feature_folder``): inside a kapture, ``reconstruction/keypoints/<type>/``
-and ``reconstruction/descriptors/<type>/`` (kapture 1.1); or beside the kaptures,
-``<dataset>/local_features/<type>/keypoints/`` and ``.../descriptors/`` (kapture-localization's
-pipelines, and the features of kapture's dataset downloader). Keypoints: ``keypoints.txt``
-(``name, dtype, dsize``) and one raw little-endian ``<image_path>.kpt`` (N x dsize, columns 0
-and 1 are x, y, already in the COLMAP pixel convention) per image; descriptors:
+``locbench.formats.kapture_features.find_feature_folder``): inside a kapture,
+``reconstruction/keypoints/<type>/`` and ``reconstruction/descriptors/<type>/`` (kapture 1.1);
+or beside the kaptures, ``<dataset>/local_features/<type>/keypoints/`` and ``.../descriptors/``
+(kapture-localization's pipelines, and the features of kapture's dataset downloader). Keypoints:
+``keypoints.txt`` (``name, dtype, dsize``) and one raw little-endian ``<image_path>.kpt`` (N x
+dsize, columns 0 and 1 are x, y, already in the COLMAP pixel convention) per image; descriptors:
 ``descriptors.txt`` (``name, dtype, dsize, keypoints_type, metric_type``) and
 ``<image_path>.desc`` (N x dsize) in keypoint order. The files may instead be in
 ``keypoints.tar`` / ``descriptors.tar`` beside the table (this project's earlier
