@@ -1,7 +1,7 @@
 """The workflow's stages, run in-process on one dataset, for the acceptance tests.
 
 Each method of ``Run`` calls the stage function of one rule (locbench.stages) with the options
-the rule passes (locbench.wiring.options.stage_options) for config/config.yaml, validated
+the rule passes (locbench.wiring.stage_options.stage_options) for config/config.yaml, validated
 against config/schema.yaml as the Snakefile does, and writes the file the workflow's own
 layout (locbench.wiring.layout) names, so that the tests check what a user of
 ``snakemake all`` gets. What is deliberately different:
@@ -48,7 +48,7 @@ from locbench.retrieval.ranking import ORACLE_RELEVANCE, read_retrieval
 from locbench.geometry.sfm import read_model
 from locbench.infra.sharding import part_names
 from locbench.wiring.layout import Layout
-from locbench.wiring.options import stage_options
+from locbench.wiring.stage_options import stage_options
 
 from .defaults import config, config_with_dataset
 

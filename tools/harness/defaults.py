@@ -1,6 +1,6 @@
 """The library's typed options as the embedded default configures them: config/config.yaml,
 validated against config/schema.yaml (which fills every default in) the way the Snakefile does,
-and turned into options by the rules' own locbench.wiring.options, so that a test uses the one
+and turned into options by the rules' own locbench.wiring.stage_options, so that a test uses the one
 set of defaults a user gets."""
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import yaml
 
 from locbench.infra.options import (LocalModelOptions, MatchingOptions, PoseEstimationOptions,
                                     TriangulationOptions)
-from locbench.wiring.options import stage_options, with_dataset
+from locbench.wiring.stage_options import stage_options, with_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -104,7 +104,7 @@ def localize_shard(task, config, index, **common) -> None:
     """One query shard of Task 2a or 2b through its stage, with the options its rule builds
     from ``config`` (``common``: the stage's paths and run keys, its ks the harness's own)."""
     from locbench import stages
-    from locbench.wiring.options import stage_options
+    from locbench.wiring.stage_options import stage_options
 
     if task == "task2a":
         stages.localize_local_sfm(**{**stage_options("localize_local_sfm", config), **common})

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from locbench.infra.io_utils import atomic_path, atomic_write_text
-from locbench.wiring.options import stage_options
+from locbench.wiring.stage_options import stage_options
 
 from .plan import PAPER_CONFIG, PAPER_DATASETS, PerfError
 

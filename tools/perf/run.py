@@ -14,7 +14,7 @@ import numpy as np
 from locbench.formats.features_io import LocalFeatureReader, read_matches
 from locbench.infra.io_utils import atomic_write_text
 from locbench.wiring.layout import Layout
-from locbench.wiring.options import stage_options
+from locbench.wiring.stage_options import stage_options
 
 from . import REPO
 from .jobs import bench_job_fixed_cost, write_job_inputs

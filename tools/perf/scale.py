@@ -241,7 +241,7 @@ def work_extract(dataset, features, params, part, threads, batch) -> None:
 
 def work_match(dataset, features, pairs, matches, threads) -> None:
     from locbench import stages
-    from locbench.wiring.options import stage_options
+    from locbench.wiring.stage_options import stage_options
 
     # The generated features are matched as SIFT is, by mutual nearest neighbours.
     stages.match_features(dataset=dataset, features=features, pairs=pairs, matches=matches,
@@ -253,7 +253,7 @@ def work_ransac(dataset, features, matches) -> None:
     from locbench.formats.dataset import Dataset
     from locbench.formats.features_io import LocalFeatureReader, read_matches
     from locbench.matching.verification import verify_query_pairs_by_ransac
-    from locbench.wiring.options import stage_options
+    from locbench.wiring.stage_options import stage_options
 
     options = stage_options("match_features", _config(), feature="sift")["options"]
     data, matched = Dataset.read(dataset), read_matches(matches)
@@ -279,7 +279,7 @@ def work_map_index(index) -> None:
 
 def work_global_map(dataset, features, pairs, matches, folder, threads) -> None:
     from locbench import stages
-    from locbench.wiring.options import stage_options
+    from locbench.wiring.stage_options import stage_options
 
     stages.build_global_map(dataset=dataset, features=features, pairs=pairs, matches=matches,
                             model=f"{folder}/model", stats=f"{folder}/stats.json",

@@ -18,7 +18,7 @@ import numpy as np
 
 from locbench import stages
 from locbench.formats.dataset import Dataset
-from locbench.wiring.options import stage_options
+from locbench.wiring.stage_options import stage_options
 
 from .measure import Recorder
 from .plan import Plan

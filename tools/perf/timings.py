@@ -1,5 +1,5 @@
 """Each stage's measurement: the library's functions and the workflow's stage functions,
-configured by the default configuration through locbench.wiring.options (the options the
+configured by the default configuration through locbench.wiring.stage_options (the options the
 workflow's rules pass), timed at the sizes of a Plan."""
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from locbench import stages
 from locbench.formats.dataset import Dataset
-from locbench.wiring.options import stage_options, with_dataset
+from locbench.wiring.stage_options import stage_options, with_dataset
 
 from locbench.infra.sharding import part_names
 from locbench.wiring.layout import Layout

@@ -5,7 +5,7 @@ from locbench.localization.evaluation import format_threshold, cell_labels
 from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
 from locbench.wiring.layout import Layout
-from locbench.wiring.options import stage_options
+from locbench.wiring.stage_options import stage_options
 
 # Every file of the workflow, by the one layout the acceptance tests and the harness use too
 # (locbench.wiring.layout). What summarises a run (its tables, figures and galleries) lands in

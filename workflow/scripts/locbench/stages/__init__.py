@@ -2,7 +2,7 @@
 
 A stage takes paths (its rule's inputs and outputs, by the rule's names for them) and typed
 options (``locbench.infra.options``, built for each rule from the configuration by
-``locbench.wiring.options.stage_options``), and writes its outputs. The rule scripts in workflow/scripts/ are adapters that hand a job's
+``locbench.wiring.stage_options.stage_options``), and writes its outputs. The rule scripts in workflow/scripts/ are adapters that hand a job's
 input, params, output and threads to their stage; the tests and the performance harness call
 the same functions. Each rule ``X`` of workflow/rules/<file>.smk that runs a script runs
 workflow/scripts/<S>.py and its stage ``stages.<S>``, defined in ``stages/<file>.py``, where

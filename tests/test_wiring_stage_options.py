@@ -1,4 +1,4 @@
-"""locbench.wiring.options: the one place where a rule's stage options are built from the
+"""locbench.wiring.stage_options: the one place where a rule's stage options are built from the
 configuration. Every script rule whose stage takes something from the configuration passes
 ``stage_options`` of its own name, its adapter hands that to the stage, the stage accepts every
 key of it, and a dataset's overrides reach the options of every rule that reads them."""
@@ -15,7 +15,7 @@ import yaml
 from tools.harness.defaults import config as default_config
 from locbench import stages
 from locbench.infra.options import FrustumOptions, TriangulationOptions
-from locbench.wiring.options import (MissingWildcard, UnknownRule, rules_with_options,
+from locbench.wiring.stage_options import (MissingWildcard, UnknownRule, rules_with_options,
                                      stage_options, with_dataset)
 from test_stage_table import RULES, SCRIPTS, script_rules
 
