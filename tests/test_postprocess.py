@@ -1,0 +1,106 @@
+"""Post-processed rankings (kinds fusion and diverse) on hand-computed examples."""
+import numpy as np
+import pytest
+
+from locbench.retrieval.postprocess import diverse_ranking, fuse_rankings, pose_redundancy
+from locbench.retrieval.ranking import Retrieval, RetrievalError
+
+QUERIES = ["q0"]
+DB = [f"db{i}" for i in range(5)]
+
+
+def ranking(indices, scores, db=DB):
+    return Retrieval(QUERIES, list(db), np.array([indices], np.int32),
+                     np.array([scores], np.float32))
+
+
+# Two lists of three over five images; image 4 is in neither, 1 only in A, 3 only in B.
+A = ranking([0, 1, 2], [0.9, 0.8, 0.1])   # normalised: 1, 0.875, 0
+B = ranking([3, 2, 0], [0.7, 0.6, 0.2])   # normalised: 1, 0.8, 0
+
+
+def test_fusion_mean_by_hand():
+    # mean of normalised scores, a missing image counting 0 in the list that lacks it:
+    # 0: (1 + 0) / 2 = .5, 1: .875 / 2, 2: (0 + .8) / 2 = .4, 3: 1 / 2 = .5; 0 and 3 tie,
+    # the lower index first.
+    indices, scores = fuse_rankings([A, B], "mean", top_k=3)
+    assert indices.tolist() == [[0, 3, 1]]
+    np.testing.assert_allclose(scores, [[0.5, 0.5, 0.4375]], rtol=1e-6)
+
+
+def test_fusion_max_by_hand():
+    # 0: max(1, 0), 3: 1, 1: .875, 2: max(0, .8): 2 would come fourth.
+    indices, scores = fuse_rankings([A, B], "max", top_k=3)
+    assert indices.tolist() == [[0, 3, 1]]
+    np.testing.assert_allclose(scores, [[1.0, 1.0, 0.875]], rtol=1e-6)
+
+
+def test_fusion_rrf_by_hand():
+    # 1 / (60 + rank): 0 is 1st in A and 3rd in B, 2 is 3rd in A and 2nd in B, 3 is 1st in B
+    # only, 1 is 2nd in A only; the images of both lists come first, unlike mean and max.
+    indices, scores = fuse_rankings([A, B], "rrf", top_k=3)
+    assert indices.tolist() == [[0, 2, 3]]
+    np.testing.assert_allclose(scores, [[1 / 61 + 1 / 63, 1 / 63 + 1 / 62, 1 / 61]],
+                               rtol=1e-6)
+    # A smaller constant weighs the top ranks more: with k = 0, 3's 1/1 beats 2's 1/3 + 1/2.
+    indices, _ = fuse_rankings([A, B], "rrf", top_k=3, rrf_k=0)
+    assert indices.tolist() == [[0, 3, 2]]
+
+
+def test_fusion_never_ranks_an_image_no_base_retrieved():
+    # Five columns asked, but the lists hold three: the fused list is as long as the longest
+    # base's (the union holds at least that many), so image 4, in no list, never enters.
+    indices, _ = fuse_rankings([A, B], "mean", top_k=5)
+    assert indices.shape == (1, 3) and 4 not in indices
+
+
+def test_fusion_refuses_other_images_and_one_base():
+    other = ranking([0, 1, 2], [0.9, 0.8, 0.1], db=[f"x{i}" for i in range(5)])
+    with pytest.raises(RetrievalError, match="netvlad"):
+        fuse_rankings([A, other], "mean", top_k=3, names=["densevlad", "netvlad"])
+    with pytest.raises(RetrievalError, match="at least two"):
+        fuse_rankings([A], "mean", top_k=3)
+
+
+# Diverse: three near-duplicates (0, 1, 2 at the same place, looking the same way) and one
+# image 20 m away (3); the base ranks the duplicates first.
+CENTERS = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.0, 0.1, 0], [20.0, 0, 0], [50.0, 0, 0]])
+QVECS = np.tile([1.0, 0, 0, 0], (5, 1))  # the same orientation for all
+BASE = ranking([0, 1, 2, 3], [0.9, 0.85, 0.8, 0.5])
+
+
+def test_pose_redundancy_by_hand():
+    r = pose_redundancy(CENTERS[[0, 1, 3]], np.tile([0.0, 0, 1], (3, 1)), 10.0, 45.0)
+    np.testing.assert_allclose(r, [[1, 0.99, 0], [0.99, 1, 0], [0, 0, 1]], atol=1e-12)
+
+
+def test_diverse_puts_the_far_candidate_second():
+    # relevance (min-max over the four): 1, 0.875, 0.75, 0. With lambda 0.5: first 0 (0.5);
+    # then 3: 0.5 * 0 - 0.5 * 0 = 0 beats 1: 0.4375 - 0.5 * 0.99 = -0.0575 and
+    # 2: 0.375 - 0.5 * 0.99 = -0.12; then 1, then 2 (their penalty stays 0.99, the
+    # largest redundancy to the chosen: 1 and 2 are 0.1 * sqrt(2) m apart, 0.9859 < 0.99).
+    indices, scores = diverse_ranking(BASE, CENTERS, QVECS, trade_off=0.5, candidates=4,
+                                      distance_m=10.0, angle_deg=45.0)
+    assert indices.tolist() == [[0, 3, 1, 2]]
+    np.testing.assert_allclose(scores, [[0.5, 0.0, -0.0575, 0.375 - 0.5 * 0.99]], atol=1e-6)
+    assert np.all(np.diff(scores[0]) <= 0)
+
+
+def test_diverse_lambda_one_keeps_the_base_order_and_candidates_cut_the_pool():
+    indices, scores = diverse_ranking(BASE, CENTERS, QVECS, trade_off=1.0, candidates=4,
+                                      distance_m=10.0, angle_deg=45.0)
+    assert indices.tolist() == [[0, 1, 2, 3]]
+    # Three candidates leave the far image out of the pool: only the duplicates to reorder.
+    indices, _ = diverse_ranking(BASE, CENTERS, QVECS, trade_off=0.5, candidates=3,
+                                 distance_m=10.0, angle_deg=45.0)
+    assert indices.tolist() == [[0, 1, 2]]
+
+
+def test_diverse_a_turned_camera_is_not_a_duplicate():
+    # Image 1 at the same place as 0 but looking 90 degrees away is not redundant with it
+    # (angle beyond angle_deg): it keeps its place before 2, a duplicate of 0.
+    qvecs = QVECS.copy()
+    qvecs[1] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0]  # 90 degrees about x
+    indices, _ = diverse_ranking(BASE, CENTERS, qvecs, trade_off=0.5, candidates=4,
+                                 distance_m=10.0, angle_deg=45.0)
+    assert indices.tolist() == [[0, 1, 3, 2]]
