@@ -280,7 +280,7 @@ properties:
       properties:
         kind:
           enum: [densevlad, densevlad-mono, gem, netvlad, apgem, netvlad-vgg16, trained,
-                 precomputed, oracle, random]
+                 precomputed, oracle, random, fusion, diverse]
           description: >-
             densevlad / densevlad-mono: dense multi-scale / single-scale RootSIFT + VLAD + PCA
             whitening. gem / netvlad: GeM and NetVLAD heads over ImageNet EfficientNet-Lite0.
@@ -291,6 +291,9 @@ properties:
             training split too.
             precomputed: read from `path` (kapture global_features or HDF5). oracle: ranks by
             the ground truth (`relevance`: pose or covisibility). random: seeded random ranking.
+            fusion / diverse: a ranking computed from the rankings of the descriptors named in
+            `of` (no vectors of their own): several fused by `operator`, or one re-ranked into
+            a top k diverse in pose (maximal marginal relevance).
         weights:
           type: string
           description: (apgem, netvlad-vgg16) Path of the checkpoint file.
@@ -355,6 +358,71 @@ properties:
         seed:
           type: integer
           description: (random and learned-on-mapping kinds) Seed; defaults to the global seed.
+        of:
+          type: array
+          items: {type: string}
+          minItems: 1
+          uniqueItems: true
+          description: >-
+            (fusion, diverse) The base descriptors whose rankings it reads (entries of
+            `descriptors`, not the oracle or random bounds): two or more for fusion, one for
+            diverse. They need not be in grid.descriptors; they are ranked either way.
+      # The kinds' defaults sit under their kind, so that they fill only its entries.
+      allOf:
+        - if: {properties: {kind: {const: fusion}}}
+          then:
+            required: [of]
+            properties:
+              of: {minItems: 2}
+              operator:
+                enum: [mean, max, rrf]
+                default: rrf
+                description: >-
+                  (fusion) rrf: reciprocal rank fusion, sum of 1 / (rrf_k + rank) over the bases
+                  (an image missing from a list adds 0). mean / max: of each base's scores
+                  min-max normalised over its top K (a missing image counts 0, the least its
+                  list kept). See locbench/retrieval/postprocess.py.
+              rrf_k:
+                type: number
+                minimum: 0
+                default: 60
+                description: (fusion, rrf) The rank constant (60, Cormack et al. 2009).
+        - if: {properties: {kind: {const: diverse}}}
+          then:
+            required: [of]
+            properties:
+              of: {maxItems: 1}
+              lambda:
+                type: number
+                minimum: 0
+                maximum: 1
+                default: 0.5
+                description: >-
+                  (diverse) Maximal marginal relevance's trade-off: lambda times the base's score
+                  (min-max normalised over the candidates) minus (1 - lambda) times the largest
+                  pose redundancy to the images already chosen. 1 keeps the base's order.
+              candidates:
+                type: integer
+                minimum: 1
+                default: 50
+                description: >-
+                  (diverse) K', how many of the base's top images are re-ranked (at most
+                  retrieval.top_k, what the base stores; at least every k of the grid, since
+                  the diverse list holds K' images).
+              distance_m:
+                type: number
+                exclusiveMinimum: 0
+                default: 10.0
+                description: >-
+                  (diverse) Camera centres this far apart are not redundant; the redundancy
+                  falls linearly from 1 (the same centre).
+              angle_deg:
+                type: number
+                exclusiveMinimum: 0
+                default: 45.0
+                description: >-
+                  (diverse) Optical axes this many degrees apart are not redundant (times the
+                  distance's factor; the pose relevance's default angle).
       additionalProperties: true
 
   features:

@@ -170,3 +170,75 @@ def test_the_figures_threshold_must_be_an_evaluated_one():
     config["figures"]["task2_thresholds"] = [[0.25, 2.0], [2.0, 10.0]]
     with pytest.raises(ConfigError, match=r"figures\.task2_thresholds\[1\] is \[2\.0, 10\.0\]"):
         resolve_grid(config)
+
+
+def postprocessed_config(**entries):
+    config = default_config()
+    config["descriptors"].update(entries)
+    validate(config, SCHEMA)
+    return config
+
+
+def test_postprocessed_defaults_fill_only_their_kind():
+    config = postprocessed_config(fused={"kind": "fusion", "of": ["netvlad", "densevlad"]},
+                                  spread={"kind": "diverse", "of": ["netvlad"]})
+    assert config["descriptors"]["fused"]["operator"] == "rrf"
+    assert config["descriptors"]["fused"]["rrf_k"] == 60
+    assert config["descriptors"]["spread"]["lambda"] == 0.5
+    assert config["descriptors"]["spread"]["candidates"] == 50
+    assert "operator" not in config["descriptors"]["spread"]
+    assert "lambda" not in config["descriptors"]["netvlad"]
+    resolve_grid(config)
+
+
+def test_fusion_of_one_base_or_unknown_operator_is_rejected_by_the_schema():
+    config = default_config()
+    config["descriptors"]["fused"] = {"kind": "fusion", "of": ["netvlad"]}
+    with pytest.raises(Exception, match="netvlad"):
+        validate(config, SCHEMA)
+    config["descriptors"]["fused"] = {"kind": "fusion", "of": ["netvlad", "gem"],
+                                      "operator": "median"}
+    with pytest.raises(Exception, match="median"):
+        validate(config, SCHEMA)
+
+
+def test_postprocessed_base_not_defined_is_named():
+    config = postprocessed_config(fused={"kind": "fusion", "of": ["netvlad", "delg"]})
+    with pytest.raises(ConfigError, match=r"descriptors\.fused\.of names 'delg', which is not "
+                                          r"defined under 'descriptors:'"):
+        resolve_grid(config)
+
+
+def test_postprocessed_base_may_not_be_a_bound():
+    config = postprocessed_config(spread={"kind": "diverse", "of": ["oracle"]})
+    with pytest.raises(ConfigError, match=r"descriptors\.spread\.of names 'oracle', a bound"):
+        resolve_grid(config)
+
+
+def test_postprocessed_cycle_is_named():
+    config = postprocessed_config(f1={"kind": "fusion", "of": ["netvlad", "f2"]},
+                                  f2={"kind": "fusion", "of": ["gem", "f1"]})
+    with pytest.raises(ConfigError, match=r"descriptors\.f1: reads its own ranking through "
+                                          r"f1 -> f2 -> f1"):
+        resolve_grid(config)
+
+
+def test_diverse_candidates_must_fit_the_stored_ranking_and_the_grid():
+    config = postprocessed_config(spread={"kind": "diverse", "of": ["netvlad"],
+                                          "candidates": 60})
+    with pytest.raises(ConfigError, match=r"spread\.candidates is 60, more than "
+                                          r"retrieval\.top_k = 50"):
+        resolve_grid(config)
+    config["descriptors"]["spread"]["candidates"] = 10
+    with pytest.raises(ConfigError, match=r"spread\.candidates is 10, less than the grid's "
+                                          r"largest k = 20"):
+        resolve_grid(config)
+
+
+def test_a_fusion_in_the_grid_needs_the_training_split_of_its_bases():
+    config = postprocessed_config(fused={"kind": "fusion", "of": ["netvlad", "gem"]})
+    config["grid"]["descriptors"] = ["fused"]
+    config["grid"]["training"] = []
+    with pytest.raises(ConfigError, match=r"\[.netvlad.\] \(or their bases\) learn on the "
+                                          r"training split"):
+        resolve_grid(config)

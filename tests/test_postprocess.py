@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from locbench.infra.config import with_bases
 from locbench.retrieval.postprocess import diverse_ranking, fuse_rankings, pose_redundancy
 from locbench.retrieval.ranking import Retrieval, RetrievalError
 
@@ -104,3 +105,10 @@ def test_diverse_a_turned_camera_is_not_a_duplicate():
     indices, _ = diverse_ranking(BASE, CENTERS, qvecs, trade_off=0.5, candidates=4,
                                  distance_m=10.0, angle_deg=45.0)
     assert indices.tolist() == [[0, 1, 3, 2]]
+
+
+def test_with_bases_follows_chains_once():
+    descriptors = {"a": {"kind": "netvlad"}, "b": {"kind": "gem"},
+                   "f": {"kind": "fusion", "of": ["a", "b"]},
+                   "d": {"kind": "diverse", "of": ["f"]}}
+    assert with_bases(["d", "a"], descriptors) == ["d", "a", "f", "b"]

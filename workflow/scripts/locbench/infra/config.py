@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 LEARNED_FEATURE_SOURCES = {
@@ -24,6 +25,33 @@ LEARNED_DESCRIPTOR_SOURCES = {
 # Descriptor kinds with parts learned on the training split: a vocabulary, clusters, a
 # PCA-whitening or trained weights.
 LEARNS_ON_TRAINING_SPLIT = ("densevlad", "densevlad-mono", "netvlad", "trained")
+
+
+# Descriptor kinds computed from other descriptors' rankings (locbench.retrieval.postprocess),
+# which have no vectors of their own.
+POSTPROCESSED_KINDS = ("fusion", "diverse")
+# Kinds that rank by the ground truth or by chance: references, never a base of a ranking.
+BOUND_KINDS = ("oracle", "random")
+
+
+def bases_of(name: str, descriptors: Mapping) -> list[str]:
+    """The base descriptors an entry reads (its ``of``), none for a descriptor of vectors."""
+    entry = descriptors[name]
+    return list(entry.get("of", [])) if entry["kind"] in POSTPROCESSED_KINDS else []
+
+
+def with_bases(names: Sequence[str], descriptors: Mapping) -> list[str]:
+    """``names`` followed by every descriptor they read, transitively (a diverse top k of a
+    fusion reads the fusion's bases too), each once, in first-seen order: what has to be
+    encoded and ranked for ``names`` to be ranked."""
+    seen: dict[str, None] = {}
+    todo = list(names)
+    while todo:
+        name = todo.pop(0)
+        if name not in seen:
+            seen[name] = None
+            todo.extend(bases_of(name, descriptors))
+    return list(seen)
 
 
 class ConfigError(ValueError):
@@ -116,12 +144,14 @@ def check_config(config: dict) -> None:
                               f"{config['datasets'][name]['role']!r}: give it role: training "
                               "(a dataset is either evaluated or trained on, never both)")
         check_dataset_paths(name, config["datasets"][name])
-    learning = [d for d in grid["descriptors"]
+    check_postprocessed(config)
+    # A fusion's bases are fitted and ranked whether or not the grid names them.
+    learning = [d for d in with_bases(grid["descriptors"], config["descriptors"])
                 if config["descriptors"][d]["kind"] in LEARNS_ON_TRAINING_SPLIT]
     if learning and not training:
-        raise ConfigError(f"grid.descriptors {learning} learn on the training split, and it is "
-                          "empty: define datasets with role: training and list them under "
-                          "grid.training")
+        raise ConfigError(f"grid.descriptors {learning} (or their bases) learn on the training "
+                          "split, and it is empty: define datasets with role: training and list "
+                          "them under grid.training")
     for name, entry in config["descriptors"].items():
         if entry["kind"] in LEARNED_DESCRIPTOR_SOURCES and "weights" not in entry:
             raise ConfigError(f"descriptors.{name}: kind {entry['kind']} needs 'weights' (path of "
@@ -150,6 +180,51 @@ def check_config(config: dict) -> None:
         if entry["kind"] in LEARNED_FEATURE_SOURCES and "weights" not in entry:
             raise ConfigError(f"features.{name}: kind {entry['kind']} needs 'weights' (path of the "
                               f"checkpoint; from {LEARNED_FEATURE_SOURCES[entry['kind']]})")
+
+
+def check_postprocessed(config: dict) -> None:
+    """The bases of every fusion and diverse entry are descriptors of the config that rank by
+    their own images (not the oracle or random bounds: a ranking made of them would carry the
+    ground truth, or chance, into a data point), no entry reads itself through a chain, and a
+    diverse entry's candidates fit what its base stores and what the grid's tasks read."""
+    descriptors = config["descriptors"]
+    for name, entry in descriptors.items():
+        if entry["kind"] not in POSTPROCESSED_KINDS:
+            continue
+        for base in entry["of"]:
+            if base not in descriptors:
+                raise ConfigError(f"descriptors.{name}.of names {base!r}, which is not defined "
+                                  "under 'descriptors:' (defined: "
+                                  f"{', '.join(sorted(descriptors))})")
+            if descriptors[base]["kind"] in BOUND_KINDS:
+                raise ConfigError(f"descriptors.{name}.of names {base!r}, a bound (kind "
+                                  f"{descriptors[base]['kind']}): a {entry['kind']} ranking is "
+                                  "a descriptor of its own, made of descriptors, not of the "
+                                  "ground truth or chance")
+    for name, entry in descriptors.items():
+        # Follow every path from the entry depth-first; meeting the entry again is a cycle.
+        stack = [(base, [name, base]) for base in bases_of(name, descriptors)]
+        while stack:
+            node, chain = stack.pop()
+            if node == name:
+                raise ConfigError(f"descriptors.{name}: reads its own ranking through "
+                                  f"{' -> '.join(chain)}")
+            stack.extend((b, chain + [b]) for b in bases_of(node, descriptors)
+                         if b not in chain[1:])
+    top_k = config["retrieval"]["top_k"]
+    largest_k = max(max(ks) for ks in config["grid"]["k"].values())
+    for name, entry in descriptors.items():
+        if entry["kind"] != "diverse":
+            continue
+        candidates = entry["candidates"]
+        if candidates > top_k:
+            raise ConfigError(f"descriptors.{name}.candidates is {candidates}, more than "
+                              f"retrieval.top_k = {top_k}, the length of the base's stored "
+                              "ranking; lower it or raise retrieval.top_k")
+        if candidates < largest_k:
+            raise ConfigError(f"descriptors.{name}.candidates is {candidates}, less than the "
+                              f"grid's largest k = {largest_k}: the diverse list holds the "
+                              "candidates only; raise it")
 
 
 def training_split(config: dict) -> list[str]:
