@@ -112,3 +112,57 @@ def test_with_bases_follows_chains_once():
                    "f": {"kind": "fusion", "of": ["a", "b"]},
                    "d": {"kind": "diverse", "of": ["f"]}}
     assert with_bases(["d", "a"], descriptors) == ["d", "a", "f", "b"]
+
+
+def _dataset(tmp_path):
+    """One query and the five database images of CENTERS, all looking the same way, as the
+    stage reads them (dataset.json)."""
+    from locbench.formats.dataset import Camera, Dataset, Image
+
+    def image(name, role, centre):
+        return Image(name, role, f"/{name}.png", "cam", (1.0, 0, 0, 0) + tuple(-np.asarray(centre)),
+                     ("all",) if role == "query" else ())
+
+    images = [image(name, "mapping", c) for name, c in zip(DB, CENTERS)]
+    data = Dataset("posed", {"cam": Camera("PINHOLE", 64, 48, (50.0, 50.0, 32.0, 24.0))},
+                   images + [image("q0", "query", (1.0, 0, 0))], ["all"])
+    path = tmp_path / "dataset.json"
+    data.write(path)
+    return str(path)
+
+
+def test_the_retrieve_stage_ranks_from_the_base_files(tmp_path):
+    # The stage as the rule runs it: options from stage_options over the validated config (the
+    # schema's defaults of each kind filled in), bases as files in the order of `of`.
+    import yaml
+    from snakemake.utils import validate
+
+    from conftest import REPO
+    from locbench.retrieval.ranking import read_retrieval, write_retrieval
+    from locbench.stages import retrieve
+    from locbench.wiring.stage_options import stage_options
+
+    with open(REPO / "config" / "config.yaml") as f:
+        config = yaml.safe_load(f)
+    config["descriptors"]["fused"] = {"kind": "fusion", "of": ["gem", "netvlad"],
+                                      "operator": "mean"}
+    config["descriptors"]["spread"] = {"kind": "diverse", "of": ["gem"]}
+    config["retrieval"] = {"top_k": 4}
+    validate(config, str(REPO / "config" / "schema.yaml"))
+    dataset = _dataset(tmp_path)
+    bases = {}
+    for name, r in (("gem", BASE), ("netvlad", B)):
+        bases[name] = str(tmp_path / f"{name}.h5")
+        write_retrieval(bases[name], r.query_names, r.db_names, r.indices, r.scores)
+    for name, of in (("fused", ["gem", "netvlad"]), ("spread", ["gem"])):
+        retrieve(dataset=dataset, ranking=str(tmp_path / f"{name}.h5"),
+                 pairs=str(tmp_path / f"{name}.txt"), bases=[bases[b] for b in of],
+                 **stage_options("retrieve", config, "posed", descriptor=name))
+    fused = read_retrieval(tmp_path / "fused.h5")
+    expected, _ = fuse_rankings([BASE, B], "mean", top_k=4)
+    assert fused.indices.tolist() == expected.tolist()
+    assert fused.attrs["of"] == "gem netvlad" and fused.attrs["kind"] == "fusion"
+    # lambda 0.5, 50 candidates cut to the base's 4, 10 m and 45 degrees: as by hand above.
+    assert read_retrieval(tmp_path / "spread.h5").indices.tolist() == [[0, 3, 1, 2]]
+    pairs = (tmp_path / "spread.txt").read_text().splitlines()[1:]  # after the header
+    assert [line.split(", ")[1] for line in pairs] == ["db0", "db3", "db1", "db2"]

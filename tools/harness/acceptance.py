@@ -41,6 +41,7 @@ from locbench import stages
 from locbench.formats.dataset import Dataset
 from locbench.localization.evaluation import cell_labels
 from locbench.formats.features_io import read_pairs
+from locbench.infra.config import BOUND_KINDS, POSTPROCESSED_KINDS
 from locbench.infra.options import DescriptorSpec
 from locbench.localization.query_results import read_query_poses
 from locbench.retrieval.relevance import read_relevance
@@ -249,6 +250,8 @@ class Run:
             inputs = {}
             if spec.kind == "oracle":
                 inputs["relevance"] = self.relevance_path(spec.params.get("relevance", ORACLE_RELEVANCE))
+            elif spec.kind in POSTPROCESSED_KINDS:
+                inputs["bases"] = [self.retrieval_path(base) for base in spec.params["of"]]
             elif spec.kind != "random":
                 inputs["descriptors"] = self.descriptors_path(descriptor)
             path = self._output(self.layout.ranking, descriptor)
@@ -357,7 +360,8 @@ class Run:
         """approximate_poses (Task 1); the cell's outputs."""
         def compute():
             outputs = self._run_outputs("task1", descriptor, method, k)
-            bound = self.descriptor(descriptor).kind in ("oracle", "random")
+            # As the rules: the bounds and the post-processed rankings have no vectors.
+            bound = self.descriptor(descriptor).kind in (*BOUND_KINDS, *POSTPROCESSED_KINDS)
             inputs = {} if bound else {"descriptors": self.descriptors_path(descriptor)}
             rule = "approximate_poses_of_bound" if bound else "approximate_poses"
             stages.approximate_poses(

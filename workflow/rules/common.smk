@@ -1,6 +1,7 @@
 # The layout, wildcard constraints, and what the grid asks of every stage.
 import os
 
+from locbench.infra.config import BOUND_KINDS, POSTPROCESSED_KINDS, with_bases
 from locbench.localization.evaluation import format_threshold, cell_labels
 from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
@@ -17,9 +18,13 @@ DATASETS = config["datasets"]
 DESCRIPTORS = config["descriptors"]
 FEATURES = config["features"]
 SYNTHETIC = [name for name, d in DATASETS.items() if d["format"] == "synthetic"]
-BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in ("oracle", "random")]
+BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in BOUND_KINDS]
+# Rankings made from other descriptors' rankings (fusion, diverse): data points like any
+# descriptor, but with no vectors, so Task 1 runs them as it runs the bounds (EWB only).
+POSTPROCESSED = [n for n, d in DESCRIPTORS.items() if d["kind"] in POSTPROCESSED_KINDS]
+WITHOUT_VECTORS = BOUNDS + POSTPROCESSED
 IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
-                     if d["kind"] not in ("oracle", "random", "precomputed")]
+                     if d["kind"] not in (*BOUND_KINDS, *POSTPROCESSED_KINDS, "precomputed")]
 TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
 # Oracles whose Task 1 reads a ranking of its own (retrieval/<oracle>@task1.h5): database poses
 # within the accuracy thresholds first, nearest first, so that the bound ranks by what Task 1
@@ -103,9 +108,16 @@ def grid_descriptors(dataset):
             if descriptor_kind(d) != "oracle" or has_query_ground_truth(dataset)]
 
 
+def ranked_descriptors(descriptors):
+    """The descriptors, then the bases their post-processed rankings read (transitively),
+    which are encoded and ranked whether or not the grid names them."""
+    return with_bases(descriptors, DESCRIPTORS)
+
+
 def task1_methods(descriptor):
-    """Task 1 methods of a descriptor: the bounds have no vectors for BDI and CSI."""
-    return ["ewb"] if descriptor in BOUNDS else GRID.task1_methods
+    """Task 1 methods of a descriptor: the bounds and the post-processed rankings have no
+    vectors for BDI and CSI."""
+    return ["ewb"] if descriptor in WITHOUT_VECTORS else GRID.task1_methods
 
 
 def localization_cells(datasets=None):
@@ -151,7 +163,7 @@ def heavy_jobs_of_all():
     def add(rule, **wildcards):
         jobs.append((rule, wildcards))
 
-    learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
+    learners = [d for d in ranked_descriptors(GRID.descriptors) if d in IMAGE_DESCRIPTORS]
     for d in dict.fromkeys(base_model_of(d) if d in TRAINED else d for d in learners):
         add("train_global_descriptor" if d in TRAINED else "fit_global_descriptor", descriptor=d)
     described = backbone_files_read()
@@ -166,7 +178,7 @@ def heavy_jobs_of_all():
         descriptors = grid_descriptors(dataset)
         if backbone_file(dataset) in described:
             add("describe_images", dataset=dataset, side=TRAINING_SIDE)
-        for d in descriptors:
+        for d in ranked_descriptors(descriptors):
             if d in FINE_TUNED:
                 add("fine_tune_global_descriptor", dataset=dataset, descriptor=d)
             if d in IMAGE_DESCRIPTORS:

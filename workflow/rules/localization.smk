@@ -16,7 +16,7 @@ rule approximate_poses:
     output:
         **job_outputs("task1"),
     wildcard_constraints:
-        descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in BOUNDS]),
+        descriptor=wildcard_pattern([n for n in DESCRIPTORS if n not in WITHOUT_VECTORS]),
     params:
         options=stage_options("approximate_poses", config),
     log:
@@ -30,14 +30,14 @@ rule approximate_poses:
 
 
 rule approximate_poses_of_bound:
-    """Approximate each query pose by EWB of the oracle's or the random ranking's top k, for every k."""
+    """Approximate each query pose by EWB of a ranking without vectors (oracle, random, fusion, diverse), for every k."""
     input:
         dataset=dataset_json,
         ranking=lambda w: ranking_file(w.dataset, w.descriptor, "task1"),
     output:
         **job_outputs("task1"),
     wildcard_constraints:
-        descriptor=wildcard_pattern(BOUNDS),
+        descriptor=wildcard_pattern(WITHOUT_VECTORS),
     params:
         options=stage_options("approximate_poses_of_bound", config),
     log:

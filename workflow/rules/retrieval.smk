@@ -8,6 +8,10 @@ def retrieval_inputs(wildcards):
     if kind == "oracle":
         relevance = DESCRIPTORS[wildcards.descriptor].get("relevance", ORACLE_RELEVANCE)
         inputs["relevance"] = LAYOUT.relevance(wildcards.dataset, relevance)
+    elif kind in POSTPROCESSED_KINDS:
+        # Files, in the order of `of`: a change to a base reruns the ranking made from it.
+        inputs["bases"] = [LAYOUT.ranking(wildcards.dataset, base)
+                           for base in DESCRIPTORS[wildcards.descriptor]["of"]]
     elif kind != "random":
         inputs["descriptors"] = LAYOUT.global_descriptors(wildcards.dataset,
                                                           wildcards.descriptor)
@@ -15,7 +19,8 @@ def retrieval_inputs(wildcards):
 
 
 rule retrieve:
-    """Rank the database images of every query by descriptor similarity (top K)."""
+    """Rank the database images of every query by descriptor similarity (top K), or from the
+    rankings of a fusion's or diverse entry's bases."""
     input:
         unpack(retrieval_inputs),
     output:

@@ -30,14 +30,14 @@ def backbone_files_read():
     the training of the heads (training_inputs), their fine-tuning on an evaluated dataset,
     and the fits and encodings of backbone_maps. The cost table names a describe_images job
     where, and only where, one runs."""
-    learners = [d for d in GRID.descriptors if d in IMAGE_DESCRIPTORS]
+    learners = [d for d in ranked_descriptors(GRID.descriptors) if d in IMAGE_DESCRIPTORS]
     files = set()
     if any(d in TRAINED for d in learners):
         files.update(training_inputs(GRID.training)["features"])
     for d in learners:
         files.update(backbone_maps(d, GRID.training))
     for dataset in GRID.datasets:
-        for d in grid_descriptors(dataset):
+        for d in ranked_descriptors(grid_descriptors(dataset)):
             if d in FINE_TUNED:
                 files.add(backbone_file(dataset))
             if d in IMAGE_DESCRIPTORS:

@@ -17,11 +17,13 @@ log = logging.getLogger("locbench")
 
 def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSpec,
              options: RetrievalOptions, descriptors: str | None = None,
-             relevance: str | None = None,
+             relevance: str | None = None, bases: list[str] | None = None,
              task1_thresholds: list[tuple[float, float]] | None = None) -> None:
     """Rank the database images of every query by descriptor similarity (top K); the oracle
     ranks by the ``relevance`` file, or, given ``task1_thresholds``, by what Task 1 counts as a
-    success (its own ranking, ``retrieval/<oracle>@task1.h5``); the random bound by its seed."""
+    success (its own ranking, ``retrieval/<oracle>@task1.h5``); the random bound by its seed.
+    A fusion or diverse entry ranks from the rankings of its ``of`` descriptors (``bases``,
+    their retrieval files in that order; locbench.retrieval.postprocess)."""
     from ..formats.features_io import read_global_descriptors
     from ..retrieval.ranking import (oracle_scores, random_scores, rank_database, rank_scores,
                                      task1_oracle_scores, write_pairs_txt, write_retrieval)
@@ -35,6 +37,8 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     elif descriptor.kind == "oracle" and task1_thresholds is not None:
         indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds, options.top_k),
                                       options.top_k)
+    elif descriptor.kind in ("fusion", "diverse"):
+        indices, scores = _postprocessed(data, descriptor, list(bases or []), options, dataset)
     elif descriptor.kind == "oracle":
         truth = read_relevance(relevance)
         indices, scores = rank_scores(oracle_scores(data, truth.extra.get("kind", "pose"), truth),
@@ -49,10 +53,42 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     attrs = {"descriptor": descriptor.name, "kind": descriptor.kind, "seed": descriptor.seed}
     if task1_thresholds is not None:
         attrs["ranked_for"] = "task1"
+    if descriptor.kind in ("fusion", "diverse"):
+        attrs["of"] = " ".join(descriptor.params["of"])
     write_retrieval(ranking, query_names, db_names, indices, scores, attrs)
     write_pairs_txt(pairs, read_retrieval(ranking), options.top_k)
     log.info("%d queries ranked against %d database images (top %d)", len(query_names),
              len(db_names), indices.shape[1])
+
+
+def _postprocessed(data: Dataset, descriptor: DescriptorSpec, bases: list[str],
+                   options: RetrievalOptions, dataset: str):
+    """A fusion's or diverse entry's ranking from its bases' retrieval files."""
+    from ..retrieval.postprocess import diverse_ranking, fuse_rankings
+
+    names = list(descriptor.params["of"])
+    if len(bases) != len(names):
+        raise SystemExit(f"{descriptor.name}: {len(bases)} base rankings given for the "
+                         f"{len(names)} descriptors of `of` ({', '.join(names)})")
+    rankings = [read_retrieval(path) for path in bases]
+    db_names = [im.name for im in data.mapping]
+    query_names = [im.name for im in data.queries]
+    for name, path, ranked in zip(names, bases, rankings):
+        if list(ranked.db_names) != db_names or list(ranked.query_names) != query_names:
+            raise SystemExit(f"{path} ({name}): image names differ from {dataset}; re-run "
+                             "its retrieval")
+    params = descriptor.params
+    if descriptor.kind == "fusion":
+        return fuse_rankings(rankings, params["operator"], top_k=options.top_k,
+                             rrf_k=float(params["rrf_k"]), names=names,
+                             chunk_size=options.chunk_size)
+    # Database poses only: a diverse list never looks at where the query is.
+    return diverse_ranking(rankings[0], data.centers(data.mapping),
+                           np.array([im.qvec for im in data.mapping], np.float64).reshape(-1, 4),
+                           trade_off=float(params["lambda"]),
+                           candidates=int(params["candidates"]),
+                           distance_m=float(params["distance_m"]),
+                           angle_deg=float(params["angle_deg"]))
 
 
 def retrieval_metrics(*, dataset: str, ranking: str, covisibility: str, pose: str,

@@ -239,7 +239,8 @@ def _approximate_poses(s: _Source) -> dict:
 
 @_builds("approximate_poses_of_bound")
 def _approximate_poses_of_bound(s: _Source) -> dict:
-    # The oracle and random rankings have no vectors for BDI and CSI to weigh.
+    # The oracle and random rankings, and those made from other rankings (fusion, diverse),
+    # have no vectors for BDI and CSI to weigh.
     return {**_approximate_poses(s), "methods": ["ewb"]}
 
 
