@@ -1,0 +1,19 @@
+# Post-processed rankings as descriptors of the grid (issue 27): a fusion of two descriptors'
+# rankings and a diverse top k of one, on the default scenes. They read their bases' ranking
+# files, so every task, metric, table and figure takes them as any descriptor, and changing a
+# base reruns what is made of it and nothing else:
+#   snakemake all --cores 2 --configfile config/postprocessing.yaml
+run: postprocessing   # its tables and figures: results/runs/postprocessing/
+
+descriptors:
+  # Reciprocal rank fusion (k = 60) of NetVLAD's and DenseVLAD's top-K lists.
+  netvlad-densevlad-rrf: {kind: fusion, of: [netvlad, densevlad], operator: rrf}
+  # NetVLAD's top 50 re-ranked by maximal marginal relevance against the poses of the database
+  # images already chosen (lambda 0.5; 10 m, 45 degrees: the schema's defaults).
+  netvlad-diverse: {kind: diverse, of: [netvlad], lambda: 0.5, candidates: 50}
+
+grid:
+  # The default grid, the two appended at the end (they rerun no job of the others); they have
+  # no vectors, so Task 1 runs them with EWB only, as the bounds.
+  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
+                netvlad-densevlad-rrf, netvlad-diverse]
