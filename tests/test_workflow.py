@@ -208,6 +208,31 @@ def test_appending_a_descriptor_reruns_no_job_of_the_others(finished):
             "localize_global_map", "gather_localization"} <= rules
 
 
+def test_postprocessed_rankings_are_ranked_from_their_bases_and_run_task1_with_ewb(tmp_path):
+    """A fusion and a diverse entry (config/postprocessing.yaml) get a retrieve job each and
+    nothing to encode; Task 1 runs them by EWB (approximate_poses_of_bound), as the bounds; a
+    base the grid does not name is still encoded and ranked, and nothing else of it runs."""
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["descriptors"]["fused"] = {"kind": "fusion", "of": ["dvlad", "tpr"]}
+    config["descriptors"]["spread"] = {"kind": "diverse", "of": ["dvlad"], "candidates": 10}
+    config["grid"]["descriptors"] = ["tpr", "oracle", "random", "fused", "spread"]
+    jobs = planned_jobs(tmp_path, "all", config=config)
+
+    def of(name):
+        return {rule for rule, w in jobs if re.search(rf"descriptor={re.escape(name)}\b", w)}
+
+    for name in ("fused", "spread"):
+        assert "retrieve" in of(name) and "approximate_poses_of_bound" in of(name)
+        assert not of(name) & {"encode_global_descriptors", "approximate_poses"}
+        assert {"localize_local_sfm", "localize_global_map", "retrieval_metrics"} <= of(name)
+    # dvlad, outside the grid, is fitted, encoded and ranked for the two, and no more.
+    assert of("dvlad") == {"fit_global_descriptor", "encode_global_descriptors", "retrieve"}
+    out = snakemake(tmp_path, "all", "-n", config=config)
+    fused = next(b for b in re.split(r"\n(?=rule )", out)
+                 if "output: results/tiny/retrieval/fused.h5" in b)
+    assert "results/tiny/retrieval/dvlad.h5, results/tiny/retrieval/tpr.h5" in fused
+
+
 def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     """`fine_tune: true` (config/fine_tune.yaml) continues from the model its twin trained on
     the training split, on the evaluated dataset's mapping images and poses only, and its
