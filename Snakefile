@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "scripts"))
 # without Snakemake, while these modules patch the workflow object.
 sys.path.insert(0, str(Path(workflow.basedir) / "workflow" / "lib"))
 from locbench.infra import run_record  # noqa: E402
+from locbench.wiring.layout import Layout  # noqa: E402
 
 # A config without `run` gets a run folder named after its config files (`my` for
 # --configfile my.yaml, `default` with none), not the schema's `default`: it would silently
@@ -44,10 +45,16 @@ if not RUN_NAMED:
         config["run"] = run_record.derived_name(workflow.configfiles, DEFAULT_CONFIGFILE)
     except ValueError as error:
         raise WorkflowError(f"Invalid configuration: {error}")
-    if workflow.is_main_process and run_record.extra_configfiles(workflow.configfiles,
-                                                                 DEFAULT_CONFIGFILE):
-        print(f"Run folder: results/runs/{config['run']}/ (named after the config files; "
-              "set `run` in one to choose another name)", file=sys.stderr)
+
+# Every file of the workflow, by the one layout the acceptance tests and the harness use too
+# (locbench.wiring.layout). What summarises a run (its tables, figures and galleries) lands in
+# a folder of its own, results/runs/<run>/; per-dataset results are shared. Run time and memory
+# of each heavy job (Snakemake's benchmark: files) land in costs/, gathered into cost.csv.
+LAYOUT = Layout(results="results", logs="logs", costs="costs", run=config["run"])
+if not RUN_NAMED and workflow.is_main_process and run_record.extra_configfiles(
+        workflow.configfiles, DEFAULT_CONFIGFILE):
+    print(f"Run folder: {LAYOUT.run_summary}/ (named after the config files; "
+          "set `run` in one to choose another name)", file=sys.stderr)
 
 from locbench.infra.config import (ConfigError, check_renamed_keys, resolve_grid,  # noqa: E402
                              wildcard_pattern)
@@ -68,7 +75,7 @@ def record_the_run(dryrun):
     """When a run starts: refuse it if its run folder records other config files (it would
     replace another configuration's tables); record this run's there unless it is a dry run."""
     try:
-        run_record.claim("results", config, RUN_NAMED, workflow.configfiles, DEFAULT_CONFIGFILE,
+        run_record.claim(LAYOUT.results, config, RUN_NAMED, workflow.configfiles, DEFAULT_CONFIGFILE,
                          workflow.config_settings.config, write_record=not dryrun)
     except run_record.RunFolderTaken as taken:
         raise WorkflowError(str(taken)) from None
@@ -78,7 +85,7 @@ def record_the_run(dryrun):
 # killed run's lock and temporary files are removed by the next run, which resumes. Acts when a
 # run starts (not here: dry runs, --unlock, --rulegraph, --report and cluster jobs are exempt),
 # which is also when the run folder is checked (dry runs too) and recorded (real runs).
-guard_runs(workflow, results="results", on_start=record_the_run)
+guard_runs(workflow, results=LAYOUT.results, on_start=record_the_run)
 
 try:
     GRID = resolve_grid(config)

@@ -5,14 +5,9 @@ from locbench.infra.config import BOUND_KINDS, POSTPROCESSED_KINDS, with_bases
 from locbench.localization.evaluation import format_threshold, cell_labels
 from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
-from locbench.wiring.layout import Layout
 from locbench.wiring.stage_options import stage_options
 
-# Every file of the workflow, by the one layout the acceptance tests and the harness use too
-# (locbench.wiring.layout). What summarises a run (its tables, figures and galleries) lands in
-# a folder of its own, results/runs/<run>/; per-dataset results are shared. Run time and memory
-# of each heavy job (Snakemake's benchmark: files) land in costs/, gathered into cost.csv.
-LAYOUT = Layout(results="results", logs="logs", costs="costs", run=config["run"])
+# LAYOUT, every file of the workflow, is made in the Snakefile (the run folder's check needs it).
 
 DATASETS = config["datasets"]
 DESCRIPTORS = config["descriptors"]
