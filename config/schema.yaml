@@ -280,7 +280,7 @@ properties:
       properties:
         kind:
           enum: [densevlad, densevlad-mono, gem, netvlad, apgem, netvlad-vgg16, trained,
-                 precomputed, oracle, random, fusion, diverse]
+                 precomputed, oracle, random, fusion, diverse, rerank]
           description: >-
             densevlad / densevlad-mono: dense multi-scale / single-scale RootSIFT + VLAD + PCA
             whitening. gem / netvlad: GeM and NetVLAD heads over ImageNet EfficientNet-Lite0.
@@ -293,7 +293,9 @@ properties:
             the ground truth (`relevance`: pose or covisibility). random: seeded random ranking.
             fusion / diverse: a ranking computed from the rankings of the descriptors named in
             `of` (no vectors of their own): several fused by `operator`, or one re-ranked into
-            a top k diverse in pose (maximal marginal relevance).
+            a top k diverse in pose (maximal marginal relevance). rerank: one's top
+            `candidates` re-ordered by the verified inlier matches of the query with each
+            (spatial re-ranking), read from the base's Task 2 query matches.
         weights:
           type: string
           description: (apgem, netvlad-vgg16) Path of the checkpoint file.
@@ -364,9 +366,10 @@ properties:
           minItems: 1
           uniqueItems: true
           description: >-
-            (fusion, diverse) The base descriptors whose rankings it reads (entries of
+            (fusion, diverse, rerank) The base descriptors whose rankings it reads (entries of
             `descriptors`, not the oracle or random bounds): two or more for fusion, one for
-            diverse. They need not be in grid.descriptors; they are ranked either way.
+            diverse and rerank. They need not be in grid.descriptors (they are ranked either
+            way), except a rerank's, whose Task 2 matches it reads.
       # The kinds' defaults sit under their kind, so that they fill only its entries.
       allOf:
         - if: {properties: {kind: {const: fusion}}}
@@ -423,6 +426,32 @@ properties:
                 description: >-
                   (diverse) Optical axes this many degrees apart are not redundant (times the
                   distance's factor; the pose relevance's default angle).
+        - if: {properties: {kind: {const: rerank}}}
+          then:
+            required: [of, feature]
+            properties:
+              of: {maxItems: 1}
+              feature:
+                type: string
+                description: >-
+                  (rerank) The local feature whose matches count (an entry of `features` and
+                  of grid.features: the matches are those of the base's Task 2 query pairs).
+              candidates:
+                type: integer
+                minimum: 1
+                default: 20
+                description: >-
+                  (rerank) K', how many of the base's top images are re-ordered (at most the
+                  grid's largest Task 2 k, the images each query is matched with); the rest of
+                  the base's list follows in its order.
+              verification:
+                enum: [ransac, none]
+                default: ransac
+                description: >-
+                  (rerank) What counts: ransac, the two-view RANSAC inliers of each
+                  query-candidate pair (matching.query_ransac_threshold_px and
+                  query_min_inliers; read from the matches when matching.verify_query_pairs,
+                  else computed by the rerank from them); none, the tentative matches.
       additionalProperties: true
 
   features:

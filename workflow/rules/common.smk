@@ -14,7 +14,7 @@ DESCRIPTORS = config["descriptors"]
 FEATURES = config["features"]
 SYNTHETIC = [name for name, d in DATASETS.items() if d["format"] == "synthetic"]
 BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in BOUND_KINDS]
-# Rankings made from other descriptors' rankings (fusion, diverse): data points like any
+# Rankings made from other descriptors' rankings (fusion, diverse, rerank): data points like any
 # descriptor, but with no vectors, so Task 1 runs them as it runs the bounds (EWB only).
 POSTPROCESSED = [n for n, d in DESCRIPTORS.items() if d["kind"] in POSTPROCESSED_KINDS]
 WITHOUT_VECTORS = BOUNDS + POSTPROCESSED

@@ -12,6 +12,15 @@ def retrieval_inputs(wildcards):
         # Files, in the order of `of`: a change to a base reruns the ranking made from it.
         inputs["bases"] = [LAYOUT.ranking(wildcards.dataset, base)
                            for base in DESCRIPTORS[wildcards.descriptor]["of"]]
+        if kind == "rerank":
+            # The base's query matches of every query shard, shared with its Task 2 (no pair
+            # matched twice; locbench.infra.config.check_reranked).
+            entry = DESCRIPTORS[wildcards.descriptor]
+            inputs["features"] = LAYOUT.features(wildcards.dataset, entry["feature"])
+            inputs["matches"] = [
+                path for part in part_names(shard_counts(wildcards.dataset).localization)
+                for path in query_match_parts(wildcards.dataset, entry["feature"],
+                                              entry["of"][0], part)]
     elif kind != "random":
         inputs["descriptors"] = LAYOUT.global_descriptors(wildcards.dataset,
                                                           wildcards.descriptor)
@@ -20,7 +29,7 @@ def retrieval_inputs(wildcards):
 
 rule retrieve:
     """Rank the database images of every query by descriptor similarity (top K), or from the
-    rankings of a fusion's or diverse entry's bases."""
+    rankings of a fusion's, diverse or rerank entry's bases (a rerank's with their matches)."""
     input:
         unpack(retrieval_inputs),
     output:

@@ -29,7 +29,7 @@ LEARNS_ON_TRAINING_SPLIT = ("densevlad", "densevlad-mono", "netvlad", "trained")
 
 # Descriptor kinds computed from other descriptors' rankings (locbench.retrieval.postprocess),
 # which have no vectors of their own.
-POSTPROCESSED_KINDS = ("fusion", "diverse")
+POSTPROCESSED_KINDS = ("fusion", "diverse", "rerank")
 # Kinds that rank by the ground truth or by chance: references, never a base of a ranking.
 BOUND_KINDS = ("oracle", "random")
 
@@ -211,6 +211,7 @@ def check_postprocessed(config: dict) -> None:
                                   f"{' -> '.join(chain)}")
             stack.extend((b, chain + [b]) for b in bases_of(node, descriptors)
                          if b not in chain[1:])
+    check_reranked(config)
     top_k = config["retrieval"]["top_k"]
     largest_k = max(max(ks) for ks in config["grid"]["k"].values())
     for name, entry in descriptors.items():
@@ -225,6 +226,50 @@ def check_postprocessed(config: dict) -> None:
             raise ConfigError(f"descriptors.{name}.candidates is {candidates}, less than the "
                               f"grid's largest k = {largest_k}: the diverse list holds the "
                               "candidates only; raise it")
+
+
+def check_reranked(config: dict) -> None:
+    """A rerank entry reads the matches of its base's Task 2 query pairs (match_retrieval_pairs
+    of the base with the entry's feature), so that no pair is matched twice: its feature is a
+    local feature of the grid, the grid has a Task 2, its candidates are among the images each
+    query is matched with (the grid's largest Task 2 k), and its base is a descriptor of the
+    grid listed before every grid descriptor that reads the rerank (itself included): a
+    descriptor's pairs are matched in the jobs of the first grid descriptor that needs them,
+    and the matches of a descriptor listed before the base would wait on the rerank's ranking
+    (a cycle)."""
+    descriptors, grid = config["descriptors"], config["grid"]
+    order = list(grid["descriptors"])
+    tasks2 = [task for task in ("task2a", "task2b") if task in grid["tasks"]]
+    for name, entry in descriptors.items():
+        if entry["kind"] != "rerank":
+            continue
+        feature, base = entry["feature"], entry["of"][0]
+        if feature not in config["features"]:
+            raise ConfigError(f"descriptors.{name}.feature names {feature!r}, which is not "
+                              "defined under 'features:' (defined: "
+                              f"{', '.join(sorted(config['features']))})")
+        if not tasks2 or feature not in grid["features"]:
+            raise ConfigError(f"descriptors.{name}: a rerank counts the matches of its base's "
+                              "Task 2 query pairs, and the grid matches none with "
+                              f"{feature!r} (grid.tasks {grid['tasks']}, grid.features "
+                              f"{grid['features']}); add a Task 2 and the feature to the grid")
+        query_k = max(max(grid["k"][task]) for task in tasks2)
+        if entry["candidates"] > query_k:
+            raise ConfigError(f"descriptors.{name}.candidates is {entry['candidates']}, more "
+                              f"than {query_k}, the grid's largest Task 2 k: each query is "
+                              f"matched with its base's top {query_k} only, and a rerank "
+                              "matches no pair again; lower it or raise a Task 2 k")
+        if base not in order:
+            raise ConfigError(f"descriptors.{name}.of names {base!r}, which is not in "
+                              "grid.descriptors: a rerank reads its base's Task 2 matches, "
+                              "which only a descriptor of the grid has; add it to the grid")
+        readers = [d for d in order if name in with_bases([d], descriptors)]
+        early = [d for d in readers if order.index(d) < order.index(base)]
+        if early:
+            raise ConfigError(f"grid.descriptors lists {early[0]!r} before {base!r}, the base "
+                              f"of the rerank {name!r} that it reads: its matches would wait on "
+                              f"the rerank's ranking, which waits on {base!r}'s matches; list "
+                              f"{base!r} first")
 
 
 def training_split(config: dict) -> list[str]:

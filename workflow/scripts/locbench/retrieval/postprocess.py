@@ -164,3 +164,34 @@ def diverse_ranking(ranking: Retrieval, db_centers: np.ndarray, db_qvecs: np.nda
             free[best] = False
             penalty = np.maximum(penalty, redundancy[best])
     return indices, scores
+
+
+def rerank_by_inliers(ranking: Retrieval, inliers: np.ndarray, candidates: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Spatial re-ranking: each query's top ``candidates`` of a base ranking re-ordered by the
+    number of verified inlier matches between the query and each candidate (``inliers``,
+    (Q, candidates'), column j for the base's j-th image), ties kept in the base's order; the
+    rest of the base's list after them, in its order. The list keeps the base's length.
+
+    Scores, descending as the format asks: a re-ranked candidate's is its inlier count (>= 0),
+    the rest's -1, -2, ... in the base's order, so every candidate is above every image that
+    was not re-ranked and the counts stay readable in the file. Equal counts are equal scores,
+    listed in the base's order (not by database index: the base's order is the better guess
+    between two equally verified images, and it is what the ranking says)."""
+    if int(candidates) < 1:
+        raise RetrievalError(f"candidates must be >= 1, got {candidates}")
+    width = min(int(candidates), ranking.top_k)
+    inliers = np.asarray(inliers)
+    if inliers.shape != (len(ranking.query_names), width):
+        raise RetrievalError(f"inlier counts of shape {inliers.shape}, expected "
+                             f"{(len(ranking.query_names), width)} (queries, candidates)")
+    if inliers.size and inliers.min() < 0:
+        raise RetrievalError("inlier counts must be >= 0")
+    # A stable sort on the negated counts keeps equal counts in the base's order.
+    order = np.argsort(-inliers, axis=1, kind="stable")
+    head = np.take_along_axis(ranking.indices[:, :width], order, axis=1)
+    indices = np.concatenate([head, ranking.indices[:, width:]], axis=1).astype(np.int32)
+    rest = -np.arange(1, ranking.top_k - width + 1, dtype=np.float32)
+    scores = np.concatenate([np.take_along_axis(inliers, order, axis=1).astype(np.float32),
+                             np.broadcast_to(rest, (len(indices), len(rest)))], axis=1)
+    return indices, scores

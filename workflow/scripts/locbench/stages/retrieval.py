@@ -8,7 +8,7 @@ import pandas as pd
 
 from ..formats.dataset import Dataset
 from ..infra.io_utils import atomic_path
-from ..infra.options import DescriptorSpec, RetrievalOptions
+from ..infra.options import DescriptorSpec, MatchingOptions, RetrievalOptions
 from ..retrieval.relevance import read_relevance
 from ..retrieval.ranking import read_retrieval
 
@@ -18,12 +18,17 @@ log = logging.getLogger("locbench")
 def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSpec,
              options: RetrievalOptions, descriptors: str | None = None,
              relevance: str | None = None, bases: list[str] | None = None,
-             task1_thresholds: list[tuple[float, float]] | None = None) -> None:
+             task1_thresholds: list[tuple[float, float]] | None = None,
+             matches: list[str] | None = None, features: str | None = None,
+             matching: MatchingOptions | None = None) -> None:
     """Rank the database images of every query by descriptor similarity (top K); the oracle
     ranks by the ``relevance`` file, or, given ``task1_thresholds``, by what Task 1 counts as a
     success (its own ranking, ``retrieval/<oracle>@task1.h5``); the random bound by its seed.
-    A fusion or diverse entry ranks from the rankings of its ``of`` descriptors (``bases``,
-    their retrieval files in that order; locbench.retrieval.postprocess)."""
+    A fusion, diverse or rerank entry ranks from the rankings of its ``of`` descriptors (``bases``,
+    their retrieval files in that order; locbench.retrieval.postprocess). A rerank entry also
+    reads the query matches of its base's Task 2 pairs (``matches``, the shared files of
+    match_retrieval_pairs), the local ``features`` they index, and the ``matching`` options
+    (whether those matches are RANSAC-verified already, and RANSAC's threshold)."""
     from ..formats.features_io import read_global_descriptors
     from ..retrieval.ranking import (oracle_scores, random_scores, rank_database, rank_scores,
                                      task1_oracle_scores, write_pairs_txt, write_retrieval)
@@ -37,8 +42,9 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     elif descriptor.kind == "oracle" and task1_thresholds is not None:
         indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds, options.top_k),
                                       options.top_k)
-    elif descriptor.kind in ("fusion", "diverse"):
-        indices, scores = _postprocessed(data, descriptor, list(bases or []), options, dataset)
+    elif descriptor.kind in ("fusion", "diverse", "rerank"):
+        indices, scores = _postprocessed(data, descriptor, list(bases or []), options, dataset,
+                                         matches=matches, features=features, matching=matching)
     elif descriptor.kind == "oracle":
         truth = read_relevance(relevance)
         indices, scores = rank_scores(oracle_scores(data, truth.extra.get("kind", "pose"), truth),
@@ -53,8 +59,12 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     attrs = {"descriptor": descriptor.name, "kind": descriptor.kind, "seed": descriptor.seed}
     if task1_thresholds is not None:
         attrs["ranked_for"] = "task1"
-    if descriptor.kind in ("fusion", "diverse"):
+    if descriptor.kind in ("fusion", "diverse", "rerank"):
         attrs["of"] = " ".join(descriptor.params["of"])
+    if descriptor.kind == "rerank":
+        attrs.update(feature=descriptor.params["feature"],
+                     verification=descriptor.params["verification"],
+                     candidates=int(descriptor.params["candidates"]))
     write_retrieval(ranking, query_names, db_names, indices, scores, attrs)
     write_pairs_txt(pairs, read_retrieval(ranking), options.top_k)
     log.info("%d queries ranked against %d database images (top %d)", len(query_names),
@@ -62,9 +72,10 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
 
 
 def _postprocessed(data: Dataset, descriptor: DescriptorSpec, bases: list[str],
-                   options: RetrievalOptions, dataset: str):
-    """A fusion's or diverse entry's ranking from its bases' retrieval files."""
-    from ..retrieval.postprocess import diverse_ranking, fuse_rankings
+                   options: RetrievalOptions, dataset: str, *, matches: list[str] | None = None,
+                   features: str | None = None, matching: MatchingOptions | None = None):
+    """A fusion's, diverse or rerank entry's ranking from its bases' retrieval files."""
+    from ..retrieval.postprocess import diverse_ranking, fuse_rankings, rerank_by_inliers
 
     names = list(descriptor.params["of"])
     if len(bases) != len(names):
@@ -82,6 +93,16 @@ def _postprocessed(data: Dataset, descriptor: DescriptorSpec, bases: list[str],
         return fuse_rankings(rankings, params["operator"], top_k=options.top_k,
                              rrf_k=float(params["rrf_k"]), names=names,
                              chunk_size=options.chunk_size)
+    if descriptor.kind == "rerank":
+        if not matches or features is None or matching is None:
+            raise SystemExit(f"{descriptor.name}: a rerank reads its base's query matches, the "
+                             "local features and the matching options; the rule gave "
+                             f"matches={matches!r}, features={features!r}, "
+                             f"matching={matching!r}")
+        candidates = min(int(params["candidates"]), rankings[0].top_k)
+        inliers = _candidate_inliers(data, rankings[0], candidates, matches, features,
+                                    params["verification"], matching, descriptor.name)
+        return rerank_by_inliers(rankings[0], inliers, candidates)
     # Database poses only: a diverse list never looks at where the query is.
     return diverse_ranking(rankings[0], data.centers(data.mapping),
                            np.array([im.qvec for im in data.mapping], np.float64).reshape(-1, 4),
@@ -89,6 +110,46 @@ def _postprocessed(data: Dataset, descriptor: DescriptorSpec, bases: list[str],
                            candidates=int(params["candidates"]),
                            distance_m=float(params["distance_m"]),
                            angle_deg=float(params["angle_deg"]))
+
+
+def _candidate_inliers(data: Dataset, ranking, candidates: int, matches: list[str],
+                      features: str, verification: str, matching: MatchingOptions,
+                      name: str) -> np.ndarray:
+    """(Q, candidates) counts of the matches between each query and its base's top
+    ``candidates``, read from the shared match files (a MatchStore over ``matches``), never
+    matched again: ``verification`` none counts the tentative matches; ransac the two-view
+    RANSAC inliers, which the files hold already when the matching verified query pairs
+    (``matching.verify_query_pairs``), and which are computed here otherwise, by the same
+    function, threshold and seed as the matching would have used."""
+    from ..formats.features_io import LocalFeatureReader, MatchStore, build_pair_matches
+    from ..matching.verification import verify_query_pairs_by_ransac
+
+    if verification not in ("ransac", "none"):
+        raise SystemExit(f"{name}: verification must be ransac or none, got {verification!r}")
+    counts = np.zeros((len(ranking.query_names), candidates), np.int64)
+    with MatchStore(matches) as store, LocalFeatureReader(features) as reader:
+        for q, query in enumerate(ranking.query_names):
+            pairs = [(query, ranking.db_names[i]) for i in ranking.indices[q, :candidates]]
+            missing = [pair for pair in pairs if pair not in store]
+            if missing:
+                raise SystemExit(f"{name}: the pair {missing[0]} of a query and one of its "
+                                 f"base's top {candidates} is not in its base's query matches "
+                                 f"({len(matches)} files, e.g. {matches[0]}); re-run the base's "
+                                 "retrieval_pairs and match_retrieval_pairs")
+            if verification == "none":
+                counts[q] = [len(store.get(a, b)) for a, b in pairs]
+            elif matching.verify_query_pairs:
+                counts[q] = [len(store.get(a, b, inliers_only=True)) for a, b in pairs]
+            else:
+                found = [store.get(a, b) for a, b in pairs]
+                packed = build_pair_matches(pairs, found, [np.zeros(len(m)) for m in found])
+                inlier = np.ones(len(packed.matches), bool)
+                verify_query_pairs_by_ransac(data, reader, packed, inlier,
+                                             matching.query_ransac_threshold_px,
+                                             matching.query_min_inliers)
+                bounds = packed.offsets
+                counts[q] = [int(inlier[lo:hi].sum()) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    return counts
 
 
 def retrieval_metrics(*, dataset: str, ranking: str, covisibility: str, pose: str,

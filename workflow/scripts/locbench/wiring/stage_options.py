@@ -176,9 +176,14 @@ def _descriptor_of_the_dataset(s: _Source) -> dict:
 
 @_builds("retrieve")
 def _retrieve(s: _Source) -> dict:
-    return {"descriptor": s.descriptor_spec(),
-            "options": RetrievalOptions.from_config(s.config["retrieval"]),
-            "task1_thresholds": None}
+    options = {"descriptor": s.descriptor_spec(),
+               "options": RetrievalOptions.from_config(s.config["retrieval"]),
+               "task1_thresholds": None}
+    if options["descriptor"].kind == "rerank":
+        # Whether the shared matches are verified already, and RANSAC's threshold if not;
+        # only a rerank's, so that no other ranking's job sees a change of matching.
+        options["matching"] = MatchingOptions.from_config(s.config["matching"])
+    return options
 
 
 @_builds("retrieve_for_task1")
@@ -239,7 +244,7 @@ def _approximate_poses(s: _Source) -> dict:
 
 @_builds("approximate_poses_of_bound")
 def _approximate_poses_of_bound(s: _Source) -> dict:
-    # The oracle and random rankings, and those made from other rankings (fusion, diverse),
+    # The oracle and random rankings, and those made from other rankings (fusion, diverse, rerank),
     # have no vectors for BDI and CSI to weigh.
     return {**_approximate_poses(s), "methods": ["ewb"]}
 
