@@ -11,9 +11,15 @@ descriptors:
   # NetVLAD's top 50 re-ranked by maximal marginal relevance against the poses of the database
   # images already chosen (lambda 0.5; 10 m, 45 degrees: the schema's defaults).
   netvlad-diverse: {kind: diverse, of: [netvlad], lambda: 0.5, candidates: 50}
+  # NetVLAD's top 20 (the grid's largest Task 2 k) re-ordered by the two-view RANSAC inliers
+  # of the query with each, with SIFT: it reads NetVLAD's Task 2 query matches (sift), so no
+  # pair is matched twice, and with NetVLAD listed before it, its own Task 2 pairs are
+  # NetVLAD's and match_retrieval_pairs has none left to match for it.
+  netvlad-rerank: {kind: rerank, of: [netvlad], feature: sift, candidates: 20,
+                   verification: ransac}
 
 grid:
   # The default grid, the two appended at the end (they rerun no job of the others); they have
   # no vectors, so Task 1 runs them with EWB only, as the bounds.
   descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
-                netvlad-densevlad-rrf, netvlad-diverse]
+                netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]

@@ -233,6 +233,34 @@ def test_postprocessed_rankings_are_ranked_from_their_bases_and_run_task1_with_e
     assert "results/tiny/retrieval/dvlad.h5, results/tiny/retrieval/tpr.h5" in fused
 
 
+def test_a_rerank_reads_its_base_task2_query_matches_and_runs_task1_with_ewb(tmp_path):
+    """A rerank entry (config/postprocessing.yaml) gets a retrieve job that reads its base's
+    ranking, the feature's local features and the base's query matches of every query shard
+    (match_retrieval_pairs of the base: no pair matched again); Task 1 runs it by EWB."""
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["descriptors"]["rr"] = {"kind": "rerank", "of": ["dvlad"], "feature": "sift512",
+                                   "candidates": 3}
+    config["grid"]["descriptors"].append("rr")
+    jobs = planned_jobs(tmp_path, "all", config=config)
+    mine = {rule for rule, w in jobs if re.search(r"descriptor=rr\b", w)}
+    assert "retrieve" in mine and "approximate_poses_of_bound" in mine
+    assert not mine & {"encode_global_descriptors", "fit_global_descriptor", "approximate_poses"}
+    assert {"localize_local_sfm", "localize_global_map", "retrieval_metrics"} <= mine
+    out = snakemake(tmp_path, "all", "-n", config=config)
+    block = next(b for b in re.split(r"\n(?=rule )", out)
+                 if "output: results/tiny/retrieval/rr.h5" in b)
+    inputs = re.search(r"input: (.*)", block).group(1).split(", ")
+    assert "results/tiny/retrieval/dvlad.h5" in inputs
+    assert any(p.startswith("results/tiny/features/sift512") for p in inputs), inputs
+    # dvlad is the grid's first descriptor: its chain is itself, one file per query shard.
+    matches = [p for p in inputs if "/matches/" in p]
+    assert matches and all("sift512/retrieval-dvlad/query-" in p for p in matches), inputs
+    # The base's matches are made by the base's own job, which never waits on the rerank.
+    base_match = next(b for b in re.split(r"\n(?=rule )", out)
+                      if b.startswith("rule match_retrieval_pairs") and matches[0] in b)
+    assert "rr" not in re.search(r"wildcards: (.*)", base_match).group(1)
+
+
 def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     """`fine_tune: true` (config/fine_tune.yaml) continues from the model its twin trained on
     the training split, on the evaluated dataset's mapping images and poses only, and its
