@@ -1,6 +1,7 @@
 # Post-processed rankings as descriptors of the grid (issue 27): a fusion of two descriptors'
-# rankings and a diverse top k of one, on the default scenes. They read their bases' ranking
-# files, so every task, metric, table and figure takes them as any descriptor, and changing a
+# rankings, a diverse top k of one, and one's top 20 re-ranked by verified matches, on the
+# default scenes. They read their bases' ranking files (the rerank also its base's Task 2 query
+# matches), so every task, metric, table and figure takes them as any descriptor, and changing a
 # base reruns what is made of it and nothing else:
 #   snakemake all --cores 2 --configfile config/postprocessing.yaml
 run: postprocessing   # its tables and figures: results/runs/postprocessing/
@@ -19,7 +20,7 @@ descriptors:
                    verification: ransac}
 
 grid:
-  # The default grid, the two appended at the end (they rerun no job of the others); they have
+  # The default grid, the three appended at the end (they rerun no job of the others); they have
   # no vectors, so Task 1 runs them with EWB only, as the bounds.
   descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
                 netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]

@@ -132,7 +132,7 @@ def localization_cells(datasets=None):
 
 def job_outputs(task):
     """The files of one localization job, for its rule's output: one file per job, not per
-    run, since Snakemake's planning time grows with the files it tracks."""
+    cell, since Snakemake's planning time grows with the files it tracks."""
     return LAYOUT.job_files("{dataset}", task, "{descriptor}", "{feature}")
 
 
