@@ -105,6 +105,9 @@ def test_every_library_module_lives_in_a_package():
 
 def test_the_library_has_no_import_cycle():
     graph = import_graph()
+    # A graph without edges has no cycle either: the walk must see the library's imports
+    # (369 edges between 101 modules on 2026-12-25).
+    assert sum(len(edges) for edges in graph.values()) > 200
     cycle = find_cycle(graph)
     assert cycle is None, "import cycle: " + " -> ".join(
         f"{a} (line {graph[a][b]})" for a, b in zip(cycle, cycle[1:])) + f" -> {cycle[-1]}"

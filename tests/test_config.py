@@ -194,11 +194,11 @@ def test_postprocessed_defaults_fill_only_their_kind():
 def test_fusion_of_one_base_or_unknown_operator_is_rejected_by_the_schema():
     config = default_config()
     config["descriptors"]["fused"] = {"kind": "fusion", "of": ["netvlad"]}
-    with pytest.raises(Exception, match="netvlad"):
+    with pytest.raises(Exception, match=r"\['netvlad'\] is too short"):
         validate(config, SCHEMA)
     config["descriptors"]["fused"] = {"kind": "fusion", "of": ["netvlad", "gem"],
                                       "operator": "median"}
-    with pytest.raises(Exception, match="median"):
+    with pytest.raises(Exception, match="'median' is not one of"):
         validate(config, SCHEMA)
 
 

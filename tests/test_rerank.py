@@ -58,9 +58,9 @@ def test_rerank_defaults_and_a_sound_entry_is_accepted():
 
 
 def test_rerank_needs_one_base_and_a_feature():
-    with pytest.raises(Exception, match="feature"):
+    with pytest.raises(Exception, match="'feature' is a required property"):
         default_config(rr={"kind": "rerank", "of": ["netvlad"]})
-    with pytest.raises(Exception, match="netvlad"):
+    with pytest.raises(Exception, match=r"\['netvlad', 'gem'\] is too long"):
         default_config(rr={"kind": "rerank", "of": ["netvlad", "gem"], "feature": "sift"})
 
 
@@ -207,3 +207,5 @@ def test_a_rerank_after_its_base_adds_no_pair_to_match(tmp_path):
                         query_pairs=str(out["query"]), database_pairs=str(out["database"]),
                         query_k=3, local_sfm_k=3)
         assert len(list(iter_pairs(out["query"]))) == 6
+        # ... and its top-3 database pairs: the empty file above is the base's doing.
+        assert list(iter_pairs(out["database"]))

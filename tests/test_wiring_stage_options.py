@@ -67,6 +67,8 @@ def options_of(rule: str, config: dict) -> dict:
 
 def test_every_rule_with_options_is_a_script_rule_that_passes_them_to_its_stage():
     blocks = rule_blocks()
+    # The loops below check each rule of the table: a table found empty would pass them all.
+    assert len(rules_with_options()) >= 30 and len(blocks) >= 30
     for rule in rules_with_options():
         assert rule in blocks, f"stage_options builds options for {rule}, which is no script rule"
         script, block = blocks[rule]
