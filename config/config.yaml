@@ -63,6 +63,18 @@ descriptors:
   netvlad-loc: {kind: trained, objective: localization}
   oracle: {kind: oracle}
   random: {kind: random}
+  # Post-processed rankings (README, "Post-processed rankings"): made from their bases'
+  # ranking files, so every task, metric and figure takes them as any descriptor. Reciprocal
+  # rank fusion (k = 60) of NetVLAD's and DenseVLAD's top-K lists:
+  netvlad-densevlad-rrf: {kind: fusion, of: [netvlad, densevlad], operator: rrf}
+  # NetVLAD's top 50 re-ranked by maximal marginal relevance against the poses of the database
+  # images already chosen (lambda 0.5; 10 m, 45 degrees: the schema's defaults).
+  netvlad-diverse: {kind: diverse, of: [netvlad], lambda: 0.5, candidates: 50}
+  # NetVLAD's top 20 (the grid's largest Task 2 k) re-ordered by the two-view RANSAC inliers
+  # of the query with each, with SIFT: it reads NetVLAD's Task 2 query matches, so no pair is
+  # matched twice (NetVLAD comes before it in the grid).
+  netvlad-rerank: {kind: rerank, of: [netvlad], feature: sift, candidates: 20,
+                   verification: ransac}
 
 # Keypoint budgets and R2D2's pyramid are set for a 2-core machine: the embedded default runs
 # every task in minutes. The paper's settings are in config/paper.yaml.
@@ -84,12 +96,16 @@ features:
 
 grid:
   datasets: [synthetic-handheld, synthetic-driving, synthetic-indoor]
-  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random]
+  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
+                netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]
   training: [train-handheld, train-driving, train-indoor]
   features: [sift, r2d2]
   task1_methods: [ewb, bdi, csi]
   k:
     retrieval: [1, 2, 3, 5, 10, 20]
     task1: [1, 2, 3, 5, 10, 20]
-    task2a: [5, 10, 20]
+    # Task 2a at k = 20 (the paper's largest) is left to config/paper.yaml: its 190 database
+    # pairs per query were most of the default's matching and local-SfM time. Task 2b keeps
+    # k = 20, whose 20 query pairs are cheap and are what the rerank re-orders.
+    task2a: [5, 10]
     task2b: [5, 10, 20]

@@ -3,6 +3,9 @@
 run: strecha   # its tables and figures: results/runs/strecha/
 grid:
   datasets: [strecha]
+  # The default's descriptors without its post-processed rankings: Task 2 at k = 5 matches
+  # each query with its top 5 only, fewer than the rerank's 20 candidates.
+  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random]
   k:
     retrieval: [1, 2, 3, 5, 10]
     task1: [1, 2, 3, 5, 10]

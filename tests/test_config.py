@@ -226,12 +226,29 @@ def test_postprocessed_cycle_is_named():
 def test_diverse_candidates_must_fit_the_stored_ranking_and_the_grid():
     config = postprocessed_config(spread={"kind": "diverse", "of": ["netvlad"],
                                           "candidates": 60})
+    config["grid"]["descriptors"].append("spread")
     with pytest.raises(ConfigError, match=r"spread\.candidates is 60, more than "
                                           r"retrieval\.top_k = 50"):
         resolve_grid(config)
     config["descriptors"]["spread"]["candidates"] = 10
     with pytest.raises(ConfigError, match=r"spread\.candidates is 10, less than the grid's "
                                           r"largest k = 20"):
+        resolve_grid(config)
+
+
+def test_only_the_post_processed_entries_the_grid_builds_are_checked():
+    """A config that selects its own grid may keep the default's definitions: a rerank or a
+    diverse entry outside the grid (and read by none of it) reads nothing and is not checked."""
+    config = postprocessed_config(spread={"kind": "diverse", "of": ["netvlad"],
+                                          "candidates": 60})
+    config["grid"]["descriptors"] = ["gem", "oracle"]
+    config["grid"]["tasks"] = ["task1"]
+    resolve_grid(config)   # netvlad-rerank (no Task 2 here) and spread (60 > top_k) ignored
+    config["grid"]["descriptors"].append("netvlad-rerank")
+    with pytest.raises(ConfigError, match=r"descriptors\.netvlad-rerank: a rerank counts"):
+        resolve_grid(config)
+    config["grid"]["descriptors"] = ["gem", "spread"]
+    with pytest.raises(ConfigError, match=r"spread\.candidates is 60"):
         resolve_grid(config)
 
 

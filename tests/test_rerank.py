@@ -45,6 +45,8 @@ def default_config(**entries):
         config = yaml.safe_load(f)
     config["descriptors"].update(entries)
     validate(config, SCHEMA)
+    # The default grid's own rerank (netvlad-rerank) would meet every error first.
+    config["grid"]["descriptors"].remove("netvlad-rerank")
     return config
 
 

@@ -4,8 +4,10 @@ From results/runs/<RUN>/tables/{accuracy_ci,comparisons,retrieval_comparisons}.c
 descriptor_comparison_table): for each task, dataset and k, every descriptor's accuracy with
 its bootstrap interval, the winner among the descriptors under test and whether its lead over
 the runner-up is decided (the paired interval excludes 0); the trained localization
-descriptor against each other descriptor; and R@k of the place-recognition descriptor against
-the untrained heads. The numbers are the tables'; this only selects and formats them.
+descriptor against each other descriptor; R@k of the place-recognition descriptor against
+the untrained heads; and each post-processed ranking minus its base, per task, feature, scene
+and query subset (day and night apart: re-ranking is reported to help at night and to hurt on
+easy day queries). The numbers are the tables'; this only selects and formats them.
 """
 from __future__ import annotations
 
@@ -38,8 +40,10 @@ def _pair(pairs: pd.DataFrame, a: str, b: str) -> pd.Series | None:
     if not len(flipped):
         return None
     row = flipped.iloc[0].copy()
-    row["difference"], row["ci_low"], row["ci_high"] = (-row["difference"], -row["ci_high"],
-                                                        -row["ci_low"])
+    # + 0.0: a flipped 0 prints as 0.00, not -0.00.
+    row["difference"], row["ci_low"], row["ci_high"] = (-row["difference"] + 0.0,
+                                                        -row["ci_high"] + 0.0,
+                                                        -row["ci_low"] + 0.0)
     return row
 
 
@@ -121,8 +125,34 @@ def retrieval_section(retrieval, focus, others, k, relevance) -> list[str]:
     return lines + [""]
 
 
+def postprocessing_section(pairs, versus, threshold, k) -> list[str]:
+    """One row per (post-processed, base) pair and task (Task 1: EWB, the method they run;
+    Tasks 2: per feature), one column per scene and subset: the paired difference at k."""
+    pairs = pairs[(pairs.threshold == threshold) & (pairs.k == k)]
+    columns = list(dict.fromkeys(zip(pairs["dataset"], pairs["subset"])))
+    lines = ["| post-processed − base | task | " + " | ".join(
+                 f"{d.replace('synthetic-', '')} {s}" for d, s in columns) + " |",
+             "| --- | --- | " + " | ".join("---" for _ in columns) + " |"]
+    for post, base in versus:
+        for task, method in (("task1", "ewb"), ("task2a", "local-sfm"), ("task2b", "global-sfm")):
+            group = pairs[(pairs.task == task) & (pairs.method == method)]
+            for feature in sorted(set(group["feature"])):
+                cells = []
+                for dataset, subset in columns:
+                    row = _pair(group[(group.feature == feature) & (group.dataset == dataset)
+                                      & (group.subset == subset)], post, base)
+                    cells.append("" if row is None else
+                                 f"{_diff(row).replace(' (undecided)', '')}"
+                                 f"{' *' if row['decided'] else ''}")
+                if any(cells):
+                    label = task if task == "task1" else f"{task} {feature}"
+                    lines.append(f"| {post} − {base} | {label} | " + " | ".join(cells) + " |")
+    return lines + ["", "`*`: the paired interval excludes 0.", ""]
+
+
 def findings(tables: Path, task1_threshold: str, task2_threshold: str, task1_ks, task2_ks,
-             focus: str, place_recognition: str, untrained) -> str:
+             focus: str, place_recognition: str, untrained, versus=(),
+             postprocessing_threshold: str = "5m,10deg", postprocessing_k: int = 5) -> str:
     accuracy = pd.read_csv(tables / "accuracy_ci.csv")
     pairs = pd.read_csv(tables / "comparisons.csv")
     retrieval = pd.read_csv(tables / "retrieval_comparisons.csv")
@@ -143,6 +173,13 @@ def findings(tables: Path, task1_threshold: str, task2_threshold: str, task1_ks,
     lines += [f"## Retrieval: {place_recognition} against the untrained heads", ""]
     for relevance in ("covisibility", "pose"):
         lines += retrieval_section(retrieval, place_recognition, list(untrained), 5, relevance)
+    present = set(pairs["first"]) | set(pairs["second"])
+    versus = [(post, base) for post, base in versus if {post, base} <= present]
+    if versus:
+        lines += [f"## Post-processed rankings minus their bases, within "
+                  f"{postprocessing_threshold}, k = {postprocessing_k}", ""]
+        lines += postprocessing_section(pairs, versus, postprocessing_threshold,
+                                        postprocessing_k)
     return "\n".join(lines)
 
 
@@ -166,6 +203,13 @@ def main(argv=None) -> int:
                         help="threshold of the Task 2a and 2b sections, as the tables spell it")
     parser.add_argument("--task1-k", nargs="+", type=int, default=[3, 5])
     parser.add_argument("--task2-k", nargs="+", type=int, default=[5, 10])
+    parser.add_argument("--versus", nargs="*", metavar="POST:BASE",
+                        default=["netvlad-densevlad-rrf:netvlad", "netvlad-densevlad-rrf:densevlad",
+                                 "netvlad-diverse:netvlad", "netvlad-rerank:netvlad"],
+                        help="post-processed rankings against their bases (pairs the tables "
+                             "lack are left out; default: the default grid's three)")
+    parser.add_argument("--postprocessing-k", type=int, default=5)
+    parser.add_argument("--postprocessing-threshold", default="5m,10deg")
     parser.add_argument("--dry-run", action="store_true",
                         help="say what would be read and written, read nothing")
     args = parser.parse_args(argv)
@@ -185,7 +229,10 @@ def main(argv=None) -> int:
     text = findings(tables, task1_threshold=args.task1_threshold,
                     task2_threshold=args.task2_threshold, task1_ks=args.task1_k,
                     task2_ks=args.task2_k, focus=args.focus,
-                    place_recognition=args.place_recognition, untrained=tuple(args.untrained))
+                    place_recognition=args.place_recognition, untrained=tuple(args.untrained),
+                    versus=[tuple(v.split(":", 1)) for v in args.versus],
+                    postprocessing_threshold=args.postprocessing_threshold,
+                    postprocessing_k=args.postprocessing_k)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text + "\n")
     print(text)

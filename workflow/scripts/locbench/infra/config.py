@@ -214,8 +214,9 @@ def check_postprocessed(config: dict) -> None:
     check_reranked(config)
     top_k = config["retrieval"]["top_k"]
     largest_k = max(max(ks) for ks in config["grid"]["k"].values())
+    built = with_bases(config["grid"]["descriptors"], descriptors)
     for name, entry in descriptors.items():
-        if entry["kind"] != "diverse":
+        if entry["kind"] != "diverse" or name not in built:
             continue
         candidates = entry["candidates"]
         if candidates > top_k:
@@ -240,8 +241,11 @@ def check_reranked(config: dict) -> None:
     descriptors, grid = config["descriptors"], config["grid"]
     order = list(grid["descriptors"])
     tasks2 = [task for task in ("task2a", "task2b") if task in grid["tasks"]]
+    # Only what the grid builds: a rerank defined for another grid (the default's, seen from
+    # a config that selects its own grid) reads nothing here.
+    built = with_bases(order, descriptors)
     for name, entry in descriptors.items():
-        if entry["kind"] != "rerank":
+        if entry["kind"] != "rerank" or name not in built:
             continue
         feature, base = entry["feature"], entry["of"][0]
         if feature not in config["features"]:
