@@ -21,9 +21,10 @@ WITHOUT_VECTORS = BOUNDS + POSTPROCESSED
 IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
                      if d["kind"] not in (*BOUND_KINDS, *POSTPROCESSED_KINDS, "precomputed")]
 TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
-# Oracles whose Task 1 reads a ranking of its own (retrieval/<oracle>@task1.h5): database poses
-# within the accuracy thresholds first, nearest first, so that the bound ranks by what Task 1
-# counts as a success (its other tasks and the retrieval metrics read its `relevance` ranking).
+# Oracles whose Task 1 reads a ranking of its own (retrieval/<oracle>@task1.h5): every top k
+# chosen greedily so that its EWB pose meets the most evaluation thresholds, so that the bound
+# ranks by what Task 1 counts as a success (its other tasks and the retrieval metrics read its
+# `relevance` ranking).
 TASK1_ORACLES = [n for n, d in DESCRIPTORS.items()
                  if d["kind"] == "oracle" and d.get("task1", "within-thresholds") == "within-thresholds"]
 FINE_TUNED = [n for n in TRAINED if DESCRIPTORS[n].get("fine_tune")]
