@@ -96,7 +96,9 @@ features:
 
 grid:
   datasets: [synthetic-handheld, synthetic-driving, synthetic-indoor]
-  descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
+  # densevlad-mono (DenseVLAD at one region width, an ablation of it) is defined above and runs
+  # in config/strecha.yaml; the default leaves it out to pay for the post-processed three.
+  descriptors: [densevlad, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
                 netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]
   training: [train-handheld, train-driving, train-indoor]
   features: [sift, r2d2]
