@@ -1,6 +1,6 @@
 # Post-processed rankings as descriptors of the grid (issue 27): a fusion of two descriptors'
-# rankings, a diverse top k of one, and one's top 20 re-ranked by verified matches, on the
-# default scenes. They read their bases' ranking files (the rerank also its base's Task 2 query
+# rankings, a diverse top k of one, one's top 20 re-ranked by verified matches, and an adaptive
+# top k of one, on the default scenes. They read their bases' ranking files (the rerank also its base's Task 2 query
 # matches), so every task, metric, table and figure takes them as any descriptor, and changing a
 # base reruns what is made of it and nothing else:
 #   snakemake all --cores 2 --configfile config/postprocessing.yaml
@@ -18,9 +18,13 @@ descriptors:
   # NetVLAD's and match_retrieval_pairs has none left to match for it.
   netvlad-rerank: {kind: rerank, of: [netvlad], feature: sift, candidates: 20,
                    verification: ransac}
+  # NetVLAD's ranking with a k of each query's own: it keeps the images scoring at least 0.7
+  # times its top score, at least 3 (the schema's defaults). At a nominal k every task reads a
+  # query's top min(k, its k); its pairs are NetVLAD's, so nothing is matched for it.
+  netvlad-adaptive: {kind: adaptive, of: [netvlad], ratio: 0.7, min_k: 3}
 
 grid:
-  # The default grid, the three appended at the end (they rerun no job of the others); they have
+  # The default grid, the four appended at the end (they rerun no job of the others); they have
   # no vectors, so Task 1 runs them with EWB only, as the bounds.
   descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
-                netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]
+                netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank, netvlad-adaptive]

@@ -280,7 +280,7 @@ properties:
       properties:
         kind:
           enum: [densevlad, densevlad-mono, gem, netvlad, apgem, netvlad-vgg16, trained,
-                 precomputed, oracle, random, fusion, diverse, rerank]
+                 precomputed, oracle, random, fusion, diverse, rerank, adaptive]
           description: >-
             densevlad / densevlad-mono: dense multi-scale / single-scale RootSIFT + VLAD + PCA
             whitening. gem / netvlad: GeM and NetVLAD heads over ImageNet EfficientNet-Lite0.
@@ -295,7 +295,9 @@ properties:
             `of` (no vectors of their own): several fused by `operator`, or one re-ranked into
             a top k diverse in pose (maximal marginal relevance). rerank: one's top
             `candidates` re-ordered by the verified inlier matches of the query with each
-            (spatial re-ranking), read from the base's Task 2 query matches.
+            (spatial re-ranking), read from the base's Task 2 query matches. adaptive: one's
+            ranking with a k of each query's own, from its similarity profile (`ratio`,
+            `min_k`, `max_k`): at a nominal k every task reads the query's top min(k, its k).
         weights:
           type: string
           description: (apgem, netvlad-vgg16) Path of the checkpoint file.
@@ -366,9 +368,9 @@ properties:
           minItems: 1
           uniqueItems: true
           description: >-
-            (fusion, diverse, rerank) The base descriptors whose rankings it reads (entries of
-            `descriptors`, not the oracle or random bounds): two or more for fusion, one for
-            diverse and rerank. They need not be in grid.descriptors (they are ranked either
+            (fusion, diverse, rerank, adaptive) The base descriptors whose rankings it reads
+            (entries of `descriptors`, not the oracle or random bounds, nor an adaptive entry):
+            two or more for fusion, one for diverse, rerank and adaptive. They need not be in grid.descriptors (they are ranked either
             way), except a rerank's, whose Task 2 matches it reads.
       # The kinds' defaults sit under their kind, so that they fill only its entries.
       allOf:
@@ -452,6 +454,37 @@ properties:
                   query-candidate pair (matching.query_ransac_threshold_px and
                   query_min_inliers; read from the matches when matching.verify_query_pairs,
                   else computed by the rerank from them); none, the tentative matches.
+        - if: {properties: {kind: {const: adaptive}}}
+          then:
+            required: [of]
+            properties:
+              of: {maxItems: 1}
+              ratio:
+                type: number
+                minimum: 0
+                maximum: 1
+                default: 0.7
+                description: >-
+                  (adaptive) A query keeps its base's ranked images while their score is at
+                  least ratio times its top score (s_i >= ratio * s_1), then clipped to
+                  [min_k, max_k]; a query whose top score is not positive keeps max_k. 0 keeps
+                  max_k (non-negative scores), 1 the images tied with the best. The default
+                  0.7 keeps about 4 of NetVLAD's top 5 on the handheld squares (the median
+                  ratio of its 5th score to its 1st is 0.66 there, 0.45 on the driving scene).
+              min_k:
+                type: integer
+                minimum: 1
+                default: 3
+                description: >-
+                  (adaptive) The fewest images a query keeps (at most retrieval.top_k): 3, so
+                  that Task 2a's local model always has two images to triangulate from and one
+                  to spare.
+              max_k:
+                type: integer
+                minimum: 1
+                description: >-
+                  (adaptive) The most images a query keeps; left out (the default), the base's
+                  whole stored list (retrieval.top_k), so that only the nominal k caps it.
       additionalProperties: true
 
   features:

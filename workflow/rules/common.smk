@@ -18,6 +18,9 @@ BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in BOUND_KINDS]
 # descriptor, but with no vectors, so Task 1 runs them as it runs the bounds (EWB only).
 POSTPROCESSED = [n for n, d in DESCRIPTORS.items() if d["kind"] in POSTPROCESSED_KINDS]
 WITHOUT_VECTORS = BOUNDS + POSTPROCESSED
+# Adaptive rankings: a k of each query's own, stored in the ranking file (read by every task)
+# and recorded per query by rule adaptive_k.
+ADAPTIVE = [n for n, d in DESCRIPTORS.items() if d["kind"] == "adaptive"]
 IMAGE_DESCRIPTORS = [n for n, d in DESCRIPTORS.items()
                      if d["kind"] not in (*BOUND_KINDS, *POSTPROCESSED_KINDS, "precomputed")]
 TRAINED = [n for n, d in DESCRIPTORS.items() if d["kind"] == "trained"]
@@ -204,5 +207,10 @@ def heavy_jobs_of_all():
 def cost_measurements():
     """{file, dataset, stage, job} of every heavy job `all` runs, for the cost table: each
     record named by the job list that names the rules' benchmark files."""
-    return [HEAVY_JOBS[rule].cost_record(LAYOUT, **wildcards)
-            for rule, wildcards in heavy_jobs_of_all()]
+    records = [HEAVY_JOBS[rule].cost_record(LAYOUT, **wildcards)
+               for rule, wildcards in heavy_jobs_of_all()]
+    for record, (rule, wildcards) in zip(records, heavy_jobs_of_all()):
+        # A post-processed ranking's retrieve job is the post-processing's own cost.
+        if rule == "retrieve" and wildcards["descriptor"] in POSTPROCESSED:
+            record["stage"] = "postprocess"
+    return records

@@ -91,3 +91,25 @@ rule retrieval_metrics:
         runtime=10,
     script:
         "../scripts/retrieval_metrics.py"
+
+
+rule adaptive_k:
+    """Record an adaptive ranking's per-query k (stored in its ranking file, which every task
+    reads), one row per query with the images it retrieves at each k of the grid."""
+    input:
+        dataset=dataset_json,
+        ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
+    output:
+        table=LAYOUT.query_k("{dataset}", "{descriptor}"),
+    wildcard_constraints:
+        descriptor=wildcard_pattern(ADAPTIVE),
+    params:
+        options=stage_options("adaptive_k", config),
+    log:
+        LAYOUT.log("{dataset}", "adaptive_k_{descriptor}"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/adaptive_k.py"

@@ -40,9 +40,15 @@ def relevance_files():
                       for kind in ("covisibility", "pose")} for dataset in evaluated_datasets()}
 
 
+def query_k_files():
+    """Every adaptive ranking's record of its per-query k (rule adaptive_k)."""
+    return [LAYOUT.query_k(dataset, d) for dataset in GRID.datasets
+            for d in grid_descriptors(dataset) if d in ADAPTIVE]
+
+
 def table_targets():
-    return [LOCALIZATION_TABLE, QUERY_OUTCOMES_TABLE, RETRIEVAL_METRICS_TABLE,
-            CORRELATION_TABLE, MAPS_TABLE, COST_TABLE] + analysis_targets()
+    return ([LOCALIZATION_TABLE, QUERY_OUTCOMES_TABLE, RETRIEVAL_METRICS_TABLE,
+             CORRELATION_TABLE, MAPS_TABLE, COST_TABLE] + analysis_targets() + query_k_files())
 
 
 rule localization_table:

@@ -31,6 +31,7 @@ from ..localization.evaluation import format_threshold, parse_threshold
 from .failures import CAUSES, DEFAULT_RELEVANCE, attribute_causes
 from ..infra.io_utils import atomic_path
 from .query_outcomes import Cell, QuerySet, _bool_column
+from ..retrieval.ranking import NOT_RETRIEVED
 
 DEFAULT_N = 20
 # Small thumbnails: a page of 20 queries at k = 20 holds 420 of them (about 4 kB each here).
@@ -278,7 +279,8 @@ def gallery_page(query_set: QuerySet, cell: Cell, companions: Sequence[Cell] = (
                          f"<td>{_e(other_causes[q] or chr(0x2014))}</td></tr>")
         parts += ["</table>", "</div>", (f'<ol class="retrieved" aria-label="top {n_show} '
                                          f'retrieved by {_e(cell.descriptor)}">')]
-        for r, db in enumerate(ranking[q, :n_show], 1):
+        # An adaptive ranking's query shows only the images it retrieved.
+        for r, db in enumerate((d for d in ranking[q, :n_show] if d != NOT_RETRIEVED), 1):
             db_name = (query_set.db_names[db] if query_set.db_names is not None else str(db))
             ok = bool(relevant[q, db])
             uri, w, h = thumbnails.get(_image_path(query_set, db_name), thumb_px,

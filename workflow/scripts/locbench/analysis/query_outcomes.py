@@ -13,6 +13,7 @@ import pandas as pd
 
 from ..localization.evaluation import ALL_SUBSET
 from ..localization.evaluation import cell_labels as evaluation_cell_labels
+from ..retrieval.ranking import NOT_RETRIEVED
 
 WITHIN_PREFIX = "within_"
 ERRORS_COLUMNS = ("query", "localized", "has_ground_truth", "position_error_m")
@@ -28,7 +29,8 @@ class QuerySet:
 
     ``query_centers`` (Q, 3) may hold NaN rows for queries without ground truth;
     ``relevance``: kind ("covisibility", "pose") -> bool (Q, N); ``rankings``: descriptor ->
-    database indices (Q, K), best first (``Retrieval.indices``). ``image_paths`` (image name ->
+    database indices (Q, K), best first (``Retrieval.cut_indices()``: an adaptive ranking's
+    positions beyond a query's own k are NOT_RETRIEVED, -1). ``image_paths`` (image name ->
     file) is only needed by the gallery.
     """
     dataset: str
@@ -68,13 +70,16 @@ class QuerySet:
         self.relevance = relevance
         rankings = {}
         for descriptor, ranking in self.rankings.items():
-            indices = np.asarray(getattr(ranking, "indices", ranking))
+            indices = np.asarray(ranking.cut_indices() if hasattr(ranking, "cut_indices")
+                                 else ranking)
             if indices.ndim != 2 or len(indices) != q:
                 raise PredictivenessError(f"{where}: the ranking of {descriptor!r} has shape "
                                           f"{indices.shape}, expected ({q}, K)")
-            if indices.size and (indices.min() < 0 or indices.max() >= n):
+            if indices.size and (indices.min() < NOT_RETRIEVED or indices.max() >= n
+                                 or (indices[:, 0] == NOT_RETRIEVED).any()):
                 raise PredictivenessError(f"{where}: the ranking of {descriptor!r} has database "
-                                          f"indices outside [0, {n})")
+                                          f"indices outside [0, {n}) (or a query that "
+                                          "retrieved nothing)")
             rankings[str(descriptor)] = indices.astype(np.intp)
         self.rankings = rankings
 

@@ -446,8 +446,9 @@ def retrieval_to_hloc_pairs(retrieval, path: str | os.PathLike, k: int | None = 
         raise FeatureFileError(f"{path}: k must be in [1, {retrieval.top_k}] (the retrieval's "
                                f"top K), got {k}")
     pairs = []
-    for q, query in enumerate(retrieval.query_names):
-        for i, score in zip(retrieval.indices[q, :k], retrieval.scores[q, :k]):
+    # An adaptive ranking's query keeps its top min(k, its own k) only.
+    for q, (query, depth) in enumerate(zip(retrieval.query_names, retrieval.depths(k))):
+        for i, score in zip(retrieval.indices[q, :depth], retrieval.scores[q, :depth]):
             if min_score is not None and score < min_score:
                 continue
             pairs.append((query, retrieval.db_names[int(i)]))

@@ -29,7 +29,7 @@ LEARNS_ON_TRAINING_SPLIT = ("densevlad", "densevlad-mono", "netvlad", "trained")
 
 # Descriptor kinds computed from other descriptors' rankings (locbench.retrieval.postprocess),
 # which have no vectors of their own.
-POSTPROCESSED_KINDS = ("fusion", "diverse", "rerank")
+POSTPROCESSED_KINDS = ("fusion", "diverse", "rerank", "adaptive")
 # Kinds that rank by the ground truth or by chance: references, never a base of a ranking.
 BOUND_KINDS = ("oracle", "random")
 
@@ -212,6 +212,7 @@ def check_postprocessed(config: dict) -> None:
             stack.extend((b, chain + [b]) for b in bases_of(node, descriptors)
                          if b not in chain[1:])
     check_reranked(config)
+    check_adaptive(config)
     top_k = config["retrieval"]["top_k"]
     largest_k = max(max(ks) for ks in config["grid"]["k"].values())
     for name, entry in descriptors.items():
@@ -226,6 +227,30 @@ def check_postprocessed(config: dict) -> None:
             raise ConfigError(f"descriptors.{name}.candidates is {candidates}, less than the "
                               f"grid's largest k = {largest_k}: the diverse list holds the "
                               "candidates only; raise it")
+
+
+def check_adaptive(config: dict) -> None:
+    """An adaptive entry's k bounds are ordered and fit its base's stored list, and no other
+    post-processed entry reads an adaptive one: a fusion, diverse or rerank list reads its
+    bases' whole stored rankings, and would silently ignore the per-query k."""
+    descriptors = config["descriptors"]
+    top_k = config["retrieval"]["top_k"]
+    for name, entry in descriptors.items():
+        if entry["kind"] == "adaptive":
+            max_k = entry.get("max_k")
+            if max_k is not None and max_k < entry["min_k"]:
+                raise ConfigError(f"descriptors.{name}: max_k ({max_k}) is less than min_k "
+                                  f"({entry['min_k']})")
+            if entry["min_k"] > top_k:
+                raise ConfigError(f"descriptors.{name}.min_k is {entry['min_k']}, more than "
+                                  f"retrieval.top_k = {top_k}, the length of the base's stored "
+                                  "ranking")
+        for base in bases_of(name, descriptors):
+            if descriptors[base]["kind"] == "adaptive":
+                raise ConfigError(f"descriptors.{name}.of names {base!r}, an adaptive ranking: "
+                                  "its per-query k applies to the tasks that read it, not to "
+                                  f"a {entry['kind']} list made from it; make {name!r} of "
+                                  f"{base!r}'s base instead")
 
 
 def check_reranked(config: dict) -> None:

@@ -126,8 +126,11 @@ def approximate_pose(weights, db_qvecs, db_centers) -> tuple[np.ndarray, np.ndar
 
 
 def approximate_poses(method: str, indices, query_desc, db_desc, db_poses, k: int,
-                      alpha: float) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+                      alpha: float, depths=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(qvec, tvec, weights) per query from its top-k retrieved database images.
+
+    ``depths`` (Q,), where given, caps each query's k: an adaptive ranking's query combines its
+    top ``min(k, depths[q])`` (``Retrieval.depths``), weighted over those images only.
 
     ``indices`` (Q, K) from the retrieval, ``db_poses`` (N, 7) world-to-camera. k > K is an error
     unless the ranked list is the whole database (K = N), then all N images are used (their
@@ -161,15 +164,22 @@ def approximate_poses(method: str, indices, query_desc, db_desc, db_poses, k: in
         raise ValueError("database poses contain non-finite values")
     rotations = quaternion_to_rotation(db_poses[:, :4]).reshape(-1, 3, 3)
     db_centers = -np.einsum("nji,nj->ni", rotations, db_poses[:, 4:])  # c = -R^T t
+    if depths is None:
+        depths = np.full(len(indices), k_used)
+    depths = np.asarray(depths)
+    if depths.shape != (len(indices),) or (depths.size and depths.min() < 1):
+        raise ValueError(f"depths must be one k >= 1 per query ({len(indices)}), got "
+                         f"{depths.shape}")
     out = []
-    for row, q_desc in zip(indices, query_desc):
-        top = row[:k_used].astype(np.intp)
-        if k_used == 1:
+    for row, q_desc, depth in zip(indices, query_desc, depths):
+        k_query = min(k_used, int(depth))
+        top = row[:k_query].astype(np.intp)
+        if k_query == 1:
             pose = db_poses[top[0]]
             out.append((pose[:4].copy(), pose[4:].copy(), np.ones(1)))
             continue
         if method == "ewb":
-            w = ewb_weights(k_used)
+            w = ewb_weights(k_query)
         elif method == "bdi":
             w = bdi_weights(q_desc, db_desc[top])
         else:

@@ -1,6 +1,7 @@
-"""Rankings computed from other rankings: the fusion of several descriptors, and a diverse top k.
+"""Rankings computed from other rankings: the fusion of several descriptors, a diverse top k,
+a spatial re-ranking, and an adaptive top k.
 
-A post-processed descriptor (kinds ``fusion`` and ``diverse``) has no vectors: it reads the
+A post-processed descriptor (kinds ``fusion``, ``diverse``, ``rerank``, ``adaptive``) has no vectors: it reads the
 retrieval files of its base descriptors (``of``) and writes one in the same format
 (``locbench.retrieval.ranking``), so every task, metric, table and figure reads it as any other
 descriptor's. Scores are written higher-is-better and descending, as the format asks. What
@@ -195,3 +196,32 @@ def rerank_by_inliers(ranking: Retrieval, inliers: np.ndarray, candidates: int
     scores = np.concatenate([np.take_along_axis(inliers, order, axis=1).astype(np.float32),
                              np.broadcast_to(rest, (len(indices), len(rest)))], axis=1)
     return indices, scores
+
+
+def adaptive_query_k(ranking: Retrieval, ratio: float, min_k: int,
+                     max_k: int | None = None) -> np.ndarray:
+    """An adaptive top k: per query, how many of a base ranking's images to retrieve, from its
+    similarity profile, int32 (Q,).
+
+    A query keeps its ranked images while their score is at least ``ratio`` times its top
+    score (``s_i >= ratio * s_1``, scores descending), so it stops before the first image whose
+    similarity has fallen that far below the best one; the count is then clipped to
+    ``[min_k, max_k]`` (``max_k`` None: the base's stored length; both capped by it). A
+    query whose top score is not positive has no ratio to take and keeps ``max_k``. With
+    ``ratio`` 0 every query keeps ``max_k`` (for non-negative scores); with 1 only the images
+    tied with the best, at least ``min_k``.
+    """
+    if not 0.0 <= ratio <= 1.0:
+        raise RetrievalError(f"ratio must be in [0, 1], got {ratio}")
+    if int(min_k) < 1:
+        raise RetrievalError(f"min_k must be >= 1, got {min_k}")
+    width = ranking.top_k if max_k is None else min(int(max_k), ranking.top_k)
+    if max_k is not None and int(max_k) < int(min_k):
+        raise RetrievalError(f"max_k ({max_k}) must be >= min_k ({min_k})")
+    if width < 1:
+        raise RetrievalError("the base ranking retrieves no image")
+    scores = ranking.scores[:, :width].astype(np.float64)
+    top = scores[:, :1]
+    kept = (scores >= ratio * top).sum(axis=1)  # descending: the kept ones are a prefix
+    kept = np.where(top[:, 0] > 0, kept, width)
+    return np.clip(kept, min(int(min_k), width), width).astype(np.int32)

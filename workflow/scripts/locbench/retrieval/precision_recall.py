@@ -12,12 +12,21 @@ k larger than the ranked list: when the list holds the whole database (K = N < k
 *is* the whole database, so the relevant ones among the N are counted and divided by k (the
 definition of P@k; it then cannot reach 1). When the list was cut (K < N) and k > K the metric
 is unknown and a ValueError says so (rerun retrieval with a larger top_k).
+
+Fewer than k retrieved (an adaptive ranking, whose query q retrieves only its top ``k_q``;
+``Retrieval.cut_indices`` marks the positions beyond with NOT_RETRIEVED = -1): the positions it
+did not retrieve count as not relevant, and P@k still divides by the nominal k, as trec_eval's
+P@k does for a list shorter than k. So P@k = (#relevant among the min(k, k_q) retrieved) / k,
+which cutting a list can only lower, never raise (the benefit of retrieving less is its cost,
+reported beside, not a higher precision); R@k = share of queries with a relevant image among
+the min(k, k_q) retrieved.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..infra.aggregate import exact_mean
+from .ranking import NOT_RETRIEVED
 
 
 def _check(indices, relevant) -> tuple[np.ndarray, np.ndarray]:
@@ -26,8 +35,9 @@ def _check(indices, relevant) -> tuple[np.ndarray, np.ndarray]:
     if indices.ndim != 2 or relevant.ndim != 2 or len(indices) != len(relevant):
         raise ValueError(f"retrieval indices {indices.shape} and relevance {relevant.shape} must be "
                          "(Q, K) and (Q, N) for the same queries")
-    if indices.size and (indices.min() < 0 or indices.max() >= relevant.shape[1]):
-        raise ValueError(f"retrieval indices outside [0, {relevant.shape[1]}) database images")
+    if indices.size and (indices.min() < NOT_RETRIEVED or indices.max() >= relevant.shape[1]):
+        raise ValueError(f"retrieval indices outside [0, {relevant.shape[1]}) database images "
+                         f"(or {NOT_RETRIEVED}, not retrieved)")
     return indices, relevant
 
 
@@ -44,10 +54,14 @@ def columns_for_k(k: int, n_ranked: int, n_db: int) -> int:
 
 
 def relevant_in_top_k(indices, relevant, k: int) -> np.ndarray:
-    """Number of relevant images among each query's top k, int (Q,)."""
+    """Number of relevant images among each query's top k, int (Q,); a position marked
+    NOT_RETRIEVED counts as not relevant."""
     indices, relevant = _check(indices, relevant)
     cols = columns_for_k(k, indices.shape[1], relevant.shape[1])
-    return np.take_along_axis(relevant, indices[:, :cols].astype(np.intp), axis=1).sum(axis=1)
+    top = indices[:, :cols].astype(np.intp)
+    retrieved = top != NOT_RETRIEVED
+    hits = np.take_along_axis(relevant, np.where(retrieved, top, 0), axis=1) & retrieved
+    return hits.sum(axis=1)
 
 
 def per_query_retrieval(indices, relevant, k: int) -> dict[str, np.ndarray]:

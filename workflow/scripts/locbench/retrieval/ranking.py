@@ -6,6 +6,10 @@ Retrieval file, ``results/{dataset}/retrieval/{descriptor}.h5``::
     db_names     utf-8 strings (N,)    dataset mapping order
     indices      int32 (Q, K)          database rows, best first, K = min(top_k, N)
     scores       float32 (Q, K)        similarity of each retrieved image (higher is better)
+    query_k      int32 (Q,), optional  an adaptive ranking's per-query k (kind ``adaptive``):
+                                       query q retrieves only its top ``query_k[q]`` images,
+                                       so that at a nominal k every stage reads the top
+                                       ``min(k, query_k[q])`` (``Retrieval.depths``)
     attrs        descriptor, top_k, ... (whatever the caller passes)
 
 Ranking rule (every ranking in the benchmark uses it, so results never depend on the order
@@ -25,6 +29,10 @@ from ..infra.io_utils import atomic_path
 
 STRING = h5py.string_dtype("utf-8")
 
+# The column value of a ranked position a query did not retrieve (beyond its adaptive k), in
+# ``Retrieval.cut_indices``: counted as not relevant by the retrieval metrics.
+NOT_RETRIEVED = -1
+
 # Oracle for pose relevance: metres of "distance" charged per degree between optical axes.
 # Small enough that position dominates (10 deg weigh like 10 cm), large enough that cameras of a
 # rig at one position are ordered by how similarly they look (a rear camera costs 1.8 m).
@@ -42,15 +50,39 @@ class Retrieval:
     indices: np.ndarray  # (Q, K) int32
     scores: np.ndarray  # (Q, K) float32
     attrs: dict = field(default_factory=dict)
+    # Per-query k of an adaptive ranking (Q,), None for a ranking that retrieves its whole list.
+    query_k: np.ndarray | None = None
 
     @property
     def top_k(self) -> int:
         return int(self.indices.shape[1])
 
+    def depths(self, k: int | None = None) -> np.ndarray:
+        """How many images each query retrieves at a nominal k (None: the whole list), int
+        (Q,): ``min(k, K)``, and for an adaptive ranking ``min(k, K, query_k[q])``."""
+        width = self.top_k if k is None else min(int(k), self.top_k)
+        depth = np.full(len(self.query_names), width, np.int64)
+        if self.query_k is not None:
+            depth = np.minimum(depth, self.query_k.astype(np.int64))
+        return depth
+
     def retrieved_names(self, query: int | str, k: int | None = None) -> list[str]:
-        """Names of the top-k database images of a query (by row or name)."""
+        """Names of the top-k database images of a query (by row or name); fewer where an
+        adaptive ranking's per-query k is smaller."""
         row = self.query_names.index(query) if isinstance(query, str) else int(query)
-        return [self.db_names[i] for i in self.indices[row, :k]]
+        depth = self.top_k if k is None else int(k)
+        if self.query_k is not None:
+            depth = min(depth, int(self.query_k[row]))
+        return [self.db_names[i] for i in self.indices[row, :depth]]
+
+    def cut_indices(self) -> np.ndarray:
+        """``indices`` with every position beyond a query's adaptive k set to NOT_RETRIEVED
+        (the same array where the ranking has no per-query k): what the retrieval metrics and
+        the per-query analyses read, so that a query counts only the images it retrieved."""
+        if self.query_k is None:
+            return self.indices
+        beyond = np.arange(self.top_k)[None, :] >= self.query_k[:, None]
+        return np.where(beyond, NOT_RETRIEVED, self.indices).astype(np.int32)
 
 
 # -- ranking --------------------------------------------------------------------------------
@@ -337,8 +369,20 @@ def _names(values) -> list[str]:
     return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
 
 
+def _check_query_k(where, query_k, n_queries: int) -> np.ndarray:
+    query_k = np.asarray(query_k)
+    if query_k.shape != (n_queries,) or not np.issubdtype(query_k.dtype, np.integer):
+        raise RetrievalError(f"{where}: query_k must be {n_queries} integers (one per query), "
+                             f"got {query_k.dtype} {query_k.shape}")
+    if query_k.size and query_k.min() < 1:
+        raise RetrievalError(f"{where}: query_k must be >= 1, got {int(query_k.min())}")
+    return query_k.astype(np.int32)
+
+
 def write_retrieval(path: str | os.PathLike, query_names, db_names, indices, scores,
-                    attrs: dict | None = None) -> None:
+                    attrs: dict | None = None, query_k=None) -> None:
+    """Write a retrieval file (the module docstring); ``query_k``: an adaptive ranking's
+    per-query k, stored beside the rows."""
     indices = np.asarray(indices)
     scores = np.asarray(scores)
     query_names, db_names = list(query_names), list(db_names)
@@ -356,6 +400,8 @@ def write_retrieval(path: str | os.PathLike, query_names, db_names, indices, sco
         h5.create_dataset("db_names", data=np.array(db_names, dtype=object), dtype=STRING)
         h5.create_dataset("indices", data=indices.astype(np.int32))
         h5.create_dataset("scores", data=scores.astype(np.float32))
+        if query_k is not None:
+            h5.create_dataset("query_k", data=_check_query_k(path, query_k, len(query_names)))
 
 
 def read_retrieval(path: str | os.PathLike) -> Retrieval:
@@ -365,13 +411,16 @@ def read_retrieval(path: str | os.PathLike) -> Retrieval:
                                   h5["indices"][()].astype(np.int32),
                                   h5["scores"][()].astype(np.float32),
                                   {k: (v.item() if hasattr(v, "item") and np.ndim(v) == 0 else v)
-                                   for k, v in h5.attrs.items()})
+                                   for k, v in h5.attrs.items()},
+                                  h5["query_k"][()] if "query_k" in h5 else None)
     except (OSError, KeyError) as error:
         raise RetrievalError(f"{path}: not a readable retrieval file: {error}") from error
     if retrieval.indices.shape != retrieval.scores.shape or \
             len(retrieval.indices) != len(retrieval.query_names):
         raise RetrievalError(f"{path}: inconsistent shapes (indices {retrieval.indices.shape}, "
                              f"scores {retrieval.scores.shape}, {len(retrieval.query_names)} queries)")
+    if retrieval.query_k is not None:
+        retrieval.query_k = _check_query_k(path, retrieval.query_k, len(retrieval.query_names))
     return retrieval
 
 
@@ -394,12 +443,13 @@ def database_pairs_needed(ranking: Retrieval, local_sfm_k: int) -> set[tuple[str
 
 
 def write_pairs_txt(path: str | os.PathLike, retrieval: Retrieval, k: int) -> None:
-    """kapture-localization pairs file: ``query_image, map_image, score``, top-k per query."""
+    """kapture-localization pairs file: ``query_image, map_image, score``, top-k per query
+    (an adaptive ranking's query: its top ``min(k, query_k)``)."""
     if k < 1:
         raise RetrievalError(f"{path}: k must be >= 1, got {k}")
     lines = ["# query_image, map_image, score"]
-    for q, name in enumerate(retrieval.query_names):
-        for i, s in zip(retrieval.indices[q, :k], retrieval.scores[q, :k]):
+    for q, (name, depth) in enumerate(zip(retrieval.query_names, retrieval.depths(k))):
+        for i, s in zip(retrieval.indices[q, :depth], retrieval.scores[q, :depth]):
             lines.append(f"{name}, {retrieval.db_names[i]}, {float(s):.6f}")
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

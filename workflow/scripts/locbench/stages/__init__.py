@@ -32,7 +32,7 @@ _MODULES = {
     "maps": ["build_global_map"],
     "matching": ["link_match_parts", "map_pairs", "match_features", "match_retrieval_pairs",
                  "retrieval_pairs"],
-    "retrieval": ["retrieval_metrics", "retrieve"],
+    "retrieval": ["adaptive_k", "retrieval_metrics", "retrieve"],
     "tables": ["correlation_table", "cost_table", "localization_table", "maps_table",
                "query_outcomes_table", "retrieval_metrics_table"],
     "training": ["describe_images", "fine_tune_global_descriptor",

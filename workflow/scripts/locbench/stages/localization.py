@@ -48,7 +48,7 @@ def approximate_poses(*, dataset: str, ranking: str, methods: list[str], ks: lis
     for k in ks:
         for method in methods:
             estimates = approximate(method, ranked.indices, query_desc, db_desc, db_poses, k,
-                                    alpha=alpha)
+                                    alpha=alpha, depths=ranked.depths(k))
             results = []
             for qi, (query, (qvec, tvec, _weights)) in enumerate(zip(data.queries, estimates)):
                 used = ranked.retrieved_names(qi, k)

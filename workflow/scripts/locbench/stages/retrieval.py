@@ -42,6 +42,9 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     elif descriptor.kind == "oracle" and task1_thresholds is not None:
         indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds, options.top_k),
                                       options.top_k)
+    query_k = None
+    if descriptor.kind == "adaptive":
+        indices, scores, query_k = _adaptive(data, descriptor, list(bases or []), dataset)
     elif descriptor.kind in ("fusion", "diverse", "rerank"):
         indices, scores = _postprocessed(data, descriptor, list(bases or []), options, dataset,
                                          matches=matches, features=features, matching=matching)
@@ -59,16 +62,75 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     attrs = {"descriptor": descriptor.name, "kind": descriptor.kind, "seed": descriptor.seed}
     if task1_thresholds is not None:
         attrs["ranked_for"] = "task1"
-    if descriptor.kind in ("fusion", "diverse", "rerank"):
+    if descriptor.kind in ("fusion", "diverse", "rerank", "adaptive"):
         attrs["of"] = " ".join(descriptor.params["of"])
+    if descriptor.kind == "adaptive":
+        attrs.update(ratio=float(descriptor.params["ratio"]),
+                     min_k=int(descriptor.params["min_k"]))
     if descriptor.kind == "rerank":
         attrs.update(feature=descriptor.params["feature"],
                      verification=descriptor.params["verification"],
                      candidates=int(descriptor.params["candidates"]))
-    write_retrieval(ranking, query_names, db_names, indices, scores, attrs)
+    write_retrieval(ranking, query_names, db_names, indices, scores, attrs, query_k=query_k)
     write_pairs_txt(pairs, read_retrieval(ranking), options.top_k)
     log.info("%d queries ranked against %d database images (top %d)", len(query_names),
              len(db_names), indices.shape[1])
+    if query_k is not None:
+        log.info("adaptive k per query: mean %.2f, min %d, max %d", float(np.mean(query_k)),
+                 int(query_k.min()), int(query_k.max()))
+
+
+def _adaptive(data: Dataset, descriptor: DescriptorSpec, bases: list[str], dataset: str):
+    """An adaptive entry's ranking: its base's list unchanged, with each query's own k
+    (locbench.retrieval.postprocess.adaptive_query_k) stored beside it."""
+    from ..retrieval.postprocess import adaptive_query_k
+
+    (name,) = descriptor.params["of"]
+    if len(bases) != 1:
+        raise SystemExit(f"{descriptor.name}: an adaptive entry reads one base ranking "
+                         f"({name}), the rule gave {len(bases)}")
+    base = read_retrieval(bases[0])
+    if list(base.db_names) != [im.name for im in data.mapping] or \
+            list(base.query_names) != [im.name for im in data.queries]:
+        raise SystemExit(f"{bases[0]} ({name}): image names differ from {dataset}; re-run its "
+                         "retrieval")
+    if base.query_k is not None:
+        raise SystemExit(f"{descriptor.name}: its base {name} is adaptive already ({bases[0]})")
+    params = descriptor.params
+    try:
+        query_k = adaptive_query_k(base, float(params["ratio"]), int(params["min_k"]),
+                                   None if params.get("max_k") is None else int(params["max_k"]))
+    except ValueError as error:
+        raise SystemExit(f"descriptors.{descriptor.name}: {error}") from error
+    return base.indices, base.scores, query_k
+
+
+def adaptive_k(*, dataset: str, ranking: str, table: str, ks: list[int]) -> None:
+    """The record of an adaptive ranking's per-query k (rule adaptive_k), one row per query:
+    its subsets, its own k (``k_q``, stored in the ranking file, which every task reads), its
+    top score and the score of its last retrieved image, and the images it retrieves at each
+    k of ``ks`` (``min(k, k_q)``, column ``k<k>``)."""
+    data = Dataset.read(dataset)
+    ranked = read_retrieval(ranking)
+    if ranked.query_k is None:
+        raise SystemExit(f"{ranking}: not an adaptive ranking (it holds no query_k); re-run its "
+                         "retrieve job")
+    if list(ranked.query_names) != [q.name for q in data.queries]:
+        raise SystemExit(f"{ranking}: queries differ from {dataset}; re-run its retrieval")
+    rows = np.arange(len(ranked.query_names))
+    frame = pd.DataFrame({
+        "query": ranked.query_names,
+        "subsets": [" ".join(q.subsets) for q in data.queries],
+        "k_q": ranked.query_k.astype(int),
+        "top_score": ranked.scores[:, 0],
+        "last_score": ranked.scores[rows, np.minimum(ranked.query_k, ranked.top_k) - 1]})
+    for k in ks:
+        frame[f"k{k}"] = ranked.depths(k)
+    with atomic_path(table) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.6g")
+    log.info("%s: k per query mean %.2f (%d to %d) over %d queries", ranking,
+             float(frame["k_q"].mean()), int(frame["k_q"].min()), int(frame["k_q"].max()),
+             len(frame))
 
 
 def _postprocessed(data: Dataset, descriptor: DescriptorSpec, bases: list[str],
@@ -167,7 +229,9 @@ def retrieval_metrics(*, dataset: str, ranking: str, covisibility: str, pose: st
         for subset in data.subsets:
             members = {q.name for q in data.queries_in(subset)}
             mask = np.array([n in members for n in ranked.query_names])
-            for r in precision_recall_at_k(ranked.indices[mask], truth.relevant[mask], ks):
+            # An adaptive ranking's positions beyond a query's k are not retrieved (P@k's
+            # convention: locbench.retrieval.precision_recall).
+            for r in precision_recall_at_k(ranked.cut_indices()[mask], truth.relevant[mask], ks):
                 for metric in ("P@k", "R@k"):
                     rows.append({"dataset": data.name, "subset": subset, "descriptor": descriptor,
                                  "relevance": relevance_kind, "k": r["k"], "metric": metric,

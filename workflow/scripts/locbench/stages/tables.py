@@ -108,7 +108,7 @@ def correlation_table(*, correlation: str, outcomes: str, cells: list[dict],
         for subset in data.subsets:
             mask = np.array([subset in q.subsets for q in data.queries])
             for kind, relevant in truth.items():
-                contributions = per_query_retrieval(ranking.indices[mask], relevant[mask],
+                contributions = per_query_retrieval(ranking.cut_indices()[mask], relevant[mask],
                                                     cell["k"])
                 for metric, values in contributions.items():
                     for threshold in labels:

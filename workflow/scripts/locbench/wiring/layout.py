@@ -103,6 +103,11 @@ class Layout:
         """The same ranking as a text list of (query, database image) pairs."""
         return f"{self._retrieval(dataset, descriptor, for_task1)}_pairs.txt"
 
+    def query_k(self, dataset: str, descriptor: str) -> str:
+        """An adaptive ranking's per-query k, one row per query (rule adaptive_k): the record
+        of what its ranking file stores and every task reads."""
+        return f"{self._retrieval(dataset, descriptor, False)}_query_k.csv"
+
     def retrieval_metrics(self, dataset: str, descriptor: str) -> str:
         return f"{self._retrieval(dataset, descriptor, False)}_metrics.csv"
 

@@ -197,6 +197,12 @@ def _retrieval_metrics(s: _Source) -> dict:
     return {"ks": s.ks("retrieval")}
 
 
+@_builds("adaptive_k")
+def _adaptive_k(s: _Source) -> dict:
+    # The images a query retrieves at every k any stage of the grid reads.
+    return {"ks": sorted({int(k) for ks in s.config["grid"]["k"].values() for k in ks})}
+
+
 @_builds("pose_relevance")
 def _pose_relevance(s: _Source) -> dict:
     return {"options": PoseRelevanceOptions.from_config(s.config["relevance"])}
