@@ -223,6 +223,9 @@ def _figure_calls(shape, paths):
         "oracle_gap": (stages.figure_oracle_gap, {"oracle_gap": paths["oracle_gap"],
                                                   "threshold": THRESHOLD,
                                                   "relevance": RELEVANCE}),
+        "cost_accuracy": (stages.figure_cost_accuracy, {
+            "cost_per_query": paths["cost_per_query"], "threshold": THRESHOLD,
+            "bounds": bounds}),
     }
     for task, stem in (("task2a", "task2a_local_sfm"), ("task2b", "task2b_global_map")):
         for feature in shape["features"]:
@@ -233,7 +236,8 @@ def _figure_calls(shape, paths):
 
 
 FIGURES = list(_figure_calls(_default_grid(), {name: "" for name in (
-    "retrieval", "localization", "correlation", "failures", "oracle_gap", "predictiveness")}))
+    "retrieval", "localization", "correlation", "failures", "oracle_gap", "predictiveness",
+    "cost_per_query")}))
 
 
 def draw_figure(call, arguments, png, monkeypatch):

@@ -11,7 +11,9 @@ they do in a real run. From there on the real code makes the tables: P@k / R@k b
 ``precision_recall_at_k`` per subset (as rule retrieval_metrics), accuracies by
 ``evaluate_queries`` (as a localization job), the correlation records as
 ``stages.tables.correlation_table`` builds them and ``correlation.correlation_table``, the
-failure causes and the oracle gap by ``failures``, the AUCs by ``predictiveness_table``.
+failure causes and the oracle gap by ``failures``, the AUCs by ``predictiveness_table``. The
+cost per query (``cost_accuracy.COST_COLUMNS``) takes each cell's accuracy over all its
+queries and seeded seconds that grow with k and differ by descriptor and task.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ import pandas as pd
 
 from helpers.analysis import cell_of, evaluated_cell, line_scene, query_set
 from locbench.analysis import correlation, failures, predictiveness
+from locbench.analysis.cost_accuracy import COST_COLUMNS
 from locbench.localization.evaluation import format_threshold
 from locbench.localization.pose_estimation import FAILURE_REASONS
 from locbench.retrieval.precision_recall import per_query_retrieval, precision_recall_at_k
@@ -42,6 +45,7 @@ class GridTables:
     failures: pd.DataFrame
     oracle_gap: pd.DataFrame
     predictiveness: pd.DataFrame
+    cost_per_query: pd.DataFrame
 
 
 def _quality(descriptor: str, descriptors) -> float:
@@ -157,6 +161,21 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
                                     "scope": scope, "descriptor": descriptor, "k": k,
                                     "retrieval": per_query, "localized": localized})
     oracle = "oracle" if "oracle" in descriptors else None
+    costs = []
+    for row in localization_rows:
+        if row["subset"] != "all":
+            continue
+        rng = np.random.default_rng([seed, descriptors.index(row["descriptor"]), row["k"]])
+        task = {"task1": 0.02, "task2a": 2.0, "task2b": 0.5}[row["task"]]
+        seconds = task * (1 + row["k"] / 5) * rng.uniform(0.5, 2.0)
+        pairs = 0.0 if row["task"] == "task1" else float(row["k"])
+        costs.append({**{c: float("nan") for c in COST_COLUMNS},
+                      **{key: row[key] for key in ("dataset", "task", "method", "feature",
+                                                   "descriptor", "k", "threshold",
+                                                   "accuracy")},
+                      "kind": row["descriptor"], "bound": row["descriptor"] in BOUNDS,
+                      "base": "", "n_queries": n_queries, "pairs_per_query": pairs,
+                      "seconds_per_query": seconds})
     return GridTables(
         retrieval=pd.DataFrame(retrieval_rows),
         localization=pd.DataFrame(localization_rows),
@@ -170,14 +189,15 @@ def grid_tables(datasets: dict[str, list[str]], descriptors, features, task1_met
                                 columns=failures.GAP_COLUMNS),
         predictiveness=pd.DataFrame(predictiveness.predictiveness_table(
             cells, query_sets, labels, bounds=[b for b in BOUNDS if b in descriptors],
-            n_boot=n_boot, seed=seed), columns=predictiveness.TABLE_COLUMNS))
+            n_boot=n_boot, seed=seed), columns=predictiveness.TABLE_COLUMNS),
+        cost_per_query=pd.DataFrame(costs, columns=list(COST_COLUMNS)))
 
 
 def write_tables(tables: GridTables, folder) -> dict[str, str]:
     """The tables as the workflow's CSV files (what the figure rules read): name -> path."""
     paths = {}
     for name in ("retrieval", "localization", "correlation", "failures", "oracle_gap",
-                 "predictiveness"):
+                 "predictiveness", "cost_per_query"):
         path = folder / f"{name}.csv"
         predictiveness.write_table(getattr(tables, name).to_dict("records"), path,
                                    list(getattr(tables, name).columns))

@@ -27,6 +27,7 @@ def figure_targets():
                                                "predictiveness")]
             + ([LAYOUT.figure("failures"), LAYOUT.figure("oracle_gap")] if TASK2 else [])
             + ([LAYOUT.figure("task1_pose_approximation")] if "task1" in GRID.tasks else [])
+            + [LAYOUT.figure("cost_accuracy")]
             + task2_figures("task2a") + task2_figures("task2b") + training_figures())
 
 
@@ -192,6 +193,26 @@ rule figure_oracle_gap:
         "../scripts/figure_oracle_gap.py"
 
 
+rule figure_cost_accuracy:
+    """Plot each cell's accuracy against its cost per query, per dataset and task, with the
+    Pareto front over the data points and the bounds as references."""
+    input:
+        cost_per_query=COST_PER_QUERY_TABLE,
+    output:
+        **figure_outputs("cost_accuracy", "../report/fig_cost_accuracy.rst"),
+    params:
+        threshold=FIGURE_THRESHOLD,
+        bounds=BOUNDS,
+    log:
+        LAYOUT.log("figures", "cost_accuracy"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../scripts/figure_cost_accuracy.py"
+
+
 rule fig_retrieval:
     input:
         LAYOUT.figure("retrieval"),
@@ -235,3 +256,8 @@ rule fig_failures:
 rule fig_oracle_gap:
     input:
         LAYOUT.figure("oracle_gap"),
+
+
+rule fig_cost_accuracy:
+    input:
+        LAYOUT.figure("cost_accuracy"),

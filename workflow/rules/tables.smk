@@ -8,6 +8,11 @@ CORRELATION_TABLE = LAYOUT.table("correlation")
 QUERY_OUTCOMES_TABLE = LAYOUT.table("query_outcomes")
 MAPS_TABLE = LAYOUT.table("maps")
 COST_TABLE = LAYOUT.table("cost")
+COST_PER_QUERY_TABLE = LAYOUT.table("cost_per_query")
+# The cost table's jobs that a cell's cost per query reads, by what they do for it.
+COST_ROLES = {"encode_global_descriptors": "encode", "retrieve": "retrieve",
+              "retrieve_for_task1": "retrieve", "match_retrieval_pairs": "match",
+              **{rule: "localize" for rule in LOCALIZATION_RULES.values()}}
 
 
 def evaluated_cells():
@@ -46,9 +51,41 @@ def query_k_files():
             for d in grid_descriptors(dataset) if d in ADAPTIVE]
 
 
+def cost_jobs():
+    """{dataset, role, descriptor, feature, task, job} of every heavy job a cell's cost per
+    query reads (COST_ROLES), named as the cost table names it."""
+    tasks = {rule: task for task, rule in LOCALIZATION_RULES.items()}
+    jobs = []
+    for rule, wildcards in heavy_jobs_of_all():
+        if rule in COST_ROLES:
+            jobs.append({"dataset": wildcards["dataset"], "role": COST_ROLES[rule],
+                         "descriptor": wildcards.get("descriptor"),
+                         "feature": wildcards.get("feature"),
+                         "task": "task1" if rule == "retrieve_for_task1" else tasks.get(rule),
+                         "job": HEAVY_JOBS[rule].cost_record(LAYOUT, **wildcards)["job"]})
+    return jobs
+
+
+def retrieval_pair_lists():
+    """dataset -> every retrieval pair list of its grid descriptors (what is matched)."""
+    return {dataset: [LAYOUT.retrieval_pairs(dataset, d, side)
+                      for d in grid_descriptors(dataset) for side in ("query", "database")]
+            for dataset in evaluated_datasets()} if TASK2 else {}
+
+
+def cost_descriptors():
+    """What a cell's cost needs of every descriptor ranked: its kind, bases and a rerank's
+    feature and candidates."""
+    keys = ("kind", "of", "feature", "candidates")
+    return {d: {key: DESCRIPTORS[d][key] for key in keys if key in DESCRIPTORS[d]}
+            for d in ranked_descriptors(GRID.descriptors)}
+
+
 def table_targets():
     return ([LOCALIZATION_TABLE, QUERY_OUTCOMES_TABLE, RETRIEVAL_METRICS_TABLE,
-             CORRELATION_TABLE, MAPS_TABLE, COST_TABLE] + analysis_targets() + query_k_files())
+             CORRELATION_TABLE, MAPS_TABLE, COST_TABLE]
+            + ([COST_PER_QUERY_TABLE] if evaluated_datasets() else [])
+            + analysis_targets() + query_k_files())
 
 
 rule localization_table:
@@ -168,3 +205,37 @@ rule cost_table:
         runtime=5,
     script:
         "../scripts/cost_table.py"
+
+
+rule cost_per_query_table:
+    """Each cell's pairs and seconds per query (retrieval, post-processing, matching,
+    localization) beside its accuracy at the figures' threshold."""
+    input:
+        localization=LOCALIZATION_TABLE,
+        cost=COST_TABLE,
+        poses=list(dict.fromkeys(LAYOUT.job_file(*cell[:4], "poses")
+                                 for cell in evaluated_cells())),
+        datasets=[LAYOUT.dataset_json(d) for d in evaluated_datasets()],
+        pairs=[path for paths in retrieval_pair_lists().values() for path in paths],
+    output:
+        table=report(COST_PER_QUERY_TABLE, category="Tables",
+                     caption="../report/cost_per_query.rst"),
+    params:
+        cells=[{key: cell[key] for key in ("dataset", "task", "descriptor", "method",
+                                           "feature", "k")}
+               | {"poses": LAYOUT.job_file(cell["dataset"], cell["task"], cell["descriptor"],
+                                           cell["variant"], "poses")}
+               for cell in cell_records()],
+        jobs=cost_jobs(),
+        pair_lists=retrieval_pair_lists(),
+        descriptors=cost_descriptors(),
+        bounds=BOUNDS,
+        threshold=FIGURE_THRESHOLD,
+    log:
+        LAYOUT.log("tables", "cost_per_query"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/cost_per_query_table.py"

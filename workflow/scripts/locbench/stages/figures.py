@@ -76,3 +76,11 @@ def figure_oracle_gap(*, oracle_gap: str, pdf: str, png: str, threshold: str, re
     from ..analysis.figures_analysis import plot_oracle_gap
 
     _done(pdf, plot_oracle_gap(oracle_gap, pdf, png, threshold=threshold, relevance=relevance))
+
+
+def figure_cost_accuracy(*, cost_per_query: str, pdf: str, png: str, threshold: str,
+                         bounds: list[str]) -> None:
+    """Accuracy against cost per query, per dataset and task, with the Pareto front."""
+    from ..analysis.figures_cost import plot_cost_accuracy
+
+    _done(pdf, plot_cost_accuracy(cost_per_query, pdf, png, threshold=threshold, bounds=bounds))

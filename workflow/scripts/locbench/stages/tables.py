@@ -57,6 +57,38 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
     log.info("\n%s", totals.to_string(index=False))
 
 
+def cost_per_query_table(*, localization: str, cost: str, poses: list[str],
+                         datasets: list[str], pairs: list[str], table: str, cells: list[dict],
+                         jobs: list[dict], pair_lists: dict[str, list[str]], descriptors: dict,
+                         bounds: list[str], threshold: str) -> None:
+    """Each cell's pairs and seconds per query beside its accuracy at ``threshold``
+    (locbench.analysis.cost_accuracy): ``poses`` the localization jobs' files (each cell's
+    ``poses`` names one), ``datasets`` the dataset files, ``pairs`` every retrieval pair list
+    of the grid, ``pair_lists`` the same by dataset (their lines are the pairs matched per
+    feature), ``jobs`` the cost table's jobs by role."""
+    from ..analysis.cost_accuracy import COST_COLUMNS, cost_per_query_rows
+    from ..formats.dataset import Dataset
+    from ..formats.features_io import iter_pairs
+
+    sizes = {}
+    for path in datasets:
+        data = Dataset.read(path)
+        sizes[data.name] = (len(data.queries), len(data.mapping))
+    listed = sorted(path for paths in pair_lists.values() for path in paths)
+    if listed != sorted(pairs):
+        raise SystemExit(f"cost_per_query_table: the pair lists by dataset ({len(listed)}) are "
+                         f"not the input pair lists ({len(pairs)})")
+    pair_counts = {dataset: sum(sum(1 for _ in iter_pairs(path)) for path in paths)
+                   for dataset, paths in pair_lists.items()}
+    rows = cost_per_query_rows(cells, {path: pd.read_csv(path) for path in poses},
+                               pd.read_csv(cost), pd.read_csv(localization), jobs, pair_counts,
+                               sizes, descriptors, bounds, threshold)
+    with atomic_path(table) as tmp:
+        pd.DataFrame(rows, columns=list(COST_COLUMNS)).to_csv(tmp, index=False,
+                                                               float_format="%.6g")
+    log.info("%d cells' cost per query", len(rows))
+
+
 def query_outcomes_table(*, table: str, cells: list[dict]) -> None:
     """Gather every cell's per-query outcomes (its errors.csv) into one table under the cell's
     labels: the one input of the per-query analyses."""
