@@ -902,7 +902,8 @@ properties:
         default: [5.0, 10.0]
         description: >-
           (metres, degrees), one of `evaluation.thresholds`: the threshold of the Task 1,
-          correlation, predictiveness, failures and oracle-gap figures, and the one by which
+          correlation, predictiveness, failures, oracle-gap and cost-accuracy figures (and of
+          the accuracy in tables/cost_per_query.csv), and the one by which
           the gallery ranks its worst queries (the paper's low accuracy, 5 m and 10 degrees).
       task2_thresholds:
         type: array
