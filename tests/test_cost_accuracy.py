@@ -65,10 +65,10 @@ def test_cost_per_query_by_hand():
         ("s", "retrieve_netvlad", 1.0),
         ("s", "retrieve_ad", 0.5),
         ("s", "match_retrieval_pairs_sift_netvlad_1of1", 5.0),
-        ("s", "match_retrieval_pairs_sift_ad_1of1", 1.0),    # 6 s over 12 pairs: 0.5 s a pair
+        ("s", "match_retrieval_pairs_sift_ad_1of1", 1.0),    # no pair: not matching's cost
         ("s", "task2b/netvlad_sift_1of1", 3.0),
         ("s", "task2b/ad_sift_1of1", 1.4),
-        ("s", "(total)", 99.0)], columns=["dataset", "job", "seconds"])
+        ("s", "(total)", 99.0)], columns=["dataset", "job", "cpu_seconds"])
     jobs = [{"dataset": "s", "role": role, "descriptor": d, "feature": f, "task": t, "job": j}
             for role, d, f, t, j in (
                 ("encode", "netvlad", None, None, "encode_global_descriptors_netvlad"),
@@ -85,7 +85,8 @@ def test_cost_per_query_by_hand():
         ("s", "day", "task2b", "global-sfm", "sift", "ad", 4, "5m,10deg", 0.0)],
         columns=["dataset", "subset", "task", "method", "feature", "descriptor", "k",
                  "threshold", "accuracy"])
-    rows = cost_per_query_rows(cells, poses, cost, localization, jobs, {"s": 12},
+    rows = cost_per_query_rows(cells, poses, cost, localization, jobs,
+                               {("s", "netvlad"): 12, ("s", "ad"): 0},
                                {"s": (2, 8)}, DESCRIPTORS, ["random"], "5m,10deg")
     got = {(r["descriptor"], r["k"]): r for r in rows}
     base, ad = got["netvlad", 4], got["ad", 4]
@@ -95,13 +96,14 @@ def test_cost_per_query_by_hand():
     # Retrieval: (2 + 1) / 2 queries; the adaptive's own retrieve job is its post-processing.
     assert base["retrieval_s"] == ad["retrieval_s"] == pytest.approx(1.5)
     assert base["postprocess_s"] == 0 and ad["postprocess_s"] == pytest.approx(0.25)
-    # Matching: 0.5 s a pair.
-    assert base["matching_s"] == pytest.approx(2.0) and ad["matching_s"] == pytest.approx(1.25)
+    # Matching: NetVLAD's 5 s over its 12 pairs, the adaptive's empty job left out.
+    assert base["matching_s"] == pytest.approx(8 * 5 / 12 / 2)
+    assert ad["matching_s"] == pytest.approx(5 * 5 / 12 / 2)
     # Localization: the job's seconds shared by each k's pairs (base 4 and 8 of 12; the
     # adaptive 4 and 5 of 9), per query.
     assert base["localization_s"] == pytest.approx(3.0 * 8 / 12 / 2)
     assert ad["localization_s"] == pytest.approx(1.4 * 5 / 9 / 2)
-    assert ad["seconds_per_query"] == pytest.approx(1.5 + 0.25 + 1.25 + 1.4 * 5 / 18)
+    assert ad["seconds_per_query"] == pytest.approx(1.5 + 0.25 + 25 / 24 + 1.4 * 5 / 18)
     # Accuracy over all the queries, not the day subset's.
     assert ad["accuracy"] == 1.0 and got["ad", 2]["accuracy"] == 0.5
 
@@ -110,7 +112,7 @@ def test_cost_per_query_names_a_bad_cell():
     poses = {"p.csv": _poses([("global-sfm", 2, "q0", "db0;db1")])}
     cell = {"dataset": "s", "task": "task2b", "descriptor": "netvlad", "method": "global-sfm",
             "feature": "sift", "k": 4, "poses": "p.csv"}
-    empty = pd.DataFrame(columns=["dataset", "job", "seconds"])
+    empty = pd.DataFrame(columns=["dataset", "job", "cpu_seconds"])
     table = pd.DataFrame(columns=["dataset", "subset", "task", "method", "feature",
                                   "descriptor", "k", "threshold", "accuracy"])
     with pytest.raises(CostError, match=r"s/task2b/netvlad/sift/k4 \(p.csv\): no rows of "

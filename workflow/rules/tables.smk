@@ -67,9 +67,9 @@ def cost_jobs():
 
 
 def retrieval_pair_lists():
-    """dataset -> every retrieval pair list of its grid descriptors (what is matched)."""
-    return {dataset: [LAYOUT.retrieval_pairs(dataset, d, side)
-                      for d in grid_descriptors(dataset) for side in ("query", "database")]
+    """dataset -> descriptor -> its retrieval pair lists (the pairs its jobs match)."""
+    return {dataset: {d: [LAYOUT.retrieval_pairs(dataset, d, side)
+                          for side in ("query", "database")] for d in grid_descriptors(dataset)}
             for dataset in evaluated_datasets()} if TASK2 else {}
 
 
@@ -216,7 +216,8 @@ rule cost_per_query_table:
         poses=list(dict.fromkeys(LAYOUT.job_file(*cell[:4], "poses")
                                  for cell in evaluated_cells())),
         datasets=[LAYOUT.dataset_json(d) for d in evaluated_datasets()],
-        pairs=[path for paths in retrieval_pair_lists().values() for path in paths],
+        pairs=[path for lists in retrieval_pair_lists().values() for paths in lists.values()
+               for path in paths],
     output:
         table=report(COST_PER_QUERY_TABLE, category="Tables",
                      caption="../report/cost_per_query.rst"),

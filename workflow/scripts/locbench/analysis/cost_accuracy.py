@@ -12,15 +12,18 @@ For every localization cell (dataset, task, descriptor, Task 1 method or local f
   pairs more. Pairs are counted per query as if the cell ran alone: the workflow matches a
   pair once for every descriptor that needs it, which is a saving of the grid, not of the
   method.
-- **seconds per query**, from the run's cost table (Snakemake's ``benchmark:`` files, wall
-  seconds), each part divided by the dataset's queries:
+- **seconds per query**, from the run's cost table (Snakemake's ``benchmark:`` files): CPU
+  seconds, not wall seconds, since jobs that share a loaded machine wait for it (the
+  post-processing run's Task 2 jobs took 10 times the wall time of the default run's for half
+  the CPU time), each part divided by the dataset's queries:
   ``retrieval_s``: every vector descriptor of the chain, its encoding job's query share
   (times Q / (Q + N) of its images) and its ``retrieve`` job (the bounds: their ``retrieve``
   job); ``postprocess_s``: the ``retrieve`` jobs of the post-processed rankings of the chain
   (a fusion's, a diverse, a rerank's with its verification, an adaptive's); ``matching_s``:
   the cell's pairs per query times the dataset's seconds per matched pair of that feature
-  (every ``match_retrieval_pairs`` job of the feature over every pair of the grid's retrieval
-  pair lists, their fixed cost included); ``localization_s``: the Task 2 job's seconds (every
+  (the ``match_retrieval_pairs`` jobs of the feature that matched pairs, over those pairs, their
+  fixed cost included; the jobs left no pair, as a rerank's or an adaptive's after its base,
+  are not a cost of matching); ``localization_s``: the Task 2 job's seconds (every
   query shard), shared among its k in proportion to the pairs each k used (Task 1's jobs are
   not benchmarked, a second for every method and k: 0). The global map (built once per
   dataset and feature, not per query) and the local features (extracted for every image
@@ -96,9 +99,12 @@ def images_used(poses: pd.DataFrame, method: str, k: int, where: str) -> np.ndar
     return np.array([len([x for x in r.split(";") if x]) for r in retrieved], np.float64)
 
 
+SECONDS = "cpu_seconds"  # the cost table's column a cell's seconds are summed from
+
+
 def _seconds(cost: pd.DataFrame, dataset: str, jobs: Sequence[str]) -> float:
     found = cost[(cost["dataset"] == dataset) & cost["job"].isin(list(jobs))]
-    return float(found["seconds"].sum())
+    return float(found[SECONDS].sum())
 
 
 def cost_per_query_rows(cells: Sequence[Mapping], poses: Mapping[str, pd.DataFrame],
@@ -110,10 +116,10 @@ def cost_per_query_rows(cells: Sequence[Mapping], poses: Mapping[str, pd.DataFra
     """One row of COST_COLUMNS per cell (module docstring).
 
     ``cells``: {dataset, task, descriptor, method, feature, k, poses} (the job's poses file,
-    a key of ``poses``); ``cost``: the cost table's per-job rows (dataset, job, seconds);
+    a key of ``poses``); ``cost``: the cost table's per-job rows (dataset, job, cpu_seconds);
     ``jobs``: {dataset, role, descriptor, feature, task, job}, role ``encode``, ``retrieve``,
-    ``match`` or ``localize``, naming the cost table's jobs; ``pair_counts``: dataset ->
-    the pairs of its grid's retrieval pair lists (each matched once per feature);
+    ``match`` or ``localize``, naming the cost table's jobs; ``pair_counts``: (dataset,
+    descriptor) -> the pairs of its retrieval pair lists (matched once per feature);
     ``sizes``: dataset -> (queries, database images); ``descriptors``: name -> entry (kind,
     of, and a rerank's feature and candidates) of every descriptor ranked."""
     cost = cost[cost["job"] != "(total)"]
@@ -122,14 +128,14 @@ def cost_per_query_rows(cells: Sequence[Mapping], poses: Mapping[str, pd.DataFra
         key = (job["dataset"], job["role"], job.get("descriptor"), job.get("feature"),
                job.get("task"))
         by_role.setdefault(key, []).append(job["job"])
-    match_rate = {}
-    for (dataset, role, _d, feature, _t), names in by_role.items():
-        if role == "match":
-            match_rate.setdefault((dataset, feature), 0.0)
-            match_rate[dataset, feature] += _seconds(cost, dataset, names)
-    for dataset, feature in list(match_rate):
-        pairs = pair_counts.get(dataset, 0)
-        match_rate[dataset, feature] = match_rate[dataset, feature] / pairs if pairs else 0.0
+    matched: dict[tuple[str, str], list[float]] = {}
+    for (dataset, role, descriptor, feature, _t), names in by_role.items():
+        pairs = pair_counts.get((dataset, descriptor), 0)
+        if role == "match" and pairs:
+            total = matched.setdefault((dataset, feature), [0.0, 0.0])
+            total[0] += _seconds(cost, dataset, names)
+            total[1] += pairs
+    match_rate = {key: seconds / pairs for key, (seconds, pairs) in matched.items()}
     accuracy = localization[(localization["threshold"] == threshold)
                             & (localization["subset"] == "all")].set_index(
         ["dataset", "task", "method", "feature", "descriptor", "k"])["accuracy"]

@@ -59,13 +59,14 @@ def cost_table(*, measurements: list[str], jobs: list[dict], table: str) -> None
 
 def cost_per_query_table(*, localization: str, cost: str, poses: list[str],
                          datasets: list[str], pairs: list[str], table: str, cells: list[dict],
-                         jobs: list[dict], pair_lists: dict[str, list[str]], descriptors: dict,
+                         jobs: list[dict], pair_lists: dict[str, dict[str, list[str]]],
+                         descriptors: dict,
                          bounds: list[str], threshold: str) -> None:
     """Each cell's pairs and seconds per query beside its accuracy at ``threshold``
     (locbench.analysis.cost_accuracy): ``poses`` the localization jobs' files (each cell's
     ``poses`` names one), ``datasets`` the dataset files, ``pairs`` every retrieval pair list
-    of the grid, ``pair_lists`` the same by dataset (their lines are the pairs matched per
-    feature), ``jobs`` the cost table's jobs by role."""
+    of the grid, ``pair_lists`` the same by dataset and descriptor (their lines are the pairs
+    matched per feature), ``jobs`` the cost table's jobs by role."""
     from ..analysis.cost_accuracy import COST_COLUMNS, cost_per_query_rows
     from ..formats.dataset import Dataset
     from ..formats.features_io import iter_pairs
@@ -74,12 +75,14 @@ def cost_per_query_table(*, localization: str, cost: str, poses: list[str],
     for path in datasets:
         data = Dataset.read(path)
         sizes[data.name] = (len(data.queries), len(data.mapping))
-    listed = sorted(path for paths in pair_lists.values() for path in paths)
+    listed = sorted(path for lists in pair_lists.values() for paths in lists.values()
+                    for path in paths)
     if listed != sorted(pairs):
         raise SystemExit(f"cost_per_query_table: the pair lists by dataset ({len(listed)}) are "
                          f"not the input pair lists ({len(pairs)})")
-    pair_counts = {dataset: sum(sum(1 for _ in iter_pairs(path)) for path in paths)
-                   for dataset, paths in pair_lists.items()}
+    pair_counts = {(dataset, descriptor): sum(sum(1 for _ in iter_pairs(path)) for path in paths)
+                   for dataset, lists in pair_lists.items()
+                   for descriptor, paths in lists.items()}
     rows = cost_per_query_rows(cells, {path: pd.read_csv(path) for path in poses},
                                pd.read_csv(cost), pd.read_csv(localization), jobs, pair_counts,
                                sizes, descriptors, bounds, threshold)
