@@ -261,6 +261,29 @@ def test_a_rerank_reads_its_base_task2_query_matches_and_runs_task1_with_ewb(tmp
     assert "rr" not in re.search(r"wildcards: (.*)", base_match).group(1)
 
 
+def test_an_adaptive_entry_is_ranked_from_its_base_and_recorded_and_costed(tmp_path):
+    """An adaptive entry (config/postprocessing.yaml) gets a retrieve job from its base's
+    ranking and nothing to encode, the record of its per-query k (adaptive_k), Task 1 by EWB,
+    the Task 2 jobs and metrics; the cost per query table reads every job's poses and the
+    figure fig_cost_accuracy is drawn from it."""
+    config = yaml.safe_load(yaml.safe_dump(TINY))
+    config["descriptors"]["ad"] = {"kind": "adaptive", "of": ["tpr"]}
+    config["grid"]["descriptors"] = ["tpr", "oracle", "random", "ad"]
+    jobs = planned_jobs(tmp_path, "all", config=config)
+    mine = {rule for rule, w in jobs if re.search(r"descriptor=ad\b", w)}
+    assert {"retrieve", "adaptive_k", "approximate_poses_of_bound", "localize_local_sfm",
+            "localize_global_map", "retrieval_metrics"} <= mine
+    assert not mine & {"encode_global_descriptors", "approximate_poses"}
+    rules = {rule for rule, _ in jobs}
+    assert {"cost_per_query_table", "figure_cost_accuracy"} <= rules
+    out = snakemake(tmp_path, "all", "-n", config=config)
+    block = next(b for b in re.split(r"\n(?=rule )", out)
+                 if "output: results/tiny/retrieval/ad.h5" in b)
+    assert "input: results/tiny/dataset.json, results/tiny/retrieval/tpr.h5" in block
+    costed = next(b for b in re.split(r"\n(?=rule )", out) if b.startswith("rule cost_per_query"))
+    assert "results/tiny/task2a/ad/" in costed and "results/tiny/task1/ad/poses.csv" in costed
+
+
 def test_a_fine_tuned_descriptor_learns_from_the_mapping_images_only(finished):
     """`fine_tune: true` (config/fine_tune.yaml) continues from the model its twin trained on
     the training split, on the evaluated dataset's mapping images and poses only, and its
