@@ -38,7 +38,7 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from ..localization.pose_estimation import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,
+from ..localization.failure_reasons import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,
                                             MODEL_TOO_SMALL, NOT_IN_MODEL, PNP_FAILED)
 from ..retrieval.precision_recall import relevant_in_top_k
 from .predictiveness import _resample_counts
@@ -51,7 +51,7 @@ CAUSES = (RETRIEVAL, MATCHING, MODEL, REGISTRATION, WRONG_POSE)
 DOWNSTREAM = CAUSES[1:]
 REASON_CAUSE = {FEW_CORRESPONDENCES: MATCHING, MODEL_TOO_SMALL: MODEL, NOT_IN_MODEL: MODEL,
                 PNP_FAILED: REGISTRATION, FEW_INLIERS: REGISTRATION}
-# A new failure reason in pose_estimation.py must get a cause here, not silently fall through.
+# A new failure reason in failure_reasons.py must get a cause here, not silently fall through.
 if set(REASON_CAUSE) != set(FAILURE_REASONS):
     raise ImportError(f"failures.REASON_CAUSE covers {sorted(REASON_CAUSE)} but "
                       f"pose_estimation.FAILURE_REASONS is {sorted(FAILURE_REASONS)}")

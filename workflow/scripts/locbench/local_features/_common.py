@@ -5,9 +5,10 @@ import os
 from contextlib import contextmanager
 from typing import Any, Callable
 
-import cv2
 import numpy as np
-import torch
+
+# torch and OpenCV are imported where they are used: precomputed features (read from files)
+# need neither, and importing torch costs seconds of a small job.
 
 Progress = Callable[[int, int], None]
 
@@ -105,6 +106,8 @@ def str_list_param():
 
 def read_image(path: str, gray: bool) -> np.ndarray:
     """uint8 image, HxW (gray) or HxWx3 RGB; the error names the file."""
+    import cv2
+
     if not os.path.isfile(path):
         raise FileNotFoundError(f"{path}: image file not found")
     image = cv2.imread(path, cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR)
@@ -123,6 +126,8 @@ def resize_max_side(image: np.ndarray, max_side: int) -> tuple[np.ndarray, float
     h, w = image.shape[:2]
     if not max_side or max(h, w) <= max_side:
         return image, 1.0, 1.0
+    import cv2
+
     scale = max_side / max(h, w)
     nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
     small = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA)
@@ -132,6 +137,8 @@ def resize_max_side(image: np.ndarray, max_side: int) -> tuple[np.ndarray, float
 @contextmanager
 def torch_threads(threads: int):
     """Run a block with ``threads`` intra-op threads, restoring the previous setting after."""
+    import torch
+
     previous = torch.get_num_threads()
     torch.set_num_threads(max(1, int(threads)))
     try:

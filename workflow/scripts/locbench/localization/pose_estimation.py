@@ -38,12 +38,8 @@ from ..geometry.sfm import (LOCAL_MODEL_SETTINGS, MapIndex, pose_from_rigid, pos
                             triangulate_tracks_known_poses)
 
 # The fixed vocabulary of failure reasons (written in the per-query results).
-NOT_IN_MODEL = "no retrieved image in the model"  # 2b: no retrieved image is in the global map
-MODEL_TOO_SMALL = "model too small"  # 2a: < min_images_in_model images or < min_model_points
-FEW_CORRESPONDENCES = "too few correspondences"  # fewer 2D-3D candidates than min_inliers
-PNP_FAILED = "pnp failed"  # RANSAC found no pose at all
-FEW_INLIERS = "too few inliers"  # fewer than min_inliers, or a smaller share than min_inlier_ratio
-FAILURE_REASONS = (NOT_IN_MODEL, MODEL_TOO_SMALL, FEW_CORRESPONDENCES, PNP_FAILED, FEW_INLIERS)
+from .failure_reasons import (FAILURE_REASONS, FEW_CORRESPONDENCES, FEW_INLIERS,  # noqa: E402,F401
+                              MODEL_TOO_SMALL, NOT_IN_MODEL, PNP_FAILED)
 
 # P3P has up to four solutions: a fourth correspondence is the least that can tell them apart.
 MIN_CORRESPONDENCES = 4
