@@ -87,6 +87,15 @@ def record_the_run(dryrun):
 # which is also when the run folder is checked (dry runs too) and recorded (real runs).
 guard_runs(workflow, results=LAYOUT.results, on_start=record_the_run)
 
+# Snakemake's scheduler starts a new 1 s re-evaluation timer on every pass of its loop and
+# never cancels one: after n finished jobs, n timers wake it every second (4,378 passes, 9 s of
+# the main process's CPU on the 41 jobs of kapture-localization's tutorial sample). One
+# pending timer, the earliest asked for, wakes it as often as it needs (workflow/lib).
+if workflow.is_main_process:
+    from scheduler_timers import coalesce_reevaluations  # noqa: E402
+
+    coalesce_reevaluations()
+
 try:
     GRID = resolve_grid(config)
 except ConfigError as error:
