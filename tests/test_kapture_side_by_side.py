@@ -77,3 +77,16 @@ def test_summary_medians_and_ratio():
     assert summary["ratio_wall"] == round(50 / 110, 3)
     assert summary["ratio_cpu"] == round(25 / 55, 3)
     assert summary["load1_range"] == [1.0, 2.0]
+
+
+def test_relative_tool_paths_are_made_absolute(tmp_path, monkeypatch):
+    """The runs change into their own folders: a relative --kapture-bin must still be found."""
+    bin_ = tmp_path / "venv-kl" / "bin"
+    bin_.mkdir(parents=True)
+    for name in (*sbs.KAPTURE_SCRIPTS, "colmap"):
+        (bin_ / name).write_text("#!/bin/sh\n")
+        (bin_ / name).chmod(0o755)
+    monkeypatch.chdir(tmp_path)
+    tools = sbs.find_tools(tmp_path, "venv-kl/bin", "venv-kl/bin/colmap", None)
+    assert tools.kapture_bin == bin_
+    assert tools.colmap == str(bin_ / "colmap")

@@ -97,18 +97,22 @@ def find_tools(sample: Path, kapture_bin: str | None, colmap: str | None,
     search = kapture_bin if kapture_bin is not None else os.environ.get("PATH", "")
     found = [shutil.which(name, path=search) for name in KAPTURE_SCRIPTS]
     if all(found):
-        tools.kapture_bin = Path(found[0]).parent
+        tools.kapture_bin = Path(os.path.abspath(found[0])).parent  # the runs change folder
     else:
         names = ", ".join(n for n, f in zip(KAPTURE_SCRIPTS, found) if not f)
         where = f"in {kapture_bin}" if kapture_bin is not None else "on PATH"
         tools.missing.append(f"kapture-localization: no {names} {where}; {GET_KAPTURE}")
     tools.colmap = shutil.which(colmap or "colmap")
-    if tools.colmap is None:
+    if tools.colmap is not None:
+        tools.colmap = os.path.abspath(tools.colmap)
+    else:
         tools.missing.append(f"COLMAP: no {colmap or 'colmap'} executable; {GET_COLMAP}")
     tools.snakemake = shutil.which(snakemake) if snakemake else (
         shutil.which("snakemake", path=str(Path(sys.executable).parent))
         or shutil.which("snakemake"))
-    if tools.snakemake is None:
+    if tools.snakemake is not None:
+        tools.snakemake = os.path.abspath(tools.snakemake)
+    else:
         tools.missing.append("snakemake: not found beside this Python nor on PATH; pip install "
                              "-r environment.txt, or give --snakemake")
     tools.missing.extend(sample_problems(sample))
