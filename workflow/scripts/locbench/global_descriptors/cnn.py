@@ -151,24 +151,45 @@ def _vlads(layer, paths, p, progress, offset, total):
     return np.stack(out) if out else np.zeros((0, layer.centroids.numel()), np.float32)
 
 
+def fit_netvlad_on(locals_of, n: int, p: dict, seed: int, progress=None, offset: int = 0,
+                   total: int | None = None) -> dict[str, np.ndarray]:
+    """The ``netvlad`` kind's fit on ``n`` training images whose (C, M) unit local
+    descriptors ``locals_of(i)`` gives: k-means clusters of a seeded per-image sample,
+    the soft-assignment of ``netvlad_init``, PCA whitening of the images' VLADs (``p``: the
+    resolved parameters ``clusters``, ``max_training_descriptors``, ``kmeans_iterations``,
+    ``pca_dim``, ``whiten_regularization``). The trained heads start from exactly this fit
+    (training.head.initial_head), so that their start is the ``netvlad`` descriptor."""
+    if n < 1:
+        raise ValueError("netvlad: fit: no mapping images")
+    total = 2 * n if total is None else total
+    rng = np.random.default_rng(seed)
+    per_image = max(1, -(-p["max_training_descriptors"] // n))
+    samples = []
+    for i in range(n):
+        d = locals_of(i).T
+        if len(d) > per_image:
+            d = d[np.sort(rng.choice(len(d), per_image, replace=False))]
+        samples.append(d)
+        report(progress, offset + i + 1, total)
+    train = np.concatenate(samples)[:p["max_training_descriptors"]]
+    fitted = netvlad_init(train, p["clusters"], seed, p["kmeans_iterations"])
+    layer = _vlad_layer(fitted)
+    v = []
+    for i in range(n):
+        with torch.inference_mode():
+            v.append(layer(torch.from_numpy(np.ascontiguousarray(locals_of(i)))[None])[0].numpy())
+        report(progress, offset + n + i + 1, total)
+    fitted.update(fit_pca_whitening(np.stack(v), p["pca_dim"], p["whiten_regularization"],
+                                    "netvlad: fit: PCA"))
+    return fitted
+
+
 def fit_netvlad(params, paths, seed, progress=None):
     p = resolve_params("netvlad", params, param_spec("netvlad"))
     if not paths:
         raise ValueError("netvlad: fit: no mapping images")
-    rng = np.random.default_rng(seed)
-    per_image = max(1, -(-p["max_training_descriptors"] // len(paths)))
-    samples = []
-    for i, path in enumerate(paths):
-        d = local_descriptors(path, p["max_side"], p["layer"]).T
-        if len(d) > per_image:
-            d = d[np.sort(rng.choice(len(d), per_image, replace=False))]
-        samples.append(d)
-        report(progress, i + 1, 2 * len(paths))
-    train = np.concatenate(samples)[:p["max_training_descriptors"]]
-    fitted = netvlad_init(train, p["clusters"], seed, p["kmeans_iterations"])
-    v = _vlads(_vlad_layer(fitted), paths, p, progress, len(paths), 2 * len(paths))
-    fitted.update(fit_pca_whitening(v, p["pca_dim"], p["whiten_regularization"],
-                                    "netvlad: fit: PCA"))
+    fitted = fit_netvlad_on(lambda i: local_descriptors(paths[i], p["max_side"], p["layer"]),
+                            len(paths), p, seed, progress)
     fitted.update(tag("netvlad", _config("netvlad", p)))
     return fitted
 

@@ -7,10 +7,12 @@
       -> L2
 
 Both trained descriptors have exactly this architecture and size; only the objective differs.
-Initialisation (NetVLAD paper, Sec. 3): k-means centres c_k of training local descriptors,
-w_k = 2 alpha c_k, b_k = -alpha ||c_k||^2 (``cnn.netvlad_init``); the projection starts as the
-PCA whitening of the training images' VLADs (W = diag(s) U^T, b = -W mean), so that epoch 0
-is the off-the-shelf ``netvlad`` kind learned on the training split.
+Initialisation (NetVLAD paper, Sec. 3): the ``netvlad`` kind's own fit on the training split
+(``cnn.fit_netvlad_on``): k-means centres c_k of training local descriptors, w_k = 2 alpha c_k,
+b_k = -alpha ||c_k||^2; the projection starts as the plain PCA whitening of the training images'
+VLADs (W = diag(s) U^T, b = -W mean). Epoch 0 is therefore the grid's ``netvlad`` descriptor,
+vector for vector, and "what training did" is the paired difference of a trained head and
+``netvlad``.
 """
 from __future__ import annotations
 
@@ -19,8 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .._common import fit_pca_whitening
-from ..cnn import netvlad_init
+from .. import cnn
 from .params import BACKBONE_CHANNELS
 
 STATE_KEYS = ("assign_weight", "assign_bias", "centroids", "projection_weight",
@@ -85,57 +86,32 @@ class TrainedHead(nn.Module):
         return head
 
 
-def sample_locals(locals_: list[np.ndarray], budget: int, seed: int) -> np.ndarray:
-    """At most ``budget`` local descriptors (rows), the same share from every image, drawn
-    with a seeded generator in image order (as ``cnn.fit_netvlad`` samples)."""
-    rng = np.random.default_rng([int(seed), 7])
-    per_image = max(1, -(-budget // max(1, len(locals_))))
-    out = []
-    for d in locals_:
-        rows = d.T
-        if len(rows) > per_image:
-            rows = rows[np.sort(rng.choice(len(rows), per_image, replace=False))]
-        out.append(rows)
-    return np.ascontiguousarray(np.concatenate(out)[:budget], np.float32)
-
-
-def vlads(head: TrainedHead, locals_: list[np.ndarray], chunk: int = 64) -> np.ndarray:
-    """(N, K*C) VLADs of images given as (C, M_i) descriptors, in chunks of ``chunk`` images."""
-    from .features import stack
-
-    out = []
-    with torch.no_grad():
-        for start in range(0, len(locals_), chunk):
-            x, mask = stack(locals_[start:start + chunk])
-            out.append(head.vlad(x, mask).numpy())
-    return np.concatenate(out)
-
-
 def initial_head(locals_: list[np.ndarray], clusters: int, dim: int, seed: int,
                  max_training_descriptors: int, kmeans_iterations: int,
                  whiten_regularization: float, where: str) -> TrainedHead:
-    """k-means NetVLAD + PCA-whitening projection learned on the training images (rows past
-    the PCA's rank start at zero)."""
+    """The ``netvlad`` kind's fit on the training images (``cnn.fit_netvlad_on``, the same
+    sample, k-means, soft-assignment and PCA whitening) as a head: with the ``netvlad``
+    kind's parameters (64 clusters, 50 000 descriptors, 30 k-means iterations, plain
+    whitening, ``dim`` = its ``pca_dim``) and the same seed and images in the same order,
+    the untrained head's vectors ARE the ``netvlad`` descriptor's (tests/test_training.py).
+    The head has ``min(dim, N - 1)`` output dimensions: N training images span at most N - 1
+    centred directions, and a row past them would be a zero output that changes nothing."""
     if len(locals_) < 2:
         raise ValueError(f"{where}: {len(locals_)} training image(s); the initialisation needs "
                          "at least 2")
-    train = sample_locals(locals_, max_training_descriptors, seed)
-    init = netvlad_init(train, clusters, seed, kmeans_iterations)
-    head = TrainedHead(clusters, dim, train.shape[1])
+    fitted = cnn.fit_netvlad_on(lambda i: locals_[i], len(locals_),
+                                {"clusters": clusters,
+                                 "max_training_descriptors": max_training_descriptors,
+                                 "kmeans_iterations": kmeans_iterations, "pca_dim": dim,
+                                 "whiten_regularization": whiten_regularization}, seed)
+    kept = fitted["pca_components"].shape[0]
+    head = TrainedHead(clusters, kept, locals_[0].shape[0])
+    w = fitted["pca_components"].astype(np.float64) * fitted["pca_scale"].astype(np.float64)[:, None]
+    b = -w @ fitted["pca_mean"].astype(np.float64)
     with torch.no_grad():
-        head.assign_weight.copy_(torch.from_numpy(init["assign_weight"]))
-        head.assign_bias.copy_(torch.from_numpy(init["assign_bias"]))
-        head.centroids.copy_(torch.from_numpy(init["centroids"]))
-    v = vlads(head, locals_)
-    pca = fit_pca_whitening(v, dim, whiten_regularization, f"{where}: PCA")
-    # N training images span at most N - 1 centred directions: the rows beyond them start at
-    # zero (silent output dimensions that the training may put to use), so that a split of
-    # fewer images than ``dim`` still gives the configured architecture.
-    w = np.zeros((dim, v.shape[1]))
-    kept = pca["pca_components"].shape[0]
-    w[:kept] = pca["pca_components"].astype(np.float64) * pca["pca_scale"][:, None]
-    b = -w @ pca["pca_mean"].astype(np.float64)
-    with torch.no_grad():
+        head.assign_weight.copy_(torch.from_numpy(fitted["assign_weight"]))
+        head.assign_bias.copy_(torch.from_numpy(fitted["assign_bias"]))
+        head.centroids.copy_(torch.from_numpy(fitted["centroids"]))
         head.projection_weight.copy_(torch.from_numpy(w.astype(np.float32)))
         head.projection_bias.copy_(torch.from_numpy(b.astype(np.float32)))
     return head

@@ -7,7 +7,9 @@
     meta  ()  unicode: JSON with sorted keys --
           format, version, objective, objective_text, params (every training parameter),
           seed, backbone {network, layer, channels, max_side}, training [per dataset: name,
-          n_images, has_overlap, scale_m, ...], history [per epoch], fine_tuned (null, or
+          n_images, has_overlap, scale_m, ...], heldout [the same, per held-out dataset],
+          selected_epoch (the epoch whose weights these are), history [per epoch: loss on
+          the training queries, heldout_loss on the held-out ones], fine_tuned (null, or
           {from: the base model's summary, params, seed, training, history}), torch version.
 
 No time, host or path goes into the file: two runs of the same training give the same bytes.
@@ -100,10 +102,11 @@ def model_from_arrays(arrays: dict[str, np.ndarray], where: str,
         head = TrainedHead.from_arrays(arrays, where)
     except ValueError as error:
         raise ModelFileError(str(error)) from error
-    if head.clusters != meta["params"]["clusters"] or head.dim != meta["params"]["dim"]:
+    # The head has min(dim, N - 1) output dimensions for N training images (head.initial_head).
+    if head.clusters != meta["params"]["clusters"] or head.dim > meta["params"]["dim"]:
         raise ModelFileError(f"{where}: weights for {head.clusters} clusters and {head.dim} "
                              f"dimensions, but the metadata says {meta['params']['clusters']} "
-                             f"and {meta['params']['dim']}")
+                             f"and at most {meta['params']['dim']}")
     return TrainedModel({k: np.asarray(arrays[k], np.float32) for k in STATE_KEYS}, meta)
 
 
