@@ -30,7 +30,9 @@ from locbench.global_descriptors.training import (
     training_set,
 )
 from locbench.global_descriptors.training.store import read_npz, write_npz
-from locbench.global_descriptors.training.train import _batches
+from locbench.global_descriptors.training.features import stack, use_backbone_maps
+from locbench.global_descriptors.training.head import initial_head
+from locbench.global_descriptors.training.train import _batches, _evaluate, step_similarities
 
 # Small enough for a test: 8 x 10 backbone maps, 16 clusters, 16 dimensions.
 TINY = {"max_side": 320, "clusters": 16, "dim": 16, "epochs": 3, "batch": 16,
@@ -189,9 +191,35 @@ def test_parameters_are_checked_with_their_names():
         resolve({"objective": "localization", "crop": 0})
     with pytest.raises(ValueError, match="'fine_tune' must be true or false"):
         resolve({"objective": "localization", "fine_tune": "yes"})
+    with pytest.raises(ValueError, match="'trainable' must be one of"):
+        resolve({"objective": "localization", "trainable": "backbone"})
     p = resolve({"objective": "place-recognition"})
-    assert (p["clusters"], p["dim"], p["margin"], p["negatives"]) == (32, 256, 0.1, 10)
+    assert (p["margin"], p["negatives"], p["select_epoch"]) == (0.1, 10, "heldout")
     assert TRAINED_KINDS == ("trained",)
+
+
+def test_the_start_has_the_default_configs_netvlad_parameters():
+    """The trained heads' start is the default config's ``netvlad`` entry, name for name, and
+    they share its seed."""
+    from pathlib import Path
+
+    import yaml
+    from locbench.global_descriptors._common import resolve_params
+    from locbench.global_descriptors.cnn import param_spec
+
+    config = yaml.safe_load((Path(__file__).parents[1] / "config" / "config.yaml").read_text())
+    entries = config["descriptors"]
+    netvlad = resolve_params("netvlad", {k: v for k, v in entries["netvlad"].items()
+                                         if k != "kind"}, param_spec("netvlad"))
+    assert netvlad["clusters"] == 64 and netvlad["pca_dim"] == 256
+    for name in ("netvlad-pr", "netvlad-loc"):
+        p = resolve({k: v for k, v in entries[name].items() if k != "kind"})
+        assert (p["clusters"], p["dim"]) == (netvlad["clusters"], netvlad["pca_dim"])
+        for key in ("max_side", "max_training_descriptors", "kmeans_iterations",
+                    "whiten_regularization"):
+            assert p[key] == netvlad[key], (name, key)
+        assert entries[name].get("seed") == entries["netvlad"].get("seed")
+    assert netvlad["layer"] == "blocks"       # the trained heads' backbone layer
 
 
 # -- training on real images ---------------------------------------------------------------------
@@ -337,3 +365,118 @@ def test_training_refuses_supervision_built_with_other_thresholds(tiny_scene, ti
     ts = _tiny_set(tiny_scene, tiny_features, dict(params, negative_distance_m=30.0))
     with pytest.raises(ValueError, match=r"negative_distance_m 30\.0 vs 25\.0"):
         train_descriptor([ts], params, seed=0)
+
+
+# -- the start, the held-out scene, the regularisation ------------------------------------------
+
+def test_the_untrained_head_is_the_netvlad_descriptor(tiny_scene, tiny_features):
+    """Epoch 0 of a trained head, fitted on the same images with the same seed and the
+    ``netvlad`` kind's parameters, gives the ``netvlad`` descriptor's vectors: "what training
+    did" is the paired comparison of a trained head and ``netvlad`` in the grid."""
+    _root, ds = tiny_scene
+    ims = ds.mapping + ds.queries
+    paths = [im.path for im in ims]
+    netvlad = {"max_side": 320, "clusters": 16, "pca_dim": 16, "max_training_descriptors": 4000,
+               "kmeans_iterations": 10}
+    use_backbone_maps([tiny_features])        # as the workflow's fit and encoding jobs read them
+    fitted = fit_descriptor("netvlad", netvlad, paths, seed=3)
+    expected = gd_encode("netvlad", netvlad, fitted, paths)
+    features = load_features(tiny_features)
+    head = initial_head(features.locals, 16, 16, 3, 4000, 10, 0.0, "start")
+    with torch.no_grad():
+        got = head(*stack(features.locals)).numpy()
+    assert got.shape == expected.shape == (len(paths), 16)
+    np.testing.assert_allclose(got, expected, atol=2e-5)
+    np.testing.assert_array_equal(np.argsort(-(got[24:] @ got[:24].T), 1)[:, :5],
+                                  np.argsort(-(expected[24:] @ expected[:24].T), 1)[:, :5])
+    # With fewer images than dimensions the head has N - 1 outputs, as netvlad's PCA keeps.
+    small = initial_head(features.locals[:10], 16, 16, 3, 4000, 10, 0.0, "start")
+    assert small.dim == 9 == fit_descriptor("netvlad", netvlad, paths[:10], seed=3)[
+        "pca_components"].shape[0]
+
+
+def _two_scenes(tiny_scene, tiny_features, params):
+    """The tiny scene twice under two names: a training set and a held-out set."""
+    root, ds = tiny_scene
+    held = read_kapture_dataset("tiny-held", root)
+    maps = load_features(tiny_features, params["max_side"])
+    return [_tiny_set(tiny_scene, tiny_features, params),
+            training_set(held, read_observations(root), params, features=maps)]
+
+
+def test_the_held_out_scene_takes_no_step_and_chooses_the_epoch(tiny_scene, tiny_features):
+    params = dict(TINY, objective="localization", epochs=4, weight_decay=0.0, trainable="all")
+    sets = _two_scenes(tiny_scene, tiny_features, params)
+    model = train_descriptor(sets, params, seed=0, heldout=["tiny-held"])
+    assert [d["name"] for d in model.meta["training"]] == ["tiny"]
+    assert [d["name"] for d in model.meta["heldout"]] == ["tiny-held"]
+    held = [h["heldout_loss"] for h in model.history]
+    assert len(held) == 5 and all(np.isfinite(held))
+    kept = model.meta["selected_epoch"]
+    assert held[kept] == min(held)
+    # The model's weights are the kept epoch's: its held-out objective is the logged one.
+    p = resolve(params)
+    again = _evaluate(model.head(), [stack(sets[1].features.locals)], [sets[1]],
+                      "localization", p)["loss"]
+    assert again == pytest.approx(held[kept], rel=1e-5)
+    # The start learns from the whole split (the netvlad fit), held-out scene included.
+    start = initial_head([f for ts in sets for f in ts.features.locals], 16, 16, 0, 4000, 10,
+                         0.0, "start")
+    if kept == 0:
+        np.testing.assert_array_equal(model.arrays["centroids"], start.centroids.detach().numpy())
+    with pytest.raises(ValueError, match="held-out dataset.*'nowhere'"):
+        train_descriptor(sets, params, seed=0, heldout=["nowhere"])
+    with pytest.raises(ValueError, match="every training set is held out"):
+        train_descriptor(sets, params, seed=0, heldout=["tiny", "tiny-held"])
+    last = train_descriptor(sets, dict(params, select_epoch="last"), seed=0,
+                            heldout=["tiny-held"])
+    assert last.meta["selected_epoch"] == 4
+
+
+def test_crops_are_on_the_query_side_only(tiny_scene, tiny_features):
+    features = load_features(tiny_features)
+    head = initial_head(features.locals, 16, 16, 0, 4000, 10, 0.0, "start")
+    tensors = stack(features.locals)
+    rows = np.array([0, 5, 9])
+    with torch.no_grad():
+        whole = head(*tensors)
+        cropped = step_similarities(head, tensors, rows, features.shapes, 0.5,
+                                    np.random.default_rng(0))
+        plain = step_similarities(head, tensors, rows, features.shapes, 1.0,
+                                  np.random.default_rng(0))
+    torch.testing.assert_close(plain, whole[rows] @ whole.T)
+    # Every database column is a whole image: the cropped queries' similarities factor as
+    # (cropped query descriptors) x (whole-image descriptors).
+    q = torch.linalg.lstsq(whole, cropped.T).solution.T
+    torch.testing.assert_close(q @ whole.T, cropped, atol=1e-4, rtol=1e-4)
+    assert not torch.allclose(cropped, plain, atol=1e-3)
+
+
+def test_the_decay_towards_the_start_changes_the_result(tiny_scene, tiny_features):
+    params = dict(TINY, objective="localization", epochs=2, trainable="all",
+                  select_epoch="last")
+    sets = [_tiny_set(tiny_scene, tiny_features, params)]
+    start = initial_head(sets[0].features.locals, 16, 16, 0, 4000, 10, 0.0, "start")
+    moved = {}
+    for decay in (0.0, 1e-3, 200.0):
+        model = train_descriptor(sets, dict(params, weight_decay=decay), seed=0)
+        moved[decay] = float(np.linalg.norm(model.arrays["projection_weight"]
+                                            - start.projection_weight.detach().numpy()))
+    # The former default 1e-3 (1e-6 of the way back per step) did nothing; 200 acts
+    # (measured: 0.52, 0.52 and 0.36 from the start).
+    assert moved[1e-3] == pytest.approx(moved[0.0], rel=0.01), moved
+    assert moved[200.0] < 0.8 * moved[0.0], moved
+
+
+def test_only_the_trainable_part_learns(tiny_scene, tiny_features):
+    params = dict(TINY, objective="place-recognition", epochs=1, select_epoch="last")
+    sets = [_tiny_set(tiny_scene, tiny_features, params)]
+    start = initial_head(sets[0].features.locals, 16, 16, 0, 4000, 10, 0.0, "start").arrays()
+    vlad = train_descriptor(sets, dict(params, trainable="vlad"), seed=0).arrays
+    proj = train_descriptor(sets, dict(params, trainable="projection"), seed=0).arrays
+    for key in ("projection_weight", "projection_bias"):
+        np.testing.assert_array_equal(vlad[key], start[key])
+    for key in ("assign_weight", "assign_bias", "centroids"):
+        np.testing.assert_array_equal(proj[key], start[key])
+    assert not np.array_equal(vlad["centroids"], start["centroids"])
+    assert not np.array_equal(proj["projection_weight"], start["projection_weight"])

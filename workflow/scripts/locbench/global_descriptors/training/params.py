@@ -17,6 +17,11 @@ KIND = "trained"
 OBJECTIVES = ("place-recognition", "localization")
 BACKBONE_LAYER = "blocks"        # EfficientNet-Lite0's 320-channel last MBConv output
 BACKBONE_CHANNELS = 320
+# Chosen on the held-out training scene (README, "The trained descriptors"), never on an
+# evaluated dataset.
+EPOCHS = 12
+WEIGHT_DECAY = 20.0
+TRAINABLE = "vlad"
 
 
 def _required_objective(kind, name, value):
@@ -46,29 +51,44 @@ SPEC = {
     "objective": (None, _required_objective),
     # -- the head: NetVLAD (K clusters) -> intra-norm, L2 -> linear K*320 -> dim -> L2 --------
     "max_side": (480, integer(32, 4096)),
-    "clusters": (32, integer(2, 256)),
+    # The start is the ``netvlad`` kind's fit on the training split, with its defaults (64
+    # clusters, 50 000 sampled descriptors, 30 k-means iterations, plain whitening) and
+    # ``dim`` = its ``pca_dim`` (the default config's ``netvlad`` entry sets 256): the
+    # untrained head IS that descriptor. ``dim`` must stay well below the N - 1 directions
+    # of N training images: whitened in all of them, the training images' own cosines are
+    # all -1 / (N - 1) and the objectives have nothing to read (DESIGN, learned parts).
+    "clusters": (64, integer(2, 1024)),
     "dim": (256, integer(8, 4096)),
-    "max_training_descriptors": (20_000, integer(100)),
-    "kmeans_iterations": (20, integer(1, 1000)),
-    # Damps the whitening of the projection's initial PCA (sqrt(eig + r * largest eig)):
-    # plain whitening of a few hundred training VLADs blows up their noisiest directions.
-    "whiten_regularization": (0.1, number(0.0)),
+    "max_training_descriptors": (50_000, integer(100)),
+    "kmeans_iterations": (30, integer(1, 1000)),
+    # Damps the whitening of the projection's initial PCA (sqrt(eig + r * largest eig)); 0 is
+    # the plain whitening of the ``netvlad`` kind.
+    "whiten_regularization": (0.0, number(0.0)),
     # -- supervision (metres, degrees; overlap = share of the query's surface points) -------
     "positive_distance_m": (10.0, number(0.0)),
     "positive_angle_deg": (45.0, number(0.0, 180.0)),
     "positive_min_overlap": (0.3, number(0.0, 1.0)),
     "negative_distance_m": (25.0, number(0.0)),
     # -- optimisation ------------------------------------------------------------------------
-    "epochs": (12, integer(1, 10_000)),
+    "epochs": (EPOCHS, integer(1, 10_000)),
     "batch": (32, integer(1, 100_000)),
     "learning_rate": (1e-3, number(strictly_positive=True)),
-    # Decoupled decay towards the initial (or fine-tuned-from) weights, per unit learning rate
-    # (NetVLAD's 0.001, there towards zero). Larger values (20, 200) keep the k-means / PCA
-    # start's similarity spread, and CSI with it, at the cost of the recall gained.
-    "weight_decay": (1e-3, number(0.0)),
-    # Augmentation: each training step sees a random crop keeping this share of each side of
-    # every backbone map (1: whole images).
+    # What learns: the NetVLAD layer (soft-assignment and centres, 41k parameters for 64
+    # clusters), the projection (the whitening, N - 1 x 20 480), or both. Chosen on the
+    # held-out scene; the frozen part stays exactly the ``netvlad`` start.
+    "trainable": (TRAINABLE, choice("vlad", "projection", "all")),
+    # Decoupled decay towards the initial (or fine-tuned-from) weights, per unit learning rate:
+    # each step moves the weights lr_t * weight_decay of the way back to the start (NetVLAD's
+    # 0.001 towards zero would be 1e-6 here, which does nothing). Chosen on the held-out scene.
+    "weight_decay": (WEIGHT_DECAY, number(0.0)),
+    # Augmentation of the QUERY side only: each training query is seen through a random crop
+    # keeping this share of each side of its backbone map (1: whole images); the images it is
+    # compared with stay whole, as the targets and the evaluation see them.
     "crop": (0.5, number(0.05, 1.0)),
+    # Which epoch's weights the model keeps: the one of the lowest objective on the held-out
+    # training scene(s) (epoch 0, the start, included), or the last one. Without a held-out
+    # scene the last one is kept.
+    "select_epoch": ("heldout", choice("heldout", "last")),
     # -- place recognition: NetVLAD's triplet ranking loss -----------------------------------
     "margin": (0.1, number(strictly_positive=True)),
     "negatives": (10, integer(1, 1000)),

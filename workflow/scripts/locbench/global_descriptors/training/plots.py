@@ -12,17 +12,21 @@ _COMPONENTS = ("listwise", "task1", "triplet")
 def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | None = None
                      ) -> Figure:
     """One panel per training (label -> history, or label -> TrainedModel): the objective over
-    all training queries after each epoch (epoch 0 = the initialisation), its components, and
-    the running mean of the batch losses during the epoch. Writes PDF / PNG if paths are
+    all training queries after each epoch (epoch 0 = the start), its components, the
+    objective over the held-out scene's queries beside it (where the history has it) with the
+    epoch the model kept, and the running mean of the batch losses during the epoch. Writes PDF / PNG if paths are
     given (through ``atomic_path``, no timestamps: same history, same bytes)."""
-    items = [(str(label), getattr(h, "history", h)) for label, h in histories.items()]
+    items = [(str(label), getattr(h, "history", h),
+              (getattr(h, "meta", None) or {}).get("selected_epoch")
+              if not (getattr(h, "meta", None) or {}).get("fine_tuned") else None)
+             for label, h in histories.items()]
     if not items:
         raise ValueError("plot_loss_curves: no training history to plot")
     with _style_context():
         fig = Figure(figsize=(max(PANEL_SIZE[0] * len(items) + 0.4, 6.0), PANEL_SIZE[1] + 0.9),
                      layout="constrained")
         axes = fig.subplots(1, len(items), squeeze=False)[0]
-        for ax, (label, history) in zip(axes, items):
+        for ax, (label, history, selected) in zip(axes, items):
             if not history:
                 raise ValueError(f"plot_loss_curves: the history of {label!r} is empty")
             epochs = [h["epoch"] for h in history]
@@ -34,10 +38,16 @@ def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | N
                 if name in history[0] and name != "triplet":
                     ax.plot(epochs, [h[name] for h in history], linestyle="--",
                             color=colours[name], label=name)
+            if "heldout_loss" in history[0]:
+                ax.plot(epochs, [h["heldout_loss"] for h in history], marker="s",
+                        color="#9467bd", label="objective, held-out scene queries")
+            if selected is not None and "heldout_loss" in history[0]:
+                ax.axvline(selected, color="#9467bd", linestyle="-.", linewidth=0.8,
+                           label="epoch kept (lowest held-out objective)")
             running = [(h["epoch"], h["running_loss"]) for h in history if "running_loss" in h]
             if running:
                 ax.plot(*zip(*running), linestyle=":", color="#7f7f7f",
-                        label="batch mean in the epoch (crops)")
+                        label="batch mean in the epoch (cropped queries)")
             ax.set_title(label)
             ax.set_xlabel("epoch")
             ax.set_ylim(bottom=0)

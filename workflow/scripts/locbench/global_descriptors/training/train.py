@@ -117,23 +117,67 @@ def _round(entry: dict) -> dict:
     return {k: (float(f"{v:.9g}") if isinstance(v, float) else v) for k, v in entry.items()}
 
 
+# The head's parameters that each ``trainable`` value lets learn (the others stay the start).
+TRAINABLE = {"vlad": ("assign_weight", "assign_bias", "centroids"),
+             "projection": ("projection_weight", "projection_bias"),
+             "all": ("assign_weight", "assign_bias", "centroids", "projection_weight",
+                     "projection_bias")}
+
+
+def step_similarities(head: TrainedHead, tensors, rows: np.ndarray, shapes, crop: float,
+                      rng: np.random.Generator) -> torch.Tensor:
+    """(B, N) similarities of one training step: the batch's queries (``rows``), each seen
+    through a random crop keeping ``crop`` of each side of its map (none when ``crop`` is 1),
+    against every image of the dataset WHOLE, as the targets and the evaluation see them."""
+    x, mask = tensors
+    D = head(x, mask)
+    if crop >= 1.0:
+        return D[rows] @ D.T
+    index = torch.from_numpy(np.asarray(rows, np.int64))
+    window = crop_masks([shapes[i] for i in rows], mask.shape[1], crop, rng)
+    return head(x[index], mask[index] * window) @ D.T
+
+
 def _optimise(head: TrainedHead, sets: list[TrainingSet], p: dict, epochs: int, lr: float,
-              seed: int, logger: logging.Logger, progress, what: str) -> list[dict]:
+              seed: int, logger: logging.Logger, progress, what: str,
+              heldout: list[TrainingSet] = ()) -> tuple[list[dict], int]:
+    """Adam over the ``sets``; after each epoch the objective over every training query and,
+    when given, over every query of the ``heldout`` sets (``heldout_loss``). Returns the
+    history and the epoch whose weights ``head`` holds at the end: the one of the lowest
+    held-out objective (epoch 0, the start, included) under ``select_epoch: heldout``, else
+    the last."""
     objective = p["objective"]
     torch.manual_seed(seed)
     rng = np.random.default_rng([int(seed), 3])
     crop_rng = np.random.default_rng([int(seed), 5])
     tensors = [stack(ts.features.locals) for ts in sets]
+    held_tensors = [stack(ts.features.locals) for ts in heldout]
     # Adam, with decoupled weight decay (AdamW's form) towards the STARTING weights rather
-    # than towards zero (L2-SP, Li et al., ICML 2018): the start is the k-means / PCA-whitening
-    # head of the training split (or the model being fine-tuned), a meaningful prior for a
-    # few hundred training images, whereas a zero projection is no descriptor at all.
-    optimiser = torch.optim.Adam(head.parameters(), lr=lr, foreach=False)
-    anchors = [q.detach().clone() for q in head.parameters()]
+    # than towards zero (L2-SP, Li et al., ICML 2018): the start is the ``netvlad`` fit of the
+    # training split (or the model being fine-tuned), a meaningful prior for a few hundred
+    # training images, whereas a zero projection is no descriptor at all.
+    learning = [q for name, q in head.named_parameters() if name in TRAINABLE[p["trainable"]]]
+    for name, q in head.named_parameters():
+        q.requires_grad_(name in TRAINABLE[p["trainable"]])
+    optimiser = torch.optim.Adam(learning, lr=lr, foreach=False)
+    anchors = [q.detach().clone() for q in learning]
     steps_per_epoch = sum(math.ceil(len(ts.supervision) / p["batch"]) for ts in sets)
     total_steps = epochs * steps_per_epoch
-    history = [_round({"epoch": 0, **_evaluate(head, tensors, sets, objective, p)})]
-    logger.info("%s: %s, epoch 0 (initial): loss %.5f", what, objective, history[0]["loss"])
+
+    def evaluated(epoch: int, **extra) -> dict:
+        entry = {"epoch": epoch, **_evaluate(head, tensors, sets, objective, p)}
+        if heldout:
+            held = _evaluate(head, held_tensors, list(heldout), objective, p)
+            entry.update({f"heldout_{k}": v for k, v in held.items()})
+        return _round({**entry, **extra})
+
+    select = p["select_epoch"] == "heldout" and bool(heldout)
+    history = [evaluated(0)]
+    best_epoch, best_state = 0, ({k: v.clone() for k, v in head.state_dict().items()}
+                                 if select else None)
+    logger.info("%s: %s, epoch 0 (the start): loss %.5f%s", what, objective,
+                history[0]["loss"], f", held-out {history[0]['heldout_loss']:.5f}"
+                if heldout else "")
     step = 0
     for epoch in range(1, epochs + 1):
         start = time.perf_counter()
@@ -144,12 +188,9 @@ def _optimise(head: TrainedHead, sets: list[TrainingSet], p: dict, epochs: int, 
             # sets the schedule).
             for group in optimiser.param_groups:
                 group["lr"] = lr * 0.5 * (1.0 + math.cos(math.pi * step / total_steps))
-            x, mask = tensors[s]
-            if p["crop"] < 1.0:
-                mask = mask * crop_masks(sets[s].features.shapes, mask.shape[1], p["crop"],
-                                         crop_rng)
-            D = head(x, mask)
-            loss, _parts, used = _objective(objective, D[rows] @ D.T, rows, sets[s].supervision, p)
+            S = step_similarities(head, tensors[s], rows, sets[s].features.shapes, p["crop"],
+                                  crop_rng)
+            loss, _parts, used = _objective(objective, S, rows, sets[s].supervision, p)
             step += 1
             if used == 0:
                 continue
@@ -158,21 +199,30 @@ def _optimise(head: TrainedHead, sets: list[TrainingSet], p: dict, epochs: int, 
             optimiser.step()
             if p["weight_decay"] > 0:
                 with torch.no_grad():
-                    rate = optimiser.param_groups[0]["lr"] * p["weight_decay"]
-                    for q, anchor in zip(head.parameters(), anchors):
+                    rate = min(1.0, optimiser.param_groups[0]["lr"] * p["weight_decay"])
+                    for q, anchor in zip(learning, anchors):
                         q.sub_(rate * (q - anchor))
             running += float(loss.detach()) * used
             used_sum += used
         head.eval()
-        entry = _round({"epoch": epoch, **_evaluate(head, tensors, sets, objective, p),
-                        "running_loss": running / max(used_sum, 1)})
+        entry = evaluated(epoch, running_loss=running / max(used_sum, 1))
         history.append(entry)
+        if select and entry["heldout_loss"] < history[best_epoch]["heldout_loss"]:
+            best_epoch = epoch
+            best_state = {k: v.clone() for k, v in head.state_dict().items()}
         extra = ", ".join(f"{k} {v:.4f}" for k, v in entry.items()
-                          if k not in ("epoch", "loss", "queries"))
+                          if k not in ("epoch", "loss", "queries", "heldout_queries"))
         logger.info("%s: %s, epoch %d/%d: loss %.5f (%s) [%.1f s]", what, objective, epoch,
                     epochs, entry["loss"], extra, time.perf_counter() - start)
         report(progress, epoch, epochs)
-    return history
+    for q in head.parameters():
+        q.requires_grad_(True)
+    if select:
+        head.load_state_dict(best_state)
+        logger.info("%s: keeping epoch %d, the lowest held-out objective (%.5f)", what,
+                    best_epoch, history[best_epoch]["heldout_loss"])
+        return history, best_epoch
+    return history, epochs
 
 
 def _datasets_meta(sets: list[TrainingSet]) -> list[dict]:
@@ -207,14 +257,29 @@ def _check_seed(seed, what):
 
 def train_descriptor(sets: list[TrainingSet], params: dict, seed: int = 0,
                      out_path=None, logger: logging.Logger | None = None,
-                     progress=None) -> TrainedModel:
+                     progress=None, heldout: tuple[str, ...] | list[str] = ()) -> TrainedModel:
     """Train the head with ``params['objective']`` on the training sets; returns the model
     (its ``history``: the objective over all training queries after each epoch, epoch 0 =
-    the k-means / PCA initialisation) and writes it to ``out_path`` if given."""
+    the start, and over the held-out sets' queries as ``heldout_loss``) and writes it to
+    ``out_path`` if given.
+
+    ``sets`` is the whole training split in the split's order: the start (the ``netvlad``
+    fit) learns from all of its images, as every fitted descriptor does. The sets named in
+    ``heldout`` then take no gradient step: their objective is what ``select_epoch`` and the
+    choice of epochs and regularisation read."""
     logger = logger or LOGGER
     p = resolve(params)
     seed = _check_seed(seed, "train_descriptor")
     _check_sets(sets, p, "train_descriptor")
+    names = [ts.supervision.name for ts in sets]
+    unknown = sorted(set(heldout) - set(names))
+    if unknown:
+        raise ValueError(f"train_descriptor: held-out dataset(s) {unknown} are not among the "
+                         f"training sets {names}")
+    trained = [ts for ts in sets if ts.supervision.name not in heldout]
+    held = [ts for ts in sets if ts.supervision.name in heldout]
+    if not trained:
+        raise ValueError("train_descriptor: every training set is held out; nothing to train on")
     start = time.perf_counter()
     with thread_limit(1):
         torch.manual_seed(seed)
@@ -222,23 +287,25 @@ def train_descriptor(sets: list[TrainingSet], params: dict, seed: int = 0,
                             p["dim"], seed, p["max_training_descriptors"],
                             p["kmeans_iterations"], p["whiten_regularization"],
                             f"trained ({p['objective']})")
-        logger.info("initial head: %d clusters, %d dimensions, from %d training images of %d "
-                    "dataset(s) [%.1f s]", p["clusters"], p["dim"],
+        logger.info("the start (netvlad fit): %d clusters, %d dimensions, from %d training "
+                    "images of %d dataset(s) [%.1f s]", head.clusters, head.dim,
                     sum(len(ts.supervision) for ts in sets), len(sets),
                     time.perf_counter() - start)
-        history = _optimise(head, sets, p, p["epochs"], p["learning_rate"], seed, logger,
-                            progress, "train")
+        history, selected = _optimise(head, trained, p, p["epochs"], p["learning_rate"], seed,
+                                      logger, progress, "train", held)
     meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "objective": p["objective"],
             "objective_text": OBJECTIVE_TEXT[p["objective"]], "params": training_params(p),
             "seed": seed,
             "backbone": {"network": "EfficientNet-Lite0 (ImageNet; efficientnet-lite0-pytorch-"
                                     "model wheel), frozen", "layer": BACKBONE_LAYER,
                          "channels": BACKBONE_CHANNELS, "max_side": p["max_side"]},
-            "training": _datasets_meta(sets), "history": history, "fine_tuned": None,
+            "training": _datasets_meta(trained), "heldout": _datasets_meta(held),
+            "selected_epoch": selected, "history": history, "fine_tuned": None,
             "torch": torch.__version__.split("+")[0]}
     model = TrainedModel(head.arrays(), meta)
-    logger.info("trained %s in %.1f s: loss %.5f -> %.5f", p["objective"],
-                time.perf_counter() - start, history[0]["loss"], history[-1]["loss"])
+    logger.info("trained %s in %.1f s: loss %.5f -> %.5f (epoch %d kept)", p["objective"],
+                time.perf_counter() - start, history[0]["loss"], history[selected]["loss"],
+                selected)
     if out_path is not None:
         save_model(model, out_path)
     return model
@@ -266,8 +333,9 @@ def fine_tune(model: TrainedModel, sets: list[TrainingSet], epochs: int | None =
     start = time.perf_counter()
     with thread_limit(1):
         head = model.head().train()
-        history = _optimise(head, sets, p, p["fine_tune_epochs"], p["fine_tune_learning_rate"],
-                            seed, logger, progress, "fine-tune")
+        history, _last = _optimise(head, sets, p, p["fine_tune_epochs"],
+                                   p["fine_tune_learning_rate"], seed, logger, progress,
+                                   "fine-tune")
     base = {k: model.meta[k] for k in ("objective", "params", "seed", "training")}
     base["digest"] = model.digest()
     meta = dict(model.meta)
