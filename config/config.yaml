@@ -46,6 +46,40 @@ datasets:
     layout: {corridor_length: 80, storefronts: 4}
     n_mapping: 80
     n_query: 20
+  # Four more places (issue 26: more training places help most per CPU second), smaller:
+  # other seeds and layouts again. train-handheld-b is the held-out scene (grid.heldout).
+  train-handheld-b:
+    format: synthetic
+    role: training
+    scene: handheld
+    seed: 104
+    layout: {squares: 2}
+    n_mapping: 60
+    n_query: 15
+  train-handheld-c:
+    format: synthetic
+    role: training
+    scene: handheld
+    seed: 107
+    layout: {squares: 5}
+    n_mapping: 60
+    n_query: 15
+  train-driving-b:
+    format: synthetic
+    role: training
+    scene: driving
+    seed: 105
+    layout: {street_length: 350}
+    n_mapping: 60
+    n_query: 15
+  train-indoor-b:
+    format: synthetic
+    role: training
+    scene: indoor
+    seed: 106
+    layout: {corridor_length: 50, storefronts: 5}
+    n_mapping: 60
+    n_query: 15
   # A small real dataset with metric ground truth (see ../shared/data/strecha/README.md);
   # defined here, built when a grid names it (config/strecha.yaml).
   strecha:
@@ -56,7 +90,9 @@ descriptors:
   densevlad: {kind: densevlad}
   densevlad-mono: {kind: densevlad-mono}
   gem: {kind: gem}
-  netvlad: {kind: netvlad}
+  # 256 whitened dimensions, the trained heads' start (see below): their untrained head IS
+  # this descriptor, so that what training did is netvlad-pr / netvlad-loc minus netvlad.
+  netvlad: {kind: netvlad, pca_dim: 256}
   # Trained by the workflow on the training split (README, "The trained descriptors"): the same
   # head, the place-recognition objective of NetVLAD and one made for localization.
   netvlad-pr: {kind: trained, objective: place-recognition}
@@ -85,7 +121,10 @@ features:
 grid:
   datasets: [synthetic-handheld, synthetic-driving, synthetic-indoor]
   descriptors: [densevlad, densevlad-mono, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random]
-  training: [train-handheld, train-driving, train-indoor]
+  training: [train-handheld, train-driving, train-indoor, train-handheld-b, train-handheld-c,
+             train-driving-b, train-indoor-b]
+  # Takes no gradient step of the trained heads: its loss chooses their epoch and decay.
+  heldout: [train-handheld-b]
   features: [sift, r2d2]
   task1_methods: [ewb, bdi, csi]
   k:

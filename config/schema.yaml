@@ -500,6 +500,18 @@ properties:
         description: >-
           The training split: datasets with role training that the learned parts of the
           descriptors learn from. Without this key, every dataset whose role is training.
+      heldout:
+        type: array
+        items: {type: string}
+        uniqueItems: true
+        default: []
+        description: >-
+          Training datasets (of grid.training) that the trained descriptors take no gradient
+          step on: their objective is logged and plotted beside the training loss after each
+          epoch, the model keeps the epoch where it is lowest (`select_epoch`), and the
+          epochs and regularisation are chosen on it, never on an evaluated dataset. Every
+          fitted part (vocabularies, clusters, whitening, the heads' start) still learns from
+          the whole split, without labels.
       descriptors:
         type: array
         items: {type: string}

@@ -144,6 +144,14 @@ def check_config(config: dict) -> None:
                               f"{config['datasets'][name]['role']!r}: give it role: training "
                               "(a dataset is either evaluated or trained on, never both)")
         check_dataset_paths(name, config["datasets"][name])
+    heldout = config["grid"].get("heldout", [])
+    for name in heldout:
+        if name not in training:
+            raise ConfigError(f"grid.heldout names {name!r}, which is not in the training split "
+                              f"(grid.training: {', '.join(training) or 'none'})")
+    if heldout and set(training) <= set(heldout):
+        raise ConfigError("grid.heldout holds out the whole training split: the trained "
+                          "descriptors would have nothing to train on")
     check_postprocessed(config)
     # A fusion's bases are fitted and ranked whether or not the grid names them.
     learning = [d for d in with_bases(grid["descriptors"], config["descriptors"])

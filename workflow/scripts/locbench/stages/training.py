@@ -55,16 +55,18 @@ def _write_loss(model, label: str, loss: str, pdf: str, png: str) -> None:
 
 def train_global_descriptor(*, datasets: list[str], features: list[str],
                             observations: list[str | None], model: str, loss: str, pdf: str,
-                            png: str, descriptor: DescriptorSpec) -> None:
+                            png: str, descriptor: DescriptorSpec,
+                            heldout: list[str] = ()) -> None:
     """Train a descriptor's head on the training split (``datasets[i]`` with its backbone maps
     ``features[i]`` and, where it has them, the observations folder ``observations[i]``): the
-    model file, its loss per epoch (loss.csv) and the loss curves."""
+    model file, its loss per epoch (loss.csv: on the training queries, and on the queries of
+    the ``heldout`` datasets, which take no gradient step) and the loss curves."""
     from ..global_descriptors.training import train_descriptor
 
     sets = _training_sets(datasets, features, observations, descriptor.params,
                           ("mapping", "query"))
     trained = train_descriptor(sets, descriptor.params, seed=descriptor.seed, out_path=model,
-                               logger=log)
+                               logger=log, heldout=list(heldout))
     _write_loss(trained, f"{descriptor.name} ({trained.objective})", loss, pdf, png)
 
 

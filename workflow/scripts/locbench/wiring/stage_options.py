@@ -24,6 +24,7 @@ from locbench.infra.options import (BootstrapOptions, DescriptorSpec, FeatureSpe
                                     PoseEstimationOptions, PoseRelevanceOptions, RetrievalOptions,
                                     SubmissionNaming, SyntheticSceneOptions, TriangulationOptions,
                                     thresholds_from_config)
+from locbench.infra.config import training_split
 
 
 class UnknownRule(KeyError):
@@ -162,8 +163,11 @@ def _train_global_descriptor(s: _Source) -> dict:
     # The model trained on the training split is the same whether or not an evaluated dataset
     # fine-tunes it afterwards: the switch is not part of what it trains.
     entry = s.config["descriptors"][s._named("descriptor")]
+    # The held-out training scenes take no gradient step; their loss chooses the epoch kept.
+    heldout = s.config["grid"].get("heldout", [])
     return {"descriptor": s.descriptor_spec({k: v for k, v in entry.items()
-                                             if k != "fine_tune"})}
+                                             if k != "fine_tune"}),
+            "heldout": [d for d in training_split(s.config) if d in heldout]}
 
 
 @_builds("encode_global_descriptors", "import_precomputed_descriptors")
