@@ -506,8 +506,8 @@ properties:
         uniqueItems: true
         default: []
         description: >-
-          Training datasets (of grid.training) that the trained descriptors take no gradient
-          step on: their objective is logged and plotted beside the training loss after each
+          Training datasets (role training) that the trained descriptors take no gradient
+          step on where grid.training lists them (a name outside the split holds nothing out): their objective is logged and plotted beside the training loss after each
           epoch, the model keeps the epoch where it is lowest (`select_epoch`), and the
           epochs and regularisation are chosen on it, never on an evaluated dataset. Every
           fitted part (vocabularies, clusters, whitening, the heads' start) still learns from

@@ -242,3 +242,24 @@ def test_a_fusion_in_the_grid_needs_the_training_split_of_its_bases():
     with pytest.raises(ConfigError, match=r"\[.netvlad.\] \(or their bases\) learn on the "
                                           r"training split"):
         resolve_grid(config)
+
+
+def test_the_held_out_training_scene_is_checked():
+    from locbench.wiring.stage_options import stage_options
+
+    config = default_config()
+    assert config["grid"]["heldout"] == ["train-handheld-b"]
+    options = stage_options("train_global_descriptor", config, descriptor="netvlad-loc")
+    assert options["heldout"] == ["train-handheld-b"]
+    # Another split: the name holds nothing out, and is no error.
+    config["grid"]["training"] = ["train-handheld", "train-driving"]
+    resolve_grid(config)
+    assert stage_options("train_global_descriptor", config,
+                         descriptor="netvlad-loc")["heldout"] == []
+    config["grid"]["heldout"] = ["synthetic-driving"]
+    with pytest.raises(ConfigError, match="grid.heldout names 'synthetic-driving', which is "
+                                          "not a dataset with role training"):
+        resolve_grid(config)
+    config["grid"]["heldout"] = ["train-handheld", "train-driving"]
+    with pytest.raises(ConfigError, match="holds out the whole training split"):
+        resolve_grid(config)

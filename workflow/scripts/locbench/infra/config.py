@@ -144,14 +144,6 @@ def check_config(config: dict) -> None:
                               f"{config['datasets'][name]['role']!r}: give it role: training "
                               "(a dataset is either evaluated or trained on, never both)")
         check_dataset_paths(name, config["datasets"][name])
-    heldout = config["grid"].get("heldout", [])
-    for name in heldout:
-        if name not in training:
-            raise ConfigError(f"grid.heldout names {name!r}, which is not in the training split "
-                              f"(grid.training: {', '.join(training) or 'none'})")
-    if heldout and set(training) <= set(heldout):
-        raise ConfigError("grid.heldout holds out the whole training split: the trained "
-                          "descriptors would have nothing to train on")
     check_postprocessed(config)
     # A fusion's bases are fitted and ranked whether or not the grid names them.
     learning = [d for d in with_bases(grid["descriptors"], config["descriptors"])
@@ -160,6 +152,15 @@ def check_config(config: dict) -> None:
         raise ConfigError(f"grid.descriptors {learning} (or their bases) learn on the training "
                           "split, and it is empty: define datasets with role: training and list "
                           "them under grid.training")
+    # A held-out name outside the split holds nothing out (a config that lists another split
+    # need not clear grid.heldout); one that is no training dataset at all is a typo.
+    for name in config["grid"].get("heldout", []):
+        if config["datasets"].get(name, {}).get("role") != "training":
+            raise ConfigError(f"grid.heldout names {name!r}, which is not a dataset with role "
+                              "training")
+    if training and set(training) <= set(config["grid"].get("heldout", [])):
+        raise ConfigError("grid.heldout holds out the whole training split: the trained "
+                          "descriptors would have nothing to train on")
     for name, entry in config["descriptors"].items():
         if entry["kind"] in LEARNED_DESCRIPTOR_SOURCES and "weights" not in entry:
             raise ConfigError(f"descriptors.{name}: kind {entry['kind']} needs 'weights' (path of "
