@@ -95,7 +95,8 @@ descriptors:
   netvlad: {kind: netvlad, pca_dim: 256}
   # Trained by the workflow on the training split (README, "The trained descriptors"): the same
   # head, the place-recognition objective of NetVLAD and one made for localization.
-  netvlad-pr: {kind: trained, objective: place-recognition}
+  # Epochs chosen on the held-out training scene (grid.heldout), as the kept epoch is.
+  netvlad-pr: {kind: trained, objective: place-recognition, epochs: 6}
   netvlad-loc: {kind: trained, objective: localization}
   oracle: {kind: oracle}
   random: {kind: random}

@@ -17,11 +17,16 @@ KIND = "trained"
 OBJECTIVES = ("place-recognition", "localization")
 BACKBONE_LAYER = "blocks"        # EfficientNet-Lite0's 320-channel last MBConv output
 BACKBONE_CHANNELS = 320
-# Chosen on the held-out training scene (README, "The trained descriptors"), never on an
-# evaluated dataset.
-EPOCHS = 12
+# Chosen on the held-out training scene (tools/training_sweep.py; README, "The trained
+# descriptors"), never on an evaluated dataset: with 10 epochs of batches of 64 and decay 20,
+# the held-out localization objective is lowest after 2 epochs when the whole head learns
+# (4.50, from 9.18 at the start; 4.65 after 3 when only the NetVLAD layer does), the
+# place-recognition one after 6 (0.083 from 0.086; it never falls below the start when only the
+# NetVLAD layer learns). The default config's netvlad-pr sets its own 6 epochs.
+EPOCHS = 4
+BATCH = 64
 WEIGHT_DECAY = 20.0
-TRAINABLE = "vlad"
+TRAINABLE = "all"
 
 
 def _required_objective(kind, name, value):
@@ -71,7 +76,7 @@ SPEC = {
     "negative_distance_m": (25.0, number(0.0)),
     # -- optimisation ------------------------------------------------------------------------
     "epochs": (EPOCHS, integer(1, 10_000)),
-    "batch": (32, integer(1, 100_000)),
+    "batch": (BATCH, integer(1, 100_000)),
     "learning_rate": (1e-3, number(strictly_positive=True)),
     # What learns: the NetVLAD layer (soft-assignment and centres, 41k parameters for 64
     # clusters), the projection (the whitening, N - 1 x 20 480), or both. Chosen on the
