@@ -1,7 +1,7 @@
 """Choose the trained heads' epochs and regularisation on the held-out training scene.
 
-    python tools/training_sweep.py --config config/config.yaml --out sweep.json \
-        --objective localization --set weight_decay=0,20,200 --set epochs=12
+    python -m tools.training_sweep --objective localization --set weight_decay=0,20,200 \
+        --set epochs=10 --out sweep.json [--config config/config.yaml] [--dry-run]
 
 Reads the training split that a run of the workflow has built (``results/<dataset>/``: the
 dataset file, its backbone maps and, for synthetic scenes, the exact visibility), trains one
@@ -77,6 +77,8 @@ def main(argv=None) -> int:
     parser.add_argument("--set", action="append", default=[],
                         help="key=v1,v2,...: parameter values to sweep (repeatable)")
     parser.add_argument("--out", required=True)
+    parser.add_argument("--dry-run", action="store_true",
+                        help="list the trainings and the files they read; train nothing")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     log = logging.getLogger("sweep")
@@ -94,6 +96,14 @@ def main(argv=None) -> int:
         raise SystemExit("the config's grid.heldout is empty: there is no held-out scene")
     layout = Layout(results=args.results)
     p0 = resolve(base)
+    if args.dry_run:
+        for combo in _grid(args.set):
+            resolve(dict(base, **combo))                      # a bad value fails here
+            print(f"{name}: train {dict(base, **combo)}, held out {heldout}")
+        for d in split:
+            print(f"reads {layout.dataset_json(d)}, {layout.backbone_maps(d, p0['max_side'])}, "
+                  f"{layout.synthetic_kapture(d)}")
+        return 0
     sets, datasets, observed = [], {}, {}
     for d in split:
         data = Dataset.read(layout.dataset_json(d))
