@@ -14,8 +14,14 @@ the benchmark's definitions (``tools.harness.training_check.retrieval_report``),
 """
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path as _Path
+
+# One BLAS thread, as the workflow's training job (threads: 1) and netvlad's fit run: the
+# start's k-means rounds differently with more, and the sweep must train what the job trains.
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_variable] = "1"
 
 REPO = _Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))

@@ -31,7 +31,10 @@ rule fit_global_descriptor:
         job_log("fit_global_descriptor"),
     benchmark:
         job_benchmark("fit_global_descriptor")
-    threads: 2
+    # NetVLAD's fit on one thread, as the trained heads' training job runs it for their start
+    # (training.smk): BLAS rounds its k-means products differently with two threads, and the
+    # start must be this descriptor bit for bit.
+    threads: lambda w: 1 if descriptor_kind(w.descriptor) == "netvlad" else 2
     resources:
         mem_mb=6000,
         runtime=60,
