@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from ...analysis.figures import PANEL_SIZE, _style_context, save_figure
 
@@ -50,6 +51,7 @@ def plot_loss_curves(histories: dict, out_pdf=None, out_png=None, title: str | N
                         label="batch mean in the epoch (cropped queries)")
             ax.set_title(label)
             ax.set_xlabel("epoch")
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_ylim(bottom=0)
         axes[0].set_ylabel("loss")
         handles, labels = {}, []
