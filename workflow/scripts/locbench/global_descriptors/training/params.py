@@ -4,8 +4,8 @@ One spec serves the training job and the descriptor kind: the model file records
 values, and a descriptor entry whose values differ from its model file's is an error, so that a
 config change can never pair a model with parameters it was not trained with.
 
-Defaults are sized for a 2-core CPU (about 300 training images of 640 x 480, both descriptors
-trained in well under the 3-minute budget); see the README's table for the measured times.
+Defaults are sized for a 2-core CPU (the default split's 600 training images of 640 x 480, a
+held-out scene among them); see the README for the measured times.
 """
 from __future__ import annotations
 
