@@ -453,3 +453,19 @@ def test_backbone_maps_files_serve_netvlad_without_the_network(strecha_small, tm
         assert cnn.local_descriptors(paths[0], 320, "blocks").shape[0] == 320  # computed
     finally:
         cnn._STORED_LOCALS.clear()
+
+
+def test_densevlad_whitening_is_fitted_on_at_most_max_pca_images(strecha_small):
+    """The PCA reads the raw VLADs of max_pca_images evenly spread mapping images (first and
+    last included), so it has at most that many minus one directions, and its mean is theirs."""
+    mapping, _ = strecha_small
+    paths = [p for _, p in mapping]
+    fitted = fit_descriptor("densevlad-mono", {**FAST_DENSEVLAD, "max_pca_images": 3}, paths,
+                            seed=5)
+    assert fitted["pca_components"].shape[0] == 2
+    chosen = [paths[i] for i in np.unique(np.linspace(0, len(paths) - 1, 3).round()
+                                           .astype(int))]
+    raw = densevlad.raw_vlads(chosen, densevlad.resolve_params(
+        "densevlad-mono", FAST_DENSEVLAD, densevlad.param_spec("densevlad-mono")),
+        fitted["vocabulary"])
+    np.testing.assert_allclose(fitted["pca_mean"], raw.mean(0), atol=1e-6)

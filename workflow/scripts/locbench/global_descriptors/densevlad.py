@@ -59,6 +59,12 @@ def param_spec(kind: str) -> dict:
         # the mapping list: the dense SIFT of every image is computed again for the PCA, and
         # 100k descriptors from 32 images describe a place as well as from all of them.
         "max_training_images": (32, integer(1)),
+        # The PCA-whitening is fitted on the raw VLADs of at most this many mapping images,
+        # evenly spread over the mapping list: each costs a full dense-SIFT pass (0.23 s at
+        # 640 px), and with seven training scenes (600 images) the fit took 186 CPU-s for a
+        # whitening of at most as many directions as images. 300 keeps the dimension (299) of
+        # the three-scene split it was chosen on.
+        "max_pca_images": (300, integer(2)),
         "kmeans_iterations": (25, integer(1, 1000)),
         "pca_dim": (4096, integer(1)),
         "whiten_regularization": (0.0, number(0.0)),
@@ -67,6 +73,11 @@ def param_spec(kind: str) -> dict:
         "contrast_threshold": (0.005, number(0.0)),
         "vocabulary_file": (None, optional_path),
     }
+
+
+def _evenly_spread(n: int, most: int) -> list[int]:
+    """Indices of at most ``most`` of ``n`` items, evenly spread from the first to the last."""
+    return np.unique(np.linspace(0, n - 1, min(n, most)).round().astype(int)).tolist()
 
 
 def config_string(kind: str, p: dict) -> str:
@@ -253,10 +264,10 @@ def fit(kind: str, params: dict, mapping_paths: list[str], seed: int, progress=N
     else:
         loaded, vocabulary = {}, None
     n = len(mapping_paths)
-    training = np.unique(np.linspace(0, n - 1, min(n, p["max_training_images"])).round()
-                         .astype(int)).tolist()
+    training = _evenly_spread(n, p["max_training_images"])
+    pca_paths = [mapping_paths[i] for i in _evenly_spread(n, p["max_pca_images"])]
     n_train = len(training) if vocabulary is None else 0
-    steps = n_train + (n if "pca_mean" not in loaded else 0)
+    steps = n_train + (len(pca_paths) if "pca_mean" not in loaded else 0)
     if vocabulary is None:
         per_image = max(1, -(-p["max_training_descriptors"] // n_train))
 
@@ -284,7 +295,7 @@ def fit(kind: str, params: dict, mapping_paths: list[str], seed: int, progress=N
         fitted.update({k: loaded[k] for k in ("pca_mean", "pca_components", "pca_scale")})
     else:
         done = n_train
-        v = raw_vlads(mapping_paths, p, vocabulary, progress, offset=done, total=steps,
+        v = raw_vlads(pca_paths, p, vocabulary, progress, offset=done, total=steps,
                       threads=threads)
         fitted.update(fit_pca_whitening(v, p["pca_dim"], p["whiten_regularization"],
                                         f"{what}: PCA"))
