@@ -234,6 +234,38 @@ properties:
         triangulation:
           $ref: "#/$defs/triangulation_override"
           description: Per-dataset override of the top-level `triangulation` keys.
+        maps:
+          type: object
+          additionalProperties: false
+          default: {}
+          description: >-
+            Spatial parts of Task 2b's global map, so that each part is triangulated by a job
+            whose memory is bounded by the part (README, "Map parts"). 1 part (the default) is
+            the one map of every database image, the same bytes as before parts existed.
+          properties:
+            parts:
+              type: integer
+              minimum: 1
+              default: 1
+              description: >-
+                Map parts: the posed database images are cut into this many spatially compact
+                cores of equal size (recursive median cuts across the principal axis of the
+                camera centres, deterministic), each extended by `overlap_m`, each
+                triangulated by its own job from the map pairs with both images in it, from
+                the keypoints its verified matches use. A Task 2b query is localized in every
+                part holding one of its top-k images and keeps the pose with the most
+                inliers. Sized by the scale benchmark: a part's job needs about 1.8 MB per
+                image (RobotCar at 20k keypoints, 100 pairs per image), so config/paper.yaml
+                gives Aachen 4 and RobotCar 12.
+            overlap_m:
+              type: number
+              minimum: 0
+              default: 25
+              description: >-
+                Margin of each part in metres: the part holds every database image whose
+                camera centre lies within this distance of a centre of its core, so that a
+                query at a border still sees a whole map. Default 25 m, the pose relevance
+                radius (`relevance.max_distance_m`).
         shards:
           type: object
           additionalProperties: false

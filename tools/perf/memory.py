@@ -143,16 +143,17 @@ def resolve_work(work: str):
     return getattr(importlib.import_module(module), function)
 
 
-def _child(conn, work: str, kwargs: dict) -> None:
+def _child(conn, work: str, kwargs: dict, clock: str = "wall") -> None:
     import importlib
 
     try:
         for name in BASE_IMPORTS:  # preloaded by the server: no-ops, unless it could not
             importlib.import_module(name)
         fn = resolve_work(work)
-        t0 = time.perf_counter()
+        now = time.process_time if clock == "cpu" else time.perf_counter
+        t0 = now()
         fn(**kwargs)
-        seconds = time.perf_counter() - t0
+        seconds = now() - t0
         conn.send(("ok", peak_rss_bytes(), seconds))
     except BaseException as error:  # noqa: BLE001 - reported to the parent, which raises
         conn.send(("error", f"{type(error).__name__}: {error}", 0.0))
@@ -166,12 +167,17 @@ def _context():
     return context
 
 
-def peak_memory(work: str, kwargs: dict, timeout_s: float = CHILD_TIMEOUT_S) -> tuple[int, float]:
+def peak_memory(work: str, kwargs: dict, timeout_s: float = CHILD_TIMEOUT_S,
+                clock: str = "wall") -> tuple[int, float]:
     """(peak resident bytes, work seconds) of ``WORK[work](**kwargs)`` (or of the function
-    ``module:function`` names) in a forkserver child."""
+    ``module:function`` names) in a forkserver child. ``clock``: ``wall`` (perf_counter), or
+    ``cpu`` (the child's CPU time, all its threads: a single-threaded stage's time on a
+    machine that other work shares)."""
+    if clock not in ("wall", "cpu"):
+        raise ValueError(f"peak_memory: clock is wall or cpu, not {clock!r}")
     context = _context()
     receive, send = context.Pipe(duplex=False)
-    child = context.Process(target=_child, args=(send, work, kwargs), daemon=True)
+    child = context.Process(target=_child, args=(send, work, kwargs, clock), daemon=True)
     child.start()
     send.close()
     try:

@@ -287,6 +287,18 @@ def work_global_map(dataset, features, pairs, matches, folder, threads) -> None:
                             **stage_options("build_global_map", _config()), threads=threads)
 
 
+def work_global_map_part(dataset, features, pairs, matches, partition, folder, threads) -> None:
+    from locbench import stages
+    from locbench.wiring.stage_options import stage_options
+
+    stages.build_global_map_part(dataset=dataset, features=features, pairs=pairs,
+                                 matches=matches, partition=partition, part="1of1",
+                                 model=f"{folder}/model", stats=f"{folder}/stats.json",
+                                 index=f"{folder}/index.npz", feature="generated",
+                                 **stage_options("build_global_map_part", _config()),
+                                 threads=threads)
+
+
 def work_retrieval_pairs(map_pairs, rankings, query_pairs, database_pairs, query_k,
                          local_sfm_k) -> None:
     from locbench import stages
@@ -317,6 +329,10 @@ class ScalePlan:
     map_index_images: tuple = (1000, 2000, 4000)
     map_images: tuple = (20, 40, 80)
     map_per_side: int = 25  # 50 pairs per image
+    map_part_images: tuple = (125, 250, 500)  # one part of the map (matched keypoints only)
+    map_part_high_images: tuple = (125,)
+    map_part_exact_images: tuple = (125,)
+    map_part_track_fraction: tuple = (0.12, 0.4)  # the map's density, and the matched share high
     retrieval_queries: tuple = (1000, 2000, 4000)
     retrieval_db: int = 20862
     descriptors: int = 4
@@ -331,6 +347,8 @@ QUICK = ScalePlan("quick", extract_images=(1, 2), r2d2={"max_keypoints": 500, "m
                   match_kp_pairs=2, keypoints=1000, ransac_pairs=(5, 10, 20),
                   task2a_queries=(1, 2), task2a_ks=(3, 5), task2b_queries=(1, 2), task2_db=12,
                   map_index_images=(10, 20, 40), map_images=(8, 12, 16), map_per_side=4,
+                  map_part_images=(8, 12, 16), map_part_high_images=(8,),
+                  map_part_exact_images=(8,),
                   retrieval_queries=(50, 100, 200), retrieval_db=500, top_k=10)
 
 
@@ -350,17 +368,22 @@ class Bench:
     def __init__(self, plan: ScalePlan, tmp: Path, threads: int, log):
         self.plan, self.tmp, self.threads, self.log = plan, tmp, threads, log
         self.points: list[Point] = []
+        self.save = None
         from .memory import peak_memory
 
         self.baseline = peak_memory("baseline", {})[0]
 
-    def child(self, stage, variant, size_name, size, work, kwargs, note="") -> Point:
+    def child(self, stage, variant, size_name, size, work, kwargs, note="",
+              clock="wall") -> Point:
         from .memory import peak_memory
 
-        peak, seconds = peak_memory(f"tools.perf.scale:{work}", kwargs, timeout_s=3000)
+        peak, seconds = peak_memory(f"tools.perf.scale:{work}", kwargs, timeout_s=3000,
+                                    clock=clock)
         p = Point(stage, variant, size_name, float(size), peak / GB,
                   max(0, peak - self.baseline) / GB, seconds, note)
         self.points.append(p)
+        if self.save is not None:
+            self.save()  # each point kept as soon as it is measured (a long run may be cut)
         self.log(f"  {stage:22s} {variant:14s} {size_name}={size:<8g} peak {p.peak_gb:6.3f} GB "
                  f"(+{p.increment_gb:.3f}) {seconds:8.2f} s")
         return p
@@ -560,6 +583,57 @@ def bench_global_map(b: Bench) -> None:
         shutil.rmtree(folder)
 
 
+def bench_global_map_part(b: Bench) -> None:
+    """One part of the global map (build_global_map_part: only the keypoints a verified match
+    uses go to COLMAP) at three part sizes, at the largest share of matched keypoints
+    (``map_part_track_fraction``), and the same data through the exact path; descriptors of 4
+    dimensions, since a map reads keypoints and matches only. Its time is the child's CPU time
+    (the stage is single-threaded at the profile's threads' efficiency assumed): wall time on a
+    machine shared by other work says nothing of the job."""
+    from locbench.formats.features_io import write_matches, write_pairs
+    from locbench.geometry.sfm import MapPartition
+
+    plan = b.plan
+    # The same data through the exact path (every keypoint to COLMAP): what matched keypoints
+    # save; then the matched share high; then the part at its three sizes.
+    runs = [("part, all keypoints", size, plan.map_part_track_fraction[0])
+            for size in plan.map_part_exact_images]
+    runs += [("part, matched share high", size, plan.map_part_track_fraction[1])
+             for size in plan.map_part_high_images]
+    runs += [("part", size, plan.map_part_track_fraction[0]) for size in plan.map_part_images]
+    for variant, size, fraction in runs:
+        street = Street(size, 0, plan.keypoints, dim=4, track_fraction=fraction, seed=7)
+        folder = b.tmp / f"map-part-{size}"
+        files = street.write(folder)
+        names = street.names()
+        pairs = neighbour_pairs(names, plan.map_per_side)
+        write_pairs(folder / "pairs.txt", pairs)
+        matched = pair_matches(files["observed"], pairs, seed=8)
+        write_matches(folder / "m.h5", matched)
+        n_matches = len(matched.matches)
+        del matched, files["observed"]
+        MapPartition((tuple(names),), (tuple(names),), 0.0).write(folder / "partition.json")
+        exact = variant.endswith("all keypoints")
+        b.child("build_global_map", variant, "part images", size,
+                "work_global_map" if exact else "work_global_map_part",
+                {"dataset": files["dataset"], "features": files["features"],
+                 "pairs": str(folder / "pairs.txt"), "matches": str(folder / "m.h5"),
+                 **({} if exact else {"partition": str(folder / "partition.json")}),
+                 "folder": str(folder), "threads": b.threads},
+                note=f"{len(pairs)} pairs, {n_matches / len(pairs):.0f} matches/pair, "
+                     f"{plan.keypoints} keypoints, track fraction {fraction}; CPU seconds",
+                clock="cpu")
+        import json as _json
+
+        stats = _json.loads((folder / "stats.json").read_text())
+        kept = (f"kept keypoints {stats['kept_keypoints'] / stats['feature_keypoints']:.3f}, "
+                if "kept_keypoints" in stats else "every keypoint, ")
+        b.points[-1].note += f"; {kept}{stats['num_points']} points"
+        import shutil
+
+        shutil.rmtree(folder)
+
+
 def bench_retrieval_pairs(b: Bench) -> None:
     """Rankings of queries along RobotCar's route: each descriptor's top k the nearest database
     images, perturbed per descriptor (the pose oracle's locality, the best case of sharing)."""
@@ -605,7 +679,7 @@ def bench_retrieval_pairs(b: Bench) -> None:
 
 STAGES = {"extraction": bench_extraction, "matching": bench_matching, "ransac": bench_ransac,
           "task2": bench_task2, "global_map": bench_global_map,
-          "retrieval_pairs": bench_retrieval_pairs}
+          "global_map_part": bench_global_map_part, "retrieval_pairs": bench_retrieval_pairs}
 
 
 def write_points(points: list[Point], path: Path) -> None:
@@ -621,7 +695,21 @@ def write_points(points: list[Point], path: Path) -> None:
 STAGE_NAMES = {"extraction": ("extract_local_features",), "matching": ("match_features",),
                "ransac": ("query_ransac",),
                "task2": ("localize_local_sfm", "localize_global_map", "map_index"),
-               "global_map": ("build_global_map",), "retrieval_pairs": ("retrieval_pairs",)}
+               "global_map": ("build_global_map",), "global_map_part": ("build_global_map",),
+               "retrieval_pairs": ("retrieval_pairs",)}
+# The whole map and one part of it are points of the same stage, told apart by their variant.
+PART_VARIANT = "part"
+
+
+def measured_by(point: "Point", name: str) -> bool:
+    """Whether measuring the group ``name`` of STAGES makes ``point`` again."""
+    if point.stage not in STAGE_NAMES[name]:
+        return False
+    if name == "global_map":
+        return not point.variant.startswith(PART_VARIANT)
+    if name == "global_map_part":
+        return point.variant.startswith(PART_VARIANT)
+    return True
 
 
 def read_points(path: Path) -> list[Point]:
@@ -648,7 +736,8 @@ def run_scale(out: str | os.PathLike, plan: ScalePlan = FULL, threads: int = 1,
         log(f"baseline child: {bench.baseline / GB:.3f} GB")
         # The points of the stages not measured now, from an earlier run into the same --out.
         bench.points = [p for p in read_points(out / "scale.csv")
-                        if p.stage not in {s for name in stages for s in STAGE_NAMES[name]}]
+                        if not any(measured_by(p, name) for name in stages)]
+        bench.save = lambda: write_points(bench.points, out / "scale.csv")
         for name in stages:
             log(f"{name} [{time.perf_counter() - started:.0f} s]")
             STAGES[name](bench)

@@ -5,7 +5,7 @@ from locbench.infra.config import BOUND_KINDS, POSTPROCESSED_KINDS, with_bases
 from locbench.localization.evaluation import format_threshold, cell_labels
 from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
-from locbench.wiring.stage_options import stage_options
+from locbench.wiring.stage_options import map_parts_section, stage_options
 
 # LAYOUT, every file of the workflow, is made in the Snakefile (the run folder's check needs it).
 
@@ -191,8 +191,11 @@ def heavy_jobs_of_all():
                 for part in part_names(counts.localization):
                     add("match_retrieval_pairs", dataset=dataset, feature=f, descriptor=d,
                         part=part)
-            if "task2b" in TASK2:
+            if "task2b" in TASK2 and map_parts(dataset) == 1:
                 add("build_global_map", dataset=dataset, feature=f)
+            elif "task2b" in TASK2:
+                for part in part_names(map_parts(dataset)):
+                    add("build_global_map_part", dataset=dataset, feature=f, part=part)
             for task in TASK2:
                 for d in descriptors:
                     for part in part_names(counts.localization):

@@ -81,7 +81,8 @@ rule localize_local_sfm:
 
 # Task 2b, global map: query keypoints matched to the top-k images, lifted to 2D-3D through the
 # map's tracks, PnP. One job per query shard, reading only its own queries' matches; gathered
-# into the job files by gather_localization.
+# into the job files by gather_localization. A map in parts (`maps.parts`): each query in every
+# part that holds one of its top k, the pose with the most inliers kept, the part recorded.
 
 
 rule localize_global_map:
@@ -91,9 +92,12 @@ rule localize_global_map:
         features=LAYOUT.features("{dataset}", "{feature}"),
         ranking=LAYOUT.ranking("{dataset}", "{descriptor}"),
         matches=lambda w: query_match_parts(w.dataset, w.feature, w.descriptor, w.part),
-        index=LAYOUT.map_index("{dataset}", "{feature}"),
+        index=lambda w: map_indexes(w.dataset, w.feature),
+        partition=lambda w: ([] if map_parts(w.dataset) == 1
+                             else [LAYOUT.map_partition(w.dataset)]),
     output:
         poses=localization_shard("task2b"),
+        map_parts=LAYOUT.map_part_choices("{dataset}", "{descriptor}", "{feature}", "{part}"),
     params:
         options=stage_options("localize_global_map", config),
     log:

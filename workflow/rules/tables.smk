@@ -131,8 +131,8 @@ rule correlation_table:
 rule maps_table:
     """Gather the statistics of every global map into one table."""
     input:
-        parts=[LAYOUT.map_stats(dataset, feature)
-               for dataset in GRID.datasets for feature in GRID.features if "task2b" in TASK2],
+        parts=[path for dataset in GRID.datasets for feature in GRID.features
+               if "task2b" in TASK2 for path in map_stats_files(dataset, feature)],
     output:
         table=report(MAPS_TABLE, category="Tables", caption="../report/maps.rst"),
     log:

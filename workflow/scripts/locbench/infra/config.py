@@ -128,6 +128,11 @@ def check_config(config: dict) -> None:
         for key in required:
             if key not in entry:
                 raise ConfigError(f"datasets.{name}: format {fmt} needs the key {key!r}")
+        parts = int((entry.get("maps") or {}).get("parts", 1))
+        if fmt == "synthetic" and parts > 1 and 2 * parts > int(entry["n_mapping"]):
+            raise ConfigError(f"datasets.{name}.maps.parts is {parts}, but its "
+                              f"{entry['n_mapping']} database images cannot make {parts} map "
+                              "parts of at least two images each")
     for name in grid["datasets"]:
         if config["datasets"][name]["role"] == "training":
             raise ConfigError(f"grid.datasets names {name!r}, a dataset with role training: "

@@ -29,7 +29,7 @@ _MODULES = {
     "local_features": ["extract_local_features", "link_local_feature_shards"],
     "localization": ["approximate_poses", "gather_localization", "localize_global_map",
                      "localize_local_sfm", "write_submission"],
-    "maps": ["build_global_map"],
+    "maps": ["build_global_map", "build_global_map_part", "map_partition"],
     "matching": ["link_match_parts", "map_pairs", "match_features", "match_retrieval_pairs",
                  "retrieval_pairs"],
     "retrieval": ["retrieval_metrics", "retrieve"],

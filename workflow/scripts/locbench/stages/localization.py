@@ -3,7 +3,9 @@ method and k, over every query, evaluated in the same job; Task 2: every k, over
 shard, gathered and evaluated by ``gather_localization``), and one cell's submission file."""
 from __future__ import annotations
 
+import csv
 import logging
+import os
 import tempfile
 from collections import Counter
 from types import SimpleNamespace
@@ -132,23 +134,113 @@ def localize_local_sfm(*, dataset: str, features: str, ranking: str, matches: li
                           poses, descriptor, feature)
 
 
-def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
-                        index: str, ks: list[int], options: PoseEstimationOptions,
-                        descriptor: str, feature: str, poses: str, part: str = "1of1") -> None:
-    """Task 2b: localize one shard of the queries (``part``) against the global map
-    (``index``: its MapIndex file) through their top-k images, for each k of ``ks``, into the
-    shard's poses file (``matches``: the query pairs' parts of the shard)."""
-    from ..localization.pose_estimation import localize_with_global_map
-    from ..geometry.sfm import MapIndex
+def _map_files(index, partition) -> tuple[list[str], str | None]:
+    """The map index files and the partition file of a Task 2b job (a rule's input lists)."""
+    indexes = [index] if isinstance(index, (str, os.PathLike)) else list(index)
+    if partition is not None and not isinstance(partition, (str, os.PathLike)):
+        partition = list(partition)
+        if len(partition) > 1:
+            raise ValueError(f"localize_global_map: one partition file expected, got {partition}")
+        partition = partition[0] if partition else None
+    if partition is None and len(indexes) != 1:
+        raise ValueError(f"localize_global_map: {len(indexes)} map indexes but no partition: "
+                         "a map in parts needs its partition file")
+    return [os.fspath(i) for i in indexes], (None if partition is None else os.fspath(partition))
 
+
+def _best_of_parts(tried: list[str], results: dict[str, "QueryResult"]):
+    """(the kept part, its result): the localized one with the most inliers, earlier in
+    ``tried`` on ties; if none is localized, the first part's failure (map_parts docstring)."""
+    localized = [p for p in tried if results[p].localized]
+    if not localized:
+        return tried[0], results[tried[0]]
+    best = max(localized, key=lambda p: (results[p].n_inliers, -tried.index(p)))
+    return best, results[best]
+
+
+def _write_map_part_choices(path: str, rows: list[tuple]) -> None:
+    from ..infra.io_utils import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["query", "k", "map_part", "parts_tried", "inliers"])
+        writer.writerows(rows)
+
+
+def localize_global_map(*, dataset: str, features: str, ranking: str, matches: list[str],
+                        index, ks: list[int], options: PoseEstimationOptions,
+                        descriptor: str, feature: str, poses: str, map_parts: str | None = None,
+                        partition=None, part: str = "1of1") -> None:
+    """Task 2b: localize one shard of the queries (``part``) against the global map
+    (``index``: its MapIndex file, or one per map part with ``partition``) through their top-k
+    images, for each k of ``ks``, into the shard's poses file (``matches``: the query pairs'
+    parts of the shard). With a map in parts, each query is localized in every part holding
+    one of its top k and keeps the pose with the most inliers (geometry.sfm.map_parts);
+    ``map_parts`` records the part each query and k were localized in (``1of1`` for one map,
+    empty where no retrieved image is in the map). The parts are read one at a time."""
+    from ..localization.pose_estimation import (NOT_IN_MODEL, QueryResult,
+                                                localize_with_global_map)
+    from ..geometry.sfm import MapIndex, MapPartition
+
+    indexes, partition = _map_files(index, partition)
     data = Dataset.read(dataset)
     ranked = read_retrieval(ranking)
-    global_map = MapIndex.read(index)
+    queries = part_of(data.queries, part)
+    query_index = {query.name: qi for qi, query in enumerate(data.queries)}
+    choices: list[tuple] = []
     with MatchStore(matches) as verified, LocalFeatureReader(features) as reader:
-        def localize(query, retrieved):
+        def against(global_map, query, retrieved):
             return localize_with_global_map(query.name, reader[query.name],
                                             data.camera_of(query), retrieved, global_map,
                                             reader, verified, options)
 
-        _localize_every_k("task2b", data, part_of(data.queries, part), ranked, ks, localize,
-                          poses, descriptor, feature)
+        if partition is None:
+            global_map = MapIndex.read(indexes[0])
+
+            def localize(query, retrieved):
+                result = against(global_map, query, retrieved)
+                choices.append((query.name, len(retrieved),
+                                "1of1" if result.n_retrieved_used else "", "1of1",
+                                result.n_inliers))
+                return result
+        else:
+            split = MapPartition.read(partition)
+            if len(indexes) != split.count:
+                raise ValueError(f"localize_global_map: {len(indexes)} map indexes for a "
+                                 f"partition of {split.count} parts")
+            # Keyed by the number of images retrieved, what localize() below is given (k, or
+            # fewer where the ranking holds fewer).
+            top = {(k, query.name): ranked.retrieved_names(query_index[query.name], k)
+                   for k in ks for query in queries}
+            tries = {(len(retrieved), name): split.parts_to_try(retrieved)
+                     for (_, name), retrieved in top.items()}
+            results: dict[tuple, QueryResult] = {}
+            for name, path in zip(split.names, indexes):
+                wanted = sorted({(n, q) for (n, q), parts in tries.items() if name in parts})
+                if not wanted:
+                    continue
+                part_map = MapIndex.read(path)  # one part held at a time
+                for n, query_name in wanted:
+                    query = data.image(query_name)
+                    retrieved = ranked.retrieved_names(query_index[query_name], n)
+                    results[n, query_name, name] = against(part_map, query, retrieved)
+                del part_map
+                log.info("map part %s: %d (query, k) localized against it", name, len(wanted))
+
+            def localize(query, retrieved):
+                k = len(retrieved)
+                tried = tries[k, query.name]
+                if not tried:
+                    result = QueryResult(query.name, reason=NOT_IN_MODEL)
+                    choices.append((query.name, k, "", "", ""))
+                    return result
+                of_parts = {p: results[k, query.name, p] for p in tried}
+                kept, result = _best_of_parts(tried, of_parts)
+                choices.append((query.name, k, kept, ";".join(tried),
+                                ";".join(str(of_parts[p].n_inliers) for p in tried)))
+                return result
+
+        _localize_every_k("task2b", data, queries, ranked, ks, localize, poses, descriptor,
+                          feature)
+    if map_parts is not None:
+        _write_map_part_choices(map_parts, choices)

@@ -68,6 +68,8 @@ HEAVY_JOBS = {job.rule: job for job in (
     HeavyJob("match_retrieval_pairs", "match_features",
              "match_retrieval_pairs_{feature}_{descriptor}_{part}"),
     HeavyJob("build_global_map", "build_global_map", "build_global_map_{feature}"),
+    # A part of the map is counted as the map it is a part of.
+    HeavyJob("build_global_map_part", "build_global_map", "build_global_map_{feature}_{part}"),
     HeavyJob("localize_local_sfm", "task2a", "task2a/{descriptor}_{feature}_{part}"),
     HeavyJob("localize_global_map", "task2b", "task2b/{descriptor}_{feature}_{part}"),
     HeavyJob("correlation_table", "correlation_table", "correlation", scope="tables"),

@@ -179,6 +179,24 @@ class Layout:
         """The map's tracks indexed by (image, keypoint), what Task 2b's jobs read."""
         return f"{self.map_folder(dataset, feature)}/index.npz"
 
+    def map_partition(self, dataset: str) -> str:
+        """The spatial parts of a dataset's global map (which database images each part holds),
+        made where the dataset's ``maps.parts`` is above 1; shared by every feature."""
+        return f"{self.dataset_folder(dataset)}/maps/partition.json"
+
+    def map_part_folder(self, dataset: str, feature: str, part: str) -> str:
+        return f"{self.map_folder(dataset, feature)}/parts/{part}"
+
+    def map_part_model(self, dataset: str, feature: str, part: str) -> str:
+        """One spatial part of the global map (``part``: ``2of4``), a COLMAP model folder."""
+        return f"{self.map_part_folder(dataset, feature, part)}/model"
+
+    def map_part_stats(self, dataset: str, feature: str, part: str) -> str:
+        return f"{self.map_part_folder(dataset, feature, part)}/stats.json"
+
+    def map_part_index(self, dataset: str, feature: str, part: str) -> str:
+        return f"{self.map_part_folder(dataset, feature, part)}/index.npz"
+
     # -- localization ---------------------------------------------------------------------------
 
     def job_folder(self, dataset: str, task: str, descriptor: str, variant: str) -> str:
@@ -204,6 +222,11 @@ class Layout:
                            part: str) -> str:
         """The poses of one query shard of a Task 2 job, gathered into the job's files."""
         return f"{self.job_folder(dataset, task, descriptor, feature)}/shards/{part}.csv"
+
+    def map_part_choices(self, dataset: str, descriptor: str, feature: str, part: str) -> str:
+        """Which map part each query of a Task 2b query shard was localized in, at every k."""
+        return (f"{self.job_folder(dataset, 'task2b', descriptor, feature)}/shards/"
+                f"{part}_map_parts.csv")
 
     def cell_folder(self, dataset: str, task: str, descriptor: str, variant: str, k) -> str:
         """The folder of one cell of the grid (task, descriptor, method or feature, k)."""

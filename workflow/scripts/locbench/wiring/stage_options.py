@@ -207,9 +207,15 @@ def _frustum_pairs(s: _Source) -> dict:
     return {"options": FrustumOptions.from_config(s.overridden("map_pairs"))}
 
 
-@_builds("build_global_map", "ground_truth_model")
+@_builds("build_global_map", "build_global_map_part", "ground_truth_model")
 def _known_pose_triangulation(s: _Source) -> dict:
     return {"options": TriangulationOptions.from_config(s.overridden("triangulation")), "seed": s.seed}
+
+
+@_builds("map_partition")
+def _map_partition(s: _Source) -> dict:
+    maps = map_parts_section(s.dataset_entry())
+    return {"parts": maps["parts"], "overlap_m": maps["overlap_m"]}
 
 
 # -- local features and matching --------------------------------------------------------------
@@ -292,6 +298,15 @@ def _gallery(s: _Source) -> dict:
 
 
 # -- the interface ----------------------------------------------------------------------------
+
+MAP_PARTS_DEFAULTS = {"parts": 1, "overlap_m": 25.0}
+
+
+def map_parts_section(entry: Mapping) -> dict:
+    """A dataset entry's ``maps`` section with the schema's defaults (the validated config has
+    them; a harness's own entry may not)."""
+    return {**MAP_PARTS_DEFAULTS, **(entry.get("maps") or {})}
+
 
 def stage_options(rule: str, config: Mapping, dataset: str | None = None, *,
                   descriptor: str | None = None, feature: str | None = None) -> dict[str, Any]:

@@ -109,9 +109,12 @@ def reconstruction_with_known_poses(images: Sequence[PosedImage], keypoints
 
 
 def _write_database(path: Path, reconstruction: pycolmap.Reconstruction, image_ids, keypoints,
-                    matches, pairs) -> int:
+                    matches, pairs, keypoint_ids=None) -> int:
     """COLMAP database with cameras, rigs, frames, images, keypoints and the verified matches
-    as CALIBRATED two-view geometries; returns the number of matches written."""
+    as CALIBRATED two-view geometries; returns the number of matches written.
+
+    keypoint_ids: name -> the (sorted) feature indices of the keypoints given for each image,
+    when only some are (``matched_keypoints``); the matches are renumbered to them."""
     written = 0
     with pycolmap.Database.open(str(path)) as database, pycolmap.DatabaseTransaction(database):
         for camera in reconstruction.cameras.values():
@@ -125,18 +128,42 @@ def _write_database(path: Path, reconstruction: pycolmap.Reconstruction, image_i
             database.write_image(image, use_image_id=True)
             points = np.asarray(keypoints[image.name], dtype=np.float32).reshape(-1, 2)
             database.write_keypoints(image.image_id, points)
-            num_keypoints[image.name] = len(points)
+            num_keypoints[image.name] = (len(points) if keypoint_ids is None
+                                         else keypoint_ids[image.name].num_features)
         for name0, name1 in pairs:
             m = checked_inliers(matches, name0, name1, num_keypoints[name0],
                                  num_keypoints[name1])
             if len(m) == 0:
                 continue
+            if keypoint_ids is not None:
+                m = np.stack([np.searchsorted(keypoint_ids[name0].ids, m[:, 0]),
+                              np.searchsorted(keypoint_ids[name1].ids, m[:, 1])], axis=1)
             geometry = pycolmap.TwoViewGeometry(
                 inlier_matches=m.astype(np.uint32),
                 config=pycolmap.TwoViewGeometryConfiguration.CALIBRATED)
             database.write_two_view_geometry(image_ids[name0], image_ids[name1], geometry)
             written += len(m)
     return written
+
+
+@dataclass(frozen=True)
+class KeptKeypoints:
+    """The keypoints of one image that a compact triangulation keeps: point2D j of the image is
+    feature keypoint ``ids[j]`` (sorted), of ``num_features``."""
+    ids: np.ndarray
+    num_features: int
+
+
+def matched_keypoint_ids(matches, pairs, num_keypoints: dict) -> dict[str, KeptKeypoints]:
+    """Per image, the keypoints that at least one verified match of ``pairs`` uses (a first
+    pass over the matches: a keypoint no pair matches can never be triangulated)."""
+    used = {name: np.zeros(n, dtype=bool) for name, n in num_keypoints.items()}
+    for name0, name1 in pairs:
+        m = checked_inliers(matches, name0, name1, num_keypoints[name0], num_keypoints[name1])
+        used[name0][m[:, 0]] = True
+        used[name1][m[:, 1]] = True
+    return {name: KeptKeypoints(np.flatnonzero(mask).astype(np.int64), len(mask))
+            for name, mask in used.items()}
 
 
 def _pipeline_options(filters: TriangulationOptions, seed: int, num_threads: int
@@ -223,6 +250,30 @@ def triangulate_known_poses(images, cameras, features, matches, pairs,
     reprojection error and triangulation angle. Raises TriangulationError if the matches were
     not empty but no point survived (unless ``require_points`` is False).
     """
+    reconstruction, _ = _triangulate(images, cameras, features, matches, pairs, options,
+                                     work_dir, settings, seed, num_threads, False)
+    return reconstruction
+
+
+def triangulate_known_poses_compact(images, cameras, features, matches, pairs,
+                                    options: TriangulationOptions, work_dir=None,
+                                    settings: ColmapSettings = GLOBAL_MAP_SETTINGS,
+                                    seed: int = 0, num_threads: int = 1
+                                    ) -> tuple[pycolmap.Reconstruction, dict]:
+    """``triangulate_known_poses`` given only the keypoints some verified match uses: COLMAP's
+    database, its cache and the reconstruction's points2D then hold those alone (a keypoint no
+    pair matches is never triangulated). Point2D j of an image is keypoint
+    ``kept[name].ids[j]`` of its features; returns (reconstruction, kept: name ->
+    KeptKeypoints). The renumbering keeps the keypoints' order, so COLMAP visits the same
+    correspondences in the same order: tests/test_map_parts.py checks that the points and
+    tracks are those of the full path.
+    """
+    return _triangulate(images, cameras, features, matches, pairs, options, work_dir,
+                        settings, seed, num_threads, True)
+
+
+def _triangulate(images, cameras, features, matches, pairs, options, work_dir, settings, seed,
+                 num_threads, matched_keypoints: bool):
     unique_pairs = verified_unique_pairs(matches, pairs, "triangulate_known_poses")
     if isinstance(images, Dataset):
         in_pairs = {name for pair in unique_pairs for name in pair}
@@ -241,11 +292,20 @@ def triangulate_known_poses(images, cameras, features, matches, pairs,
                                  "not among the images given")
     if len(posed) < 2:
         raise ValueError(f"triangulate_known_poses: need at least two images, got {len(posed)}")
-    keypoints = {}
     for im in posed:
         if im.name not in features:
             raise ValueError(f"triangulate_known_poses: no local features for image {im.name!r}")
-        keypoints[im.name] = image_keypoints(features, im.name)
+    kept = None
+    if matched_keypoints:
+        # Counted first, so that no more than one image's keypoints beyond the kept ones is
+        # ever held.
+        kept = matched_keypoint_ids(matches, unique_pairs,
+                                    {im.name: len(image_keypoints(features, im.name))
+                                     for im in posed})
+        keypoints = {im.name: image_keypoints(features, im.name)[kept[im.name].ids]
+                     for im in posed}
+    else:
+        keypoints = {im.name: image_keypoints(features, im.name) for im in posed}
 
     reconstruction, image_ids = reconstruction_with_known_poses(posed, keypoints)
     if work_dir is not None:
@@ -254,7 +314,7 @@ def triangulate_known_poses(images, cameras, features, matches, pairs,
     try:
         database_path = tmp / "database.db"
         num_matches = _write_database(database_path, reconstruction, image_ids, keypoints,
-                                      matches, unique_pairs)
+                                      matches, unique_pairs, kept)
         if num_matches > 0:
             with quiet_colmap():
                 pycolmap.triangulate_points(reconstruction, str(database_path), str(tmp),
@@ -279,4 +339,4 @@ def triangulate_known_poses(images, cameras, features, matches, pairs,
             f"{options.min_triangulation_angle_deg} deg, max error "
             f"{options.max_reprojection_error_px} px); "
             "check that poses, intrinsics and keypoints share the COLMAP conventions")
-    return reconstruction
+    return reconstruction, kept

@@ -22,7 +22,10 @@ class MapIndex:
         self._row = {int(p): i for i, p in enumerate(self.point_ids)}
 
     @classmethod
-    def from_reconstruction(cls, reconstruction: pycolmap.Reconstruction) -> "MapIndex":
+    def from_reconstruction(cls, reconstruction: pycolmap.Reconstruction,
+                            kept: dict | None = None) -> "MapIndex":
+        """``kept``: name -> KeptKeypoints of a compact triangulation (point2D j of an image is
+        its keypoint ``ids[j]``), so that the index is keyed by feature keypoints either way."""
         point_ids, image_ids, point2D_idxs = observation_arrays(reconstruction)
         order = np.argsort(image_ids, kind="stable")  # one pass, not one scan per image
         image_ids, point_ids, point2D_idxs = image_ids[order], point_ids[order], point2D_idxs[order]
@@ -32,8 +35,12 @@ class MapIndex:
         for (image_id, image), start, end in zip(reconstruction.images.items(), starts, ends):
             if not image.has_pose:
                 continue
-            lookup = np.full(image.num_points2D(), -1, dtype=np.int64)
-            lookup[point2D_idxs[start:end]] = point_ids[start:end]
+            if kept is None:
+                lookup = np.full(image.num_points2D(), -1, dtype=np.int64)
+                lookup[point2D_idxs[start:end]] = point_ids[start:end]
+            else:
+                lookup = np.full(kept[image.name].num_features, -1, dtype=np.int64)
+                lookup[kept[image.name].ids[point2D_idxs[start:end]]] = point_ids[start:end]
             per_image[image.name] = lookup
         ids = np.fromiter(reconstruction.points3D.keys(), dtype=np.int64,
                           count=reconstruction.num_points3D())
