@@ -35,6 +35,9 @@ datasets:
     # part of the local models' new database pairs, held until written) fits 16 GB and 12 h
     # at the scale benchmark's high bound (python -m tools.perf.scale; README).
     shards: {features: 4, matching: 14, localization: 18}
+    # The global map in spatial parts of ~1,700 images with their 25 m margins, so that each
+    # part's job fits 16 GB at the scale benchmark's high bound (README, "Map parts").
+    maps: {parts: 5}
   # Version 1 (used by the paper): 20,862 database images (3 cameras x 6,954 timestamps),
   # 11,934 queries; night = conditions night and night-rain. No public query poses. The
   # submission names an image `<camera>/<timestamp>.jpg` (the last two components of its
@@ -51,6 +54,8 @@ datasets:
       min_radius_m: null
       top_n_per_image: 50
     shards: {features: 17, matching: 42, localization: 210}   # ~57 queries per shard
+    # The map in parts along the route (the reference model itself is 49 submodels).
+    maps: {parts: 14}
   # 689 database images, 2,292 queries with ground-truth poses (all metrics are computed).
   baidu:
     format: kapture

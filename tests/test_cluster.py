@@ -64,8 +64,8 @@ def test_profiles_share_tuning_and_name_existing_rules():
     named = set(slurm["set-threads"]) | set(slurm["set-resources"]) | set(slurm["groups"])
     assert named <= rules, f"profiles name rules that do not exist: {sorted(named - rules)}"
     heavy = {"extract_local_features", "encode_global_descriptors", "fit_global_descriptor",
-             "match_features", "build_global_map", "ground_truth_model", "localize_local_sfm",
-             "localize_global_map"}
+             "match_features", "build_global_map", "build_global_map_part", "ground_truth_model",
+             "localize_local_sfm", "localize_global_map"}
     assert heavy <= set(slurm["set-resources"]) and heavy <= set(slurm["set-threads"])
     assert set(slurm["groups"].values()) <= set(slurm["group-components"])
 

@@ -143,13 +143,26 @@ def test_paper_grid_dag_builds(workdir, paper):
     # Retrieval metrics and the covisibility model need query poses: Baidu only.
     assert counts["retrieval_metrics"] == n_desc
     assert counts["ground_truth_model"] == 1
+    # The global map: one job per feature of a dataset in one part, else one per part and
+    # feature (config/paper.yaml's `maps.parts`), and one partition per dataset in parts.
+    parts = {d: paper["datasets"][d].get("maps", {}).get("parts", 1) for d in grid["datasets"]}
+    assert parts["aachen"] > 1 and parts["robotcar"] > 1 and parts["baidu"] == 1
+    assert counts["build_global_map"] == sum(p == 1 for p in parts.values()) * n_feat
+    assert counts["build_global_map_part"] == sum(p for p in parts.values() if p > 1) * n_feat
+    assert counts["map_partition"] == sum(p > 1 for p in parts.values())
+    part_jobs = re.findall(r"rule build_global_map_part:.*?wildcards: ([^\n]*)", out, re.S)
+    assert {w for w in part_jobs if "robotcar" in w} == {
+        f"dataset=robotcar, feature={f}, part={i}of{parts['robotcar']}"
+        for f in grid["features"] for i in range(1, parts["robotcar"] + 1)}
     assert counts["import_precomputed_descriptors"] == n_data * n_desc  # the authors' features
     # Aachen and RobotCar publish no query poses: each cell's submission file is their result.
     without_poses = [d for d in grid["datasets"] if not paper["datasets"][d]["query_ground_truth"]]
     cells_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
                             + n_feat * (len(k["task2a"]) + len(k["task2b"])))
     assert counts["write_submission"] == len(without_poses) * n_desc * cells_per_descriptor == 528
-    assert counts["total"] == 9567  # the grid is the paper's, not a toy
+    # The grid is the paper's, not a toy: 9,567 jobs with one map per dataset and feature; the
+    # parts replace Aachen's and RobotCar's maps and add their partitions.
+    assert counts["total"] == 9567 + n_feat * (parts["aachen"] + parts["robotcar"] - 2) + 2
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     # A guard against planning that grows out of bounds (it took over 600 s before the match
     # parts got link indexes), not a speed goal: 60-80 s alone on a 2-core machine, and the

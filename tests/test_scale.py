@@ -76,6 +76,10 @@ def _result():
         lambda x: 0.2 + 4e-4 * x)
     add("build_global_map", "images", "database images", (20, 40, 80), lambda x: 2 * x,
         lambda x: 0.3 + 0.02 * x)
+    add("build_global_map", "part", "part images", (125, 250, 500), lambda x: 0.5 * x,
+        lambda x: 0.3 + 0.002 * x)
+    add("build_global_map", "part, matched share high", "part images", (125,),
+        lambda x: 1.5 * x, lambda x: 0.3 + 0.005 * x)
     add("retrieval_pairs", "4th descriptor", "queries", (1000, 2000, 4000),
         lambda x: 1e-3 * x, lambda x: 0.2 + 1e-4 * x)
     from tools.perf.scale import FULL
@@ -106,3 +110,26 @@ def test_paper_jobs_cover_every_stage_and_dataset():
                                                                                      abs=1e-3)
     md = scale_model.jobs_markdown(jobs, shares, _result())
     assert "| match_retrieval_pairs | robotcar |" in md and "Grid total" in md
+
+
+def test_a_map_in_parts_is_one_job_per_part_sized_by_the_part():
+    """paper.yaml's parts: the map's row counts a job per part and feature, its memory is a
+    part's (the fit at the part's images, the high bound at the high matched share), and
+    Task 2b holds one part's index."""
+    from tools.perf import REPO
+    from tools.perf.projection import load_paper_config
+    from tools.perf.timings import load_config
+
+    paper = load_paper_config(REPO, load_config(REPO))
+    parts = paper["datasets"]["robotcar"]["maps"]["parts"]
+    jobs = {(j.stage, j.dataset): j for j in scale_model.paper_jobs(
+        _result(), paper, unique_fraction=lambda n, q, k: 0.3)}
+    robotcar = jobs["build_global_map", "robotcar"]
+    assert robotcar.jobs == 3 * parts and f"1 of {parts} parts" in robotcar.size
+    a = scale_model.GridAssumptions()
+    n_part = math.ceil(20862 / parts) * (1 + a.map_margin_share[1])
+    # High: the larger of 100 pairs per image at the fit's slope and the high share's slope
+    # (2.5 times the fit's at 125 images) at 50 pairs per image.
+    assert robotcar.peak_gb[1] == pytest.approx(0.3 + 0.002 * n_part * max(2.0, 2.5))
+    assert jobs["build_global_map", "baidu"].jobs == 3  # one map
+    assert jobs["build_global_map", "baidu"].size.startswith("689 images")

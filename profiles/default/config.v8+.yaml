@@ -15,4 +15,5 @@ set-threads:
   match_features: 1
   match_retrieval_pairs: 1
   build_global_map: 1
+  build_global_map_part: 1
   ground_truth_model: 1

@@ -46,6 +46,7 @@ set-threads:
   match_features: 8
   match_retrieval_pairs: 8
   build_global_map: 8
+  build_global_map_part: 2
   ground_truth_model: 8
   localize_local_sfm: 1
   localize_global_map: 1
@@ -90,9 +91,12 @@ set-resources:
   match_features:             # <= 8.7 GB map parts, 12.4 GB Baidu ground truth; <= 4 h
     mem_mb: "14000 * attempt"
     runtime: 480
-  build_global_map:           # 6-59 GB Aachen, 46-182 GB RobotCar (one job: over 16 GB)
-    mem_mb: "64000 * attempt"
+  build_global_map:           # one map (a dataset without `maps.parts`): Baidu <= 6.3 GB
+    mem_mb: "16000 * attempt"
     runtime: 480
+  build_global_map_part:      # PART_COMMENT
+    mem_mb: "12000 * attempt"
+    runtime: 240
   ground_truth_model:
     mem_mb: "64000 * attempt"
     runtime: 2880

@@ -50,6 +50,10 @@ class GridAssumptions:
         # the paper's 50 most overlapping pairs per image: 50 (all mutual) to 100 (none)
         "robotcar": (50.0, 100.0)})
     later_descriptor_share: tuple = (0.5, 1.0)
+    # A map part's margin (maps.overlap_m, 25 m) as a share of its core: along RobotCar's route
+    # two borders of 25 m at about 2 images per metre add ~100 images to a core of ~1,700;
+    # Aachen's parts are areas, their borders longer (assumed, not measured on the real poses).
+    map_margin_share: tuple = (0.1, 0.3)
     query_k: int = 50
     local_k: int = 50
 
@@ -199,6 +203,26 @@ class Model:
         return (max(f["seconds"].y[-1], f["seconds"].a + max(0.0, f["seconds"].b) * n_db * scale),
                 max(f["peak"].y[-1], f["peak"].a + max(0.0, f["peak"].b) * n_db * scale))
 
+    def global_map_part(self, n_images, ppi, kp, high: bool):
+        """One part of the map (matched keypoints only), affine in the part's images at 50
+        pairs per image, the measured keypoints and matched share; its per-image slope scaled
+        by the pairs and keypoints (low), and at the high bound the larger of that and the
+        slope at the high matched share (measured at one size: its ratio to the fit there)."""
+        f = self.f("build_global_map", "part")
+        kp_scale = kp / self.kp_measured
+        scale = (ppi / (2 * self.plan["map_per_side"])) * kp_scale
+        out = []
+        for what in ("seconds", "peak"):
+            fit = f[what]
+            value = fit.a + max(0.0, fit.b) * n_images * scale
+            if high and self.has("build_global_map", "part, matched share high"):
+                h = self.f("build_global_map", "part, matched share high")[what]
+                x, y = h.x[0], h.y[0]
+                ratio = max(1.0, (y - fit.a) / max(1e-12, fit(x) - fit.a))
+                value = max(value, fit.a + max(0.0, fit.b) * n_images * ratio * kp_scale)
+            out.append(value)
+        return tuple(out)
+
     def retrieval_pairs(self, n_query, cap_ratio=1.0):
         f = self.f("retrieval_pairs", "4th descriptor")
         x = n_query * cap_ratio
@@ -309,14 +333,29 @@ def paper_jobs(result: dict, paper: dict, a: GridAssumptions = GridAssumptions()
             f"{per_desc[0][0] / L:,.0f}-{per_desc[1][0] / L:,.0f} database pairs", per,
             f"database pairs unique {u_low:.3f}-1 (cap n_db choose 2 = {cap:,.0f}); query "
             "pairs' two-view RANSAC included")
-        # global map
+        # global map: one job per feature, or one per part and feature
+        parts = int((paper["datasets"][dataset].get("maps") or {}).get("parts", 1))
+        part_images = [n if parts == 1 else math.ceil(n / parts) * (1 + a.map_margin_share[i])
+                       for i in (0, 1)]
         per = []
         for i in (0, 1):
-            rows = [m.global_map(n, ppi[i], kp_range[f][i]) for f in features]
+            if parts == 1:
+                rows = [m.global_map(n, ppi[i], kp_range[f][i]) for f in features]
+            else:
+                rows = [m.global_map_part(part_images[i], ppi[i], kp_range[f][i], i == 1)
+                        for f in features]
             per.append((max(r[0] for r in rows), max(r[1] for r in rows),
-                        sum(r[0] for r in rows) / max(r[0] for r in rows)))
-        add("build_global_map", len(features), f"{n} images, {n * ppi[1] / 2:,.0f} pairs", per,
-            "one job per feature; triangulation threads assumed not to speed it up")
+                        sum(r[0] for r in rows) / max(r[0] for r in rows) * parts))
+        if parts == 1:
+            add("build_global_map", len(features), f"{n} images, {n * ppi[1] / 2:,.0f} pairs",
+                per, "one job per feature; triangulation threads assumed not to speed it up")
+        else:
+            add("build_global_map", len(features) * parts,
+                f"1 of {parts} parts: {part_images[0]:,.0f}-{part_images[1]:,.0f} images, "
+                f"{part_images[1] * ppi[1] / 2:,.0f} pairs", per,
+                f"a part's core + {100 * a.map_margin_share[0]:.0f}-"
+                f"{100 * a.map_margin_share[1]:.0f}% margin, matched keypoints only; one job "
+                "per part and feature")
         # Task 2a, Task 2b: one query shard at every k
         touched = FEATURE_CACHE_IMAGES
         per_a, per_b = [], []
@@ -331,10 +370,13 @@ def paper_jobs(result: dict, paper: dict, a: GridAssumptions = GridAssumptions()
                                + q / L * sum(per_k.values()),
                                m.task2_peak("localize_local_sfm", "k=50", touched, kp, dims[f],
                                             index_gb)))
+                # A map in parts: one part's index held at a time, each query localized in
+                # every part it touches (at most 2 assumed at the high bound).
+                tries = 1 if parts == 1 else (1, 2)[i]
                 rows_b.append((m.f("localize_global_map", "every k")["seconds"].a
-                               + q / L * m.task2b_per_query(kp),
+                               + q / L * m.task2b_per_query(kp) * tries,
                                m.task2_peak("localize_global_map", "every k", touched, kp,
-                                            dims[f], m.map_index_gb(n, kp))))
+                                            dims[f], m.map_index_gb(part_images[i], kp))))
             for rows, per in ((rows_a, per_a), (rows_b, per_b)):
                 per.append((max(r[0] for r in rows), max(r[1] for r in rows),
                             sum(r[0] for r in rows) / max(r[0] for r in rows)
@@ -418,7 +460,8 @@ def write_model_outputs(result: dict, out) -> dict:
               ("match_features", "keypoints"), ("query_ransac", "pairs"),
               ("localize_local_sfm", "k=50"), ("localize_local_sfm", "per k"),
               ("localize_global_map", "every k"), ("map_index", "read"),
-              ("build_global_map", "images"), ("retrieval_pairs", "4th descriptor")}
+              ("build_global_map", "images"), ("build_global_map", "part"),
+              ("retrieval_pairs", "4th descriptor")}
     if not needed <= set(fits_of(result["points"])):
         return {"jobs_markdown": "(not every stage measured: no per-job table)"}
     from .projection import load_paper_config
