@@ -35,9 +35,10 @@ datasets:
     # part of the local models' new database pairs, held until written) fits 16 GB and 12 h
     # at the scale benchmark's high bound (python -m tools.perf.scale; README).
     shards: {features: 4, matching: 14, localization: 18}
-    # The global map in spatial parts of ~1,700 images with their 25 m margins, so that each
-    # part's job fits 16 GB at the scale benchmark's high bound (README, "Map parts").
-    maps: {parts: 5}
+    # The global map in 6 spatial parts (cores of ~1,117 images, ~1,230-1,450 with their 25 m
+    # margins), so that each part's job fits 16 GB with a margin at the scale benchmark's high
+    # bound: ~8 MB per part image (README, "Map parts"; the one map needed 6-59 GB).
+    maps: {parts: 6}
   # Version 1 (used by the paper): 20,862 database images (3 cameras x 6,954 timestamps),
   # 11,934 queries; night = conditions night and night-rain. No public query poses. The
   # submission names an image `<camera>/<timestamp>.jpg` (the last two components of its
@@ -54,8 +55,9 @@ datasets:
       min_radius_m: null
       top_n_per_image: 50
     shards: {features: 17, matching: 42, localization: 210}   # ~57 queries per shard
-    # The map in parts along the route (the reference model itself is 49 submodels).
-    maps: {parts: 14}
+    # The map in 18 parts along the route (cores of ~1,159 images, ~1,275-1,510 with their
+    # margins; the one map needed 46-182 GB); the reference model itself is 49 submodels.
+    maps: {parts: 18}
   # 689 database images, 2,292 queries with ground-truth poses (all metrics are computed).
   baidu:
     format: kapture

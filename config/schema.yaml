@@ -254,9 +254,10 @@ properties:
                 triangulated by its own job from the map pairs with both images in it, from
                 the keypoints its verified matches use. A Task 2b query is localized in every
                 part holding one of its top-k images and keeps the pose with the most
-                inliers. Sized by the scale benchmark: a part's job needs about 1.8 MB per
-                image (RobotCar at 20k keypoints, 100 pairs per image), so config/paper.yaml
-                gives Aachen 4 and RobotCar 12.
+                inliers. Sized by the scale benchmark: a part's job needs about 2.3 MB per
+                image at 20k keypoints and 50 pairs per image, up to about 8 MB at its high
+                bound (README, "Map parts"), so config/paper.yaml gives Aachen 6 parts and
+                RobotCar 18.
             overlap_m:
               type: number
               minimum: 0

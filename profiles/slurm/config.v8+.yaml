@@ -92,19 +92,19 @@ set-resources:
     mem_mb: "14000 * attempt"
     runtime: 480
   build_global_map:           # one map (a dataset without `maps.parts`): Baidu <= 6.3 GB
-    mem_mb: "16000 * attempt"
+    mem_mb: "8000 * attempt"
     runtime: 480
-  build_global_map_part:      # PART_COMMENT
-    mem_mb: "12000 * attempt"
-    runtime: 240
+  build_global_map_part:      # one of Aachen's 6 / RobotCar's 18 parts: <= 12.4 GB, <= 0.6 h
+    mem_mb: "14000 * attempt"
+    runtime: 120
   ground_truth_model:
     mem_mb: "64000 * attempt"
     runtime: 2880
   localize_local_sfm:         # <= 5.2 GB, <= 1.7 h
     mem_mb: "6000 * attempt"
     runtime: 180
-  localize_global_map:        # <= 11 GB (RobotCar's map index), <= 0.1 h
-    mem_mb: "12000 * attempt"
+  localize_global_map:        # <= 4 GB (one map part's index at a time), <= 0.1 h
+    mem_mb: "6000 * attempt"
     runtime: 60
   retrieval_pairs:            # <= 1.5 GB (four rankings' pairs as name tuples), < 1 min
     mem_mb: "3000 * attempt"

@@ -32,7 +32,7 @@ the images that do not see it (a wrong retrieval, far away, counts as much as a 
 part with most inliers is never worse in inliers than the majority part, which it includes;
 it reads only the query's own matches and ranking, never its pose; and it costs one more PnP
 per part touched, a small share of a Task 2b job (seconds per query at 20k keypoints), which
-is itself about 1% of the grid's CPU-hours. The chosen part of every query and k is written
+is itself under 1% of the grid's CPU-hours. The chosen part of every query and k is written
 beside the shard's poses (``shards/<part>_map_parts.csv``).
 """
 from __future__ import annotations
