@@ -295,3 +295,46 @@ def test_task2b_in_two_parts_localizes_as_the_one_map(tmp_path):
         assert row["changed"] <= 2, row
         assert row["both"] >= 5, row  # enough to compare errors
         assert abs(row["median_m"][0] - row["median_m"][1]) <= 0.05, row
+
+
+# -- the workflow's plan -----------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_one_part_plans_the_one_map_and_two_parts_plan_a_job_per_part(tmp_path):
+    """The tiny scene of tests/test_workflow.py, dry runs: with the default (one part) the plan
+    is the one map's, at its old paths, with no partition (the outputs are those of before the
+    parts: the same bytes, checked against the commit before them on 2026-12-25); with two
+    parts, a partition, a job per part, and Task 2b reading every part's index."""
+    import copy
+    import re
+
+    from test_workflow import TINY, snakemake
+
+    def plan(config, workdir):
+        out = snakemake(workdir, "all", "-n", config=config)
+        jobs = {}
+        for block in re.split(r"\n(?=rule |localrule )", out):
+            match = re.match(r"(?:local)?rule (\S+):", block)
+            if match:
+                jobs.setdefault(match.group(1), []).append(block)
+        return jobs
+
+    (tmp_path / "one").mkdir()
+    one = plan(TINY, tmp_path / "one")
+    assert "map_partition" not in one and "build_global_map_part" not in one
+    assert len(one["build_global_map"]) == 1
+    assert "output: results/tiny/maps/sift512/model, results/tiny/maps/sift512/stats.json, " \
+           "results/tiny/maps/sift512/index.npz" in one["build_global_map"][0]
+    assert all("results/tiny/maps/sift512/index.npz" in b for b in one["localize_global_map"])
+    config = copy.deepcopy(TINY)
+    config["datasets"]["tiny"]["maps"] = {"parts": 2, "overlap_m": 5}
+    (tmp_path / "two").mkdir()
+    two = plan(config, tmp_path / "two")
+    assert "build_global_map" not in two and len(two["map_partition"]) == 1
+    assert sorted(re.search(r"part=(\S+)", b).group(1) for b in two["build_global_map_part"]) \
+        == ["1of2", "2of2"]
+    for block in two["localize_global_map"]:
+        assert "results/tiny/maps/partition.json" in block
+        assert all(f"results/tiny/maps/sift512/parts/{p}/index.npz" in block
+                   for p in ("1of2", "2of2"))
+        assert re.search(r"results/tiny/task2b/\S+/sift512/shards/\S+_map_parts\.csv", block)
