@@ -23,7 +23,9 @@ reports its peak resident set and work time:
 - localize_local_sfm: a Task 2a shard at k = 50 (three query counts) and at k = 5, 10, 20;
 - localize_global_map: a Task 2b shard at every k of the grid (three query counts), and the
   map index's memory at three map sizes (MapIndex.read: what a Task 2b job holds of the map);
-- build_global_map: the map of 3 sizes at 20k keypoints and 50 pairs per image;
+- build_global_map: the map of 3 sizes at 20k keypoints and 50 pairs per image (``global_map``),
+  and one part of it (``global_map_part``: build_global_map_part, matched keypoints only) at 3
+  part sizes, at a high matched share, and through the exact path, on CPU time;
 - retrieval_pairs: the fourth descriptor's job (four rankings, k = 50) at three query counts of
   RobotCar's 20,862 database names.
 
