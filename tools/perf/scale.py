@@ -331,7 +331,7 @@ class ScalePlan:
     map_index_images: tuple = (1000, 2000, 4000)
     map_images: tuple = (20, 40, 80)
     map_per_side: int = 25  # 50 pairs per image
-    map_part_images: tuple = (125, 250, 500)  # one part of the map (matched keypoints only)
+    map_part_images: tuple = (125, 250, 500, 1000)  # one part of the map (matched keypoints only)
     map_part_high_images: tuple = (125,)
     map_part_exact_images: tuple = (125,)
     map_part_track_fraction: tuple = (0.12, 0.4)  # the map's density, and the matched share high
