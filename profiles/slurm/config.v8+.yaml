@@ -46,6 +46,7 @@ set-threads:
   match_features: 8
   match_retrieval_pairs: 8
   build_global_map: 8
+  build_global_map_part: 2
   ground_truth_model: 8
   localize_local_sfm: 1
   localize_global_map: 1
@@ -90,17 +91,20 @@ set-resources:
   match_features:             # <= 8.7 GB map parts, 12.4 GB Baidu ground truth; <= 4 h
     mem_mb: "14000 * attempt"
     runtime: 480
-  build_global_map:           # 6-59 GB Aachen, 46-182 GB RobotCar (one job: over 16 GB)
-    mem_mb: "64000 * attempt"
+  build_global_map:           # one map (a dataset without `maps.parts`): Baidu <= 6.3 GB
+    mem_mb: "8000 * attempt"
     runtime: 480
+  build_global_map_part:      # one of Aachen's 6 / RobotCar's 18 parts: <= 12.4 GB, <= 0.6 h
+    mem_mb: "14000 * attempt"
+    runtime: 120
   ground_truth_model:
     mem_mb: "64000 * attempt"
     runtime: 2880
   localize_local_sfm:         # <= 5.2 GB, <= 1.7 h
     mem_mb: "6000 * attempt"
     runtime: 180
-  localize_global_map:        # <= 11 GB (RobotCar's map index), <= 0.1 h
-    mem_mb: "12000 * attempt"
+  localize_global_map:        # <= 4 GB (one map part's index at a time), <= 0.1 h
+    mem_mb: "6000 * attempt"
     runtime: 60
   retrieval_pairs:            # <= 1.5 GB (four rankings' pairs as name tuples), < 1 min
     mem_mb: "3000 * attempt"
