@@ -8,8 +8,10 @@ fixture and again by its own ``scene_of``; the default config's scenes by the ac
 training split, test_every_scene_of_the_default_config_builds and test_layouts_change_the_place;
 the seed-5 handheld square by three tests of two modules.
 
-``install`` replaces the name ``build_scene`` in ``locbench.synthetic`` and in
-``locbench.synthetic.generate`` (what generate_scene calls) by :func:`cached_build_scene`:
+``install`` replaces the name ``build_scene`` in ``locbench.synthetic``, in
+``locbench.synthetic.generate`` (what generate_scene calls) and in
+``locbench.synthetic.illumination`` (what an illumination sweep's queries are rendered again
+from) by :func:`cached_build_scene`:
 the first build of a key is pickled into a per-session folder, every later call reads it
 back, a new copy each time, so no test sees what another did to its scene (or what the
 first caller does to the one built for it). Arguments that
@@ -30,7 +32,7 @@ import tempfile
 from pathlib import Path
 
 from locbench import synthetic
-from locbench.synthetic import generate, layouts
+from locbench.synthetic import generate, illumination, layouts
 
 ORIGINAL = layouts.build_scene
 # What the folder may hold; beyond that a new scene is built and returned, not stored.
@@ -86,9 +88,11 @@ def cached_build_scene(kind: str, seed: int = 0, layout: dict | None = None):
 def install() -> None:
     synthetic.build_scene = cached_build_scene
     generate.build_scene = cached_build_scene
+    illumination.build_scene = cached_build_scene
 
 
 def uninstall(monkeypatch) -> None:
     """For one test: the library's own build_scene wherever install put the cached one."""
     monkeypatch.setattr(synthetic, "build_scene", ORIGINAL)
     monkeypatch.setattr(generate, "build_scene", ORIGINAL)
+    monkeypatch.setattr(illumination, "build_scene", ORIGINAL)

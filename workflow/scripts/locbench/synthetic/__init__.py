@@ -2,7 +2,8 @@
 
 Modules: ``scene`` (representation and shared constants), ``textures`` (procedural
 textures), ``layouts`` (the scene kinds' geometry and lighting), ``renderer`` (rendering, exact
-visibility, query degradations), ``views`` (trajectories), ``generate`` (the dataset folder).
+visibility, query degradations), ``views`` (trajectories), ``generate`` (the dataset folder),
+``illumination`` (light levels between day and night, the queries rendered again at one).
 
 Three scene kinds mirror the paper's datasets:
 
