@@ -68,6 +68,15 @@ except ConfigError as error:
 
 validate(config, os.path.join(workflow.basedir, "config", "schema.yaml"))
 
+from locbench.sweeps.levels import expand_sweeps  # noqa: E402
+
+# A difficulty sweep (a dataset of format sweep) becomes one dataset per level, <base>@<label>,
+# and grid.datasets lists its levels where it names the sweep (locbench.sweeps.levels).
+try:
+    config.update(expand_sweeps(config))
+except ConfigError as error:
+    raise WorkflowError(f"Invalid configuration: {error}")
+
 from locks import guard_runs  # noqa: E402
 
 

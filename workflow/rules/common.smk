@@ -4,6 +4,7 @@ import os
 from locbench.infra.config import BOUND_KINDS, POSTPROCESSED_KINDS, with_bases
 from locbench.localization.evaluation import format_threshold, cell_labels
 from locbench.infra.sharding import PART_PATTERN, ShardCounts, part_names
+from locbench.sweeps.levels import sweep_levels
 from locbench.wiring.jobs import HEAVY_JOBS, LOCALIZATION_RULES
 from locbench.wiring.stage_options import stage_options
 
@@ -13,6 +14,10 @@ DATASETS = config["datasets"]
 DESCRIPTORS = config["descriptors"]
 FEATURES = config["features"]
 SYNTHETIC = [name for name, d in DATASETS.items() if d["format"] == "synthetic"]
+# The levels of the difficulty sweeps (locbench.sweeps.levels: each a dataset derived from its
+# base's by derive_sweep_level); every other dataset is imported.
+SWEEP_LEVELS = [name for name, d in DATASETS.items() if d["format"] == "sweep"]
+IMPORTED = [name for name in DATASETS if name not in SWEEP_LEVELS]
 BOUNDS = [n for n, d in DESCRIPTORS.items() if d["kind"] in BOUND_KINDS]
 # Rankings made from other descriptors' rankings (fusion, diverse, rerank): data points like any
 # descriptor, but with no vectors, so Task 1 runs them as it runs the bounds (EWB only).

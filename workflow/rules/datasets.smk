@@ -43,6 +43,8 @@ rule import_dataset:
         unpack(import_inputs),
     output:
         dataset=LAYOUT.dataset_json("{dataset}"),
+    wildcard_constraints:
+        dataset=wildcard_pattern(IMPORTED),
     params:
         options=lambda w: stage_options("import_dataset", config, w.dataset),
     log:
@@ -53,3 +55,26 @@ rule import_dataset:
         runtime=10,
     script:
         "../scripts/import_dataset.py"
+
+
+rule derive_sweep_level:
+    """Make a difficulty sweep's level from its base dataset: a database subset, or its
+    queries degraded or rendered again at another light (locbench.sweeps)."""
+    input:
+        base=lambda w: LAYOUT.dataset_json(DATASETS[w.dataset]["of"]),
+    output:
+        dataset=LAYOUT.dataset_json("{dataset}"),
+        images=directory(LAYOUT.sweep_images("{dataset}")),
+        stats=LAYOUT.sweep_stats("{dataset}"),
+    wildcard_constraints:
+        dataset=wildcard_pattern(SWEEP_LEVELS),
+    params:
+        options=lambda w: stage_options("derive_sweep_level", config, w.dataset),
+    log:
+        LAYOUT.log("{dataset}", "derive_sweep_level"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    script:
+        "../scripts/derive_sweep_level.py"

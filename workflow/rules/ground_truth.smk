@@ -20,6 +20,8 @@ def covisibility_source(dataset):
     """(source, local feature or None) of a dataset's covisibility ground truth."""
     if DATASETS[dataset]["format"] == "synthetic":
         return "exact visibility", None
+    if dataset in SWEEP_LEVELS:
+        return f"its base's, {DATASETS[dataset]['of']}", None
     chosen = config["relevance"]["covisibility_feature"]
     if chosen is None and ships_observations(dataset):
         return "the dataset's own observations", None
@@ -31,7 +33,7 @@ if workflow.is_main_process:
     # Said once per run, for each evaluated dataset that is not synthetic: which ground truth
     # defines covisibility, and whether it costs a feature extraction of its own.
     for _dataset in evaluated_datasets():
-        if DATASETS[_dataset]["format"] == "synthetic":
+        if DATASETS[_dataset]["format"] in ("synthetic", "sweep"):
             continue
         _source, _feature = covisibility_source(_dataset)
         _extra = ("" if _feature is None or _feature in GRID.features else
@@ -43,6 +45,9 @@ if workflow.is_main_process:
 
 def observations_input(wildcards):
     source, feature = covisibility_source(wildcards.dataset)
+    if wildcards.dataset in SWEEP_LEVELS:
+        return {"base_relevance": LAYOUT.relevance(DATASETS[wildcards.dataset]["of"],
+                                                   "covisibility")}
     if feature is None:
         kapture = (LAYOUT.synthetic_kapture(wildcards.dataset)
                    if DATASETS[wildcards.dataset]["format"] == "synthetic"

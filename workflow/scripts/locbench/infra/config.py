@@ -124,7 +124,7 @@ def check_config(config: dict) -> None:
     for name, entry in config["datasets"].items():
         fmt = entry["format"]
         required = {"kapture": ["path"], "colmap": ["model", "images", "queries"],
-                    "synthetic": ["scene"]}[fmt]
+                    "synthetic": ["scene"], "sweep": ["of", "sweep"]}[fmt]
         for key in required:
             if key not in entry:
                 raise ConfigError(f"datasets.{name}: format {fmt} needs the key {key!r}")

@@ -37,7 +37,9 @@ class ShardCounts:
         capacities = sharding
         given = entry.get("shards") or {}
         n_mapping = n_query = None
-        if entry["format"] == "synthetic":
+        if entry["format"] == "synthetic" or entry.get("base_format") == "synthetic":
+            # A sweep level of a synthetic scene: its base's sizes (a density or viewpoint-gap
+            # level has fewer database images; the counts stay the base's).
             n_mapping, n_query = int(entry["n_mapping"]), int(entry["n_query"])
 
         def derived(n, capacity):

@@ -16,10 +16,10 @@ from importlib import import_module
 # (torch, pycolmap, pandas, matplotlib are each a few tenths of a second to a second), which
 # is most of the fixed cost of a small job.
 _MODULES = {
-    "analysis": ["descriptor_comparison_table", "failures_table", "gallery",
+    "analysis": ["descriptor_comparison_table", "difficulty_table", "failures_table", "gallery",
                  "predictiveness_table"],
-    "datasets": ["generate_synthetic_scene", "import_dataset"],
-    "figures": ["figure_correlation", "figure_failures", "figure_oracle_gap",
+    "datasets": ["derive_sweep_level", "generate_synthetic_scene", "import_dataset"],
+    "figures": ["figure_correlation", "figure_difficulty", "figure_failures", "figure_oracle_gap",
                 "figure_predictiveness", "figure_relevance", "figure_retrieval", "figure_task1",
                 "figure_task2"],
     "global_features": ["encode_global_descriptors", "fit_global_descriptor",

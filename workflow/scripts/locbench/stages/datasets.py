@@ -49,3 +49,26 @@ def import_dataset(*, dataset: str, name: str, entry: dict, kapture: str | None 
     result.write(dataset)
     log.info("%s: %d mapping, %d query images, subsets %s", name, len(result.mapping),
              len(result.queries), result.subsets)
+
+
+def derive_sweep_level(*, base: str, dataset: str, images: str, stats: str, name: str,
+                       entry: dict, seed: int) -> dict:
+    """Make a sweep level's canonical dataset from its base's (locbench.sweeps.derive): its
+    database subset, or its queries degraded or relit (files under ``images``); ``stats``
+    records what changed (database images kept and withheld, each query's distance to its
+    nearest database image)."""
+    import json
+    import os
+
+    from ..formats.dataset import Dataset
+    from ..formats.image_check import check_dataset_images
+    from ..infra.io_utils import atomic_write_text
+    from ..sweeps.derive import derive_level
+
+    os.makedirs(images, exist_ok=True)
+    derived, summary = derive_level(Dataset.read(base), name, entry, images, seed)
+    check_dataset_images(derived, decode=True)
+    derived.write(dataset)
+    atomic_write_text(stats, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    log.info("%s: %s", name, summary)
+    return summary

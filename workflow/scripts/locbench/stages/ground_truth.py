@@ -29,14 +29,20 @@ def pose_relevance(*, dataset: str, relevance: str, options: PoseRelevanceOption
 
 def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None = None,
                            model: str | None = None, feature: str | None = None,
-                           source: str | None = None) -> None:
+                           source: str | None = None, base_relevance: str | None = None
+                           ) -> None:
     """Mark database images that observe a 3D point in common with each query as relevant:
     by the observations a kapture ships (``kapture``: a synthetic scene's exact visibility, or
     a real dataset's own ``reconstruction/observations.txt`` in its mapping and query kaptures,
     of the same 3D points), or by a known-pose triangulation of database and query images
     (``model``, triangulated from the local ``feature``). ``source`` says which, for the
-    relevance file and the log."""
+    relevance file and the log. A sweep level (``base_relevance``: its base's covisibility
+    file) takes its base's ground truth restricted to its own database: degraded or relit
+    queries see what the base's queries see."""
     data = Dataset.read(dataset)
+    if base_relevance is not None:
+        _restricted_covisibility(data, relevance, base_relevance, source)
+        return
     if kapture is not None:
         from ..formats.kapture import read_observed_points
 
@@ -57,6 +63,32 @@ def covisibility_relevance(*, dataset: str, relevance: str, kapture: str | None 
     log.info("covisibility (%s): %.2f relevant database images per query; %d queries observe "
              "no point", source, relevant.sum(1).mean(),
              sum(not observed.get(q.name) for q in queries))
+
+
+def _restricted_covisibility(data: Dataset, relevance: str, base_relevance: str,
+                             source: str | None) -> None:
+    import numpy as np
+
+    from ..retrieval.relevance import read_relevance
+    from ..sweeps.derive import restricted_relevance
+
+    base = read_relevance(base_relevance)
+    queries, db, relevant = restricted_relevance(base.query_names, base.db_names, base.relevant,
+                                                 data)
+    shape = base.relevant.shape
+    db_index = {n: i for i, n in enumerate(base.db_names)}
+    query_index = {n: i for i, n in enumerate(base.query_names)}
+    keep = [db_index[n] for n in db]
+    rows = [query_index[n] for n in queries]
+    extra = {}
+    for key, value in base.extra.items():
+        if np.ndim(value) == 2 and np.shape(value) == shape:
+            value = np.asarray(value)[np.ix_(rows, keep)]
+        extra[key] = value
+    extra["source"] = source or f"its base's ({base.extra.get('source', 'covisibility')})"
+    write_relevance(relevance, queries, db, relevant, extra)
+    log.info("covisibility (%s): %.2f relevant database images per query, %d of the base's %d "
+             "database images", extra["source"], relevant.sum(1).mean(), len(db), shape[1])
 
 
 def ground_truth_pairs(*, dataset: str, pairs: str, options: FrustumOptions) -> None:

@@ -58,6 +58,15 @@ class Layout:
         """The kapture folder a synthetic scene is generated into (with its exact visibility)."""
         return f"{self.dataset_folder(dataset)}/kapture"
 
+    def sweep_images(self, dataset: str) -> str:
+        """The folder of a sweep level's own images (degraded or relit queries; empty for a
+        level that only withholds database images, whose files stay its base's)."""
+        return f"{self.dataset_folder(dataset)}/images"
+
+    def sweep_stats(self, dataset: str) -> str:
+        """What a sweep level changed of its base (rule derive_sweep_level)."""
+        return f"{self.dataset_folder(dataset)}/sweep.json"
+
     # -- training and global descriptors --------------------------------------------------------
 
     def backbone_maps(self, dataset: str, side) -> str:

@@ -150,6 +150,11 @@ def _import_dataset(s: _Source) -> dict:
     return {"entry": s.dataset_entry()}
 
 
+@_builds("derive_sweep_level")
+def _derive_sweep_level(s: _Source) -> dict:
+    return {"entry": s.dataset_entry(), "seed": s.seed}
+
+
 # -- global descriptors and training ----------------------------------------------------------
 
 @_builds("fit_global_descriptor", "fine_tune_global_descriptor")
@@ -284,6 +289,13 @@ def _bootstrapped_table(s: _Source) -> dict:
 @_builds("descriptor_comparison_table")
 def _descriptor_comparison_table(s: _Source) -> dict:
     return {**_bootstrapped_table(s), "retrieval_ks": s.ks("retrieval")}
+
+
+@_builds("difficulty_table")
+def _difficulty_table(s: _Source) -> dict:
+    tasks = s.config["grid"]["tasks"]
+    return {"thresholds": s.thresholds(), "ks": {task: s.ks(task) for task in tasks},
+            "k": s.config["figures"]["difficulty_k"]}
 
 
 @_builds("gallery")
