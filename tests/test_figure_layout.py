@@ -24,7 +24,7 @@ import math
 import numpy as np
 import pytest
 from tools.harness.defaults import config
-from helpers.figure_tables import grid_tables, write_tables
+from helpers.figure_tables import difficulty_curves_table, grid_tables, write_tables
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
@@ -194,8 +194,13 @@ def grid(request, tmp_path_factory):
     assert len(shape["descriptors"]) == 8 * (2 if GRIDS[request.param] else 1)
     tables = grid_tables(**shape, analysed=[THRESHOLD])
     folder = tmp_path_factory.mktemp(request.param)
-    return {"name": request.param, "shape": shape, "paths": write_tables(tables, folder),
-            "folder": folder}
+    paths = write_tables(tables, folder)
+    # The difficulty curves of a sweep of each kind (config/sweeps.yaml), at the loosest
+    # threshold, over the same descriptors.
+    paths["difficulty_curves"] = str(folder / "difficulty_curves.csv")
+    difficulty_curves_table(shape["descriptors"], shape["features"], shape["ks"],
+                            THRESHOLD).to_csv(paths["difficulty_curves"], index=False)
+    return {"name": request.param, "shape": shape, "paths": paths, "folder": folder}
 
 
 def _figure_calls(shape, paths):
@@ -223,6 +228,8 @@ def _figure_calls(shape, paths):
         "oracle_gap": (stages.figure_oracle_gap, {"oracle_gap": paths["oracle_gap"],
                                                   "threshold": THRESHOLD,
                                                   "relevance": RELEVANCE}),
+        "difficulty": (stages.figure_difficulty, {"curves": paths["difficulty_curves"],
+                                                  "descriptors": descriptors}),
     }
     for task, stem in (("task2a", "task2a_local_sfm"), ("task2b", "task2b_global_map")):
         for feature in shape["features"]:
@@ -233,7 +240,8 @@ def _figure_calls(shape, paths):
 
 
 FIGURES = list(_figure_calls(_default_grid(), {name: "" for name in (
-    "retrieval", "localization", "correlation", "failures", "oracle_gap", "predictiveness")}))
+    "retrieval", "localization", "correlation", "failures", "oracle_gap", "predictiveness",
+    "difficulty_curves")}))
 
 
 def draw_figure(call, arguments, png, monkeypatch):

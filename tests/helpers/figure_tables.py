@@ -22,7 +22,7 @@ import pandas as pd
 
 from helpers.analysis import cell_of, evaluated_cell, line_scene, query_set
 from locbench.analysis import correlation, failures, predictiveness
-from locbench.localization.evaluation import format_threshold
+from locbench.localization.evaluation import TASK2_METHODS, format_threshold
 from locbench.localization.pose_estimation import FAILURE_REASONS
 from locbench.retrieval.precision_recall import per_query_retrieval, precision_recall_at_k
 from locbench.retrieval.ranking import random_scores, rank_scores
@@ -184,3 +184,47 @@ def write_tables(tables: GridTables, folder) -> dict[str, str]:
         paths[name] = str(path)
     return paths
 
+
+
+# The sweeps of the difficulty figure's tables: (family, base, kind, degradation, levels), one
+# of each kind, as config/sweeps.yaml defines them.
+SWEEPS = (("handheld-gap", "synthetic-handheld", "viewpoint_gap", None, [0, 2, 4]),
+          ("driving-density", "synthetic-driving", "density", None, [1, 2, 4]),
+          ("handheld-light", "synthetic-handheld", "illumination", None, [0, 0.25, 0.5, 0.75, 1]),
+          ("handheld-jpeg", "synthetic-handheld", "quality", "jpeg", [90, 30, 10, 5]))
+
+
+def difficulty_curves_table(descriptors, features, ks: dict[str, list[int]], threshold: str,
+                            k: int = 5, seed: int = 0) -> pd.DataFrame:
+    """The difficulty curves (``difficulty_curves.csv``) of the four SWEEPS, made by the
+    workflow's own ``difficulty_curves`` from accuracy rows shaped like ``accuracy_ci.csv``:
+    each descriptor's accuracy falls with the level at a rate of its own (seeded), the oracle
+    least, random at the bottom."""
+    from locbench.analysis.difficulty import curve_k, difficulty_curves
+    from locbench.sweeps.levels import level_name
+
+    rng = np.random.default_rng(seed)
+    levels, rows = [], []
+    for family, base, kind, degradation, values in SWEEPS:
+        for index, value in enumerate(values):
+            dataset = level_name(base, kind, value, degradation)
+            levels.append({"family": family, "base": base, "sweep": kind,
+                           "degradation": degradation, "level": value, "level_index": index,
+                           "label": dataset.split("@")[1], "dataset": dataset})
+    cells = [("task1", "ewb", "none")] + [(task, TASK2_METHODS[task], f)
+                                         for task in ("task2a", "task2b") if task in ks
+                                         for f in features]
+    for descriptor in descriptors:
+        start = {"oracle": 0.95, "random": 0.1}.get(descriptor, rng.uniform(0.4, 0.85))
+        fall = {"oracle": 0.05, "random": 0.02}.get(descriptor, rng.uniform(0.1, 0.35))
+        for level in levels:
+            for task, method, feature in cells:
+                accuracy = max(0.0, start - fall * level["level_index"])
+                rows.append({"dataset": level["dataset"], "subset": "all", "task": task,
+                             "method": method, "feature": feature,
+                             "k": curve_k(ks[task], k), "threshold": threshold,
+                             "descriptor": descriptor, "is_bound": descriptor in BOUNDS,
+                             "accuracy": accuracy, "ci_low": max(0.0, accuracy - 0.08),
+                             "ci_high": min(1.0, accuracy + 0.08), "n_queries": 40})
+    return difficulty_curves(pd.DataFrame(rows), levels, threshold,
+                             {task: curve_k(ks[task], k) for task, *_ in cells})

@@ -12,6 +12,11 @@ ORACLE_GAP_TABLE = LAYOUT.table("oracle_gap")
 # Every descriptor at its best k against each oracle at its best: an upper bound must bound.
 BOUND_CHECK_TABLE = LAYOUT.table("bounds")
 ORACLES = [d for d in GRID.descriptors if descriptor_kind(d) == "oracle"]
+# The difficulty sweeps' levels among the evaluated datasets (locbench.sweeps.levels), and the
+# tables of their curves and of where each descriptor halves.
+SWEPT = sweep_levels(DATASETS, [d for d in GRID.datasets if has_query_ground_truth(d)])
+DIFFICULTY_TABLE = LAYOUT.table("difficulty")
+DIFFICULTY_CURVES_TABLE = LAYOUT.table("difficulty_curves")
 
 
 def task2_records():
@@ -40,7 +45,8 @@ def analysis_targets():
     if not evaluated_datasets():
         return []
     galleries = [LAYOUT.gallery(d, config["gallery"]["k"]) for d in evaluated_datasets()]
-    return [PREDICTIVENESS_TABLE, FAILURES_TABLE, COMPARISONS_TABLE] + galleries
+    return ([PREDICTIVENESS_TABLE, FAILURES_TABLE, COMPARISONS_TABLE] + galleries
+            + ([DIFFICULTY_TABLE] if SWEPT else []))
 
 
 rule predictiveness_table:
@@ -151,3 +157,24 @@ rule gallery:
         runtime=20,
     script:
         "../scripts/gallery.py"
+
+
+rule difficulty_table:
+    """Each descriptor's accuracy along each difficulty sweep, and the level where it halves."""
+    input:
+        accuracy=ACCURACY_CI_TABLE,
+    output:
+        difficulty=report(DIFFICULTY_TABLE, category="Tables",
+                          caption="../report/difficulty.rst"),
+        curves=DIFFICULTY_CURVES_TABLE,
+    params:
+        levels=SWEPT,
+        options=stage_options("difficulty_table", config),
+    log:
+        LAYOUT.log("tables", "difficulty"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/difficulty_table.py"

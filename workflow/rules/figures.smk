@@ -27,7 +27,8 @@ def figure_targets():
                                                "predictiveness")]
             + ([LAYOUT.figure("failures"), LAYOUT.figure("oracle_gap")] if TASK2 else [])
             + ([LAYOUT.figure("task1_pose_approximation")] if "task1" in GRID.tasks else [])
-            + task2_figures("task2a") + task2_figures("task2b") + training_figures())
+            + task2_figures("task2a") + task2_figures("task2b") + training_figures()
+            + ([LAYOUT.figure("difficulty")] if SWEPT else []))
 
 
 rule figure_retrieval:
@@ -192,6 +193,24 @@ rule figure_oracle_gap:
         "../scripts/figure_oracle_gap.py"
 
 
+rule figure_difficulty:
+    """Plot each task's accuracy against each sweep's level, one line per descriptor."""
+    input:
+        curves=DIFFICULTY_CURVES_TABLE,
+    output:
+        **figure_outputs("difficulty", "../report/fig_difficulty.rst"),
+    params:
+        descriptors=FIGURE_DESCRIPTORS,
+    log:
+        LAYOUT.log("figures", "difficulty"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=5,
+    script:
+        "../scripts/figure_difficulty.py"
+
+
 rule fig_retrieval:
     input:
         LAYOUT.figure("retrieval"),
@@ -235,3 +254,8 @@ rule fig_failures:
 rule fig_oracle_gap:
     input:
         LAYOUT.figure("oracle_gap"),
+
+
+rule fig_difficulty:
+    input:
+        LAYOUT.figure("difficulty"),

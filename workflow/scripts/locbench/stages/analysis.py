@@ -137,3 +137,27 @@ def gallery(*, gallery: str, outcomes: str, cells: list[dict], pages: list[dict]
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     log.info("%d gallery pages of %s", len(written) - 1, query_set.dataset)
+
+
+def difficulty_table(*, accuracy: str, difficulty: str, curves: str, levels: list[dict],
+                     thresholds: list, ks: dict, k: int) -> None:
+    """The difficulty curves of the grid's sweeps (``levels``: their level datasets) at the
+    loosest of ``thresholds`` and each task's k nearest to ``k``, and the level at which each
+    descriptor falls below half of its easiest level's accuracy."""
+    import pandas as pd
+
+    from ..analysis.difficulty import curve_k, difficulty_curves, half_levels, loosest_threshold
+    from ..infra.io_utils import atomic_path
+
+    table = pd.read_csv(accuracy, dtype={"dataset": str, "subset": str, "descriptor": str,
+                                         "feature": str, "method": str, "threshold": str})
+    threshold = loosest_threshold(thresholds)
+    task_ks = {task: curve_k(values, k) for task, values in ks.items()}
+    points = difficulty_curves(table, levels, threshold, task_ks)
+    halves = half_levels(points)
+    for frame, path in ((points, curves), (halves, difficulty)):
+        with atomic_path(path) as tmp:
+            frame.to_csv(tmp, index=False)
+    log.info("difficulty: %d curve points of %d sweeps at %s, k %s; %d descriptors fall below "
+             "half of their easiest level", len(points), len({r["family"] for r in levels}),
+             threshold, task_ks, int(halves["half_level"].notna().sum()) if len(halves) else 0)

@@ -76,3 +76,10 @@ def figure_oracle_gap(*, oracle_gap: str, pdf: str, png: str, threshold: str, re
     from ..analysis.figures_analysis import plot_oracle_gap
 
     _done(pdf, plot_oracle_gap(oracle_gap, pdf, png, threshold=threshold, relevance=relevance))
+
+
+def figure_difficulty(*, curves: str, pdf: str, png: str, descriptors: list[str]) -> None:
+    """Each task's accuracy against each sweep's level, one line per descriptor with its band."""
+    from ..analysis.figures_difficulty import plot_difficulty
+
+    _done(pdf, plot_difficulty(curves, pdf, png, descriptors=descriptors))
