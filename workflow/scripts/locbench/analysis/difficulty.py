@@ -81,8 +81,13 @@ def difficulty_curves(accuracy: pd.DataFrame, levels: Sequence[Mapping], thresho
                              "accuracy": row["accuracy"], "ci_low": row["ci_low"],
                              "ci_high": row["ci_high"], "n_queries": row["n_queries"]})
     out = pd.DataFrame(rows, columns=list(CURVE_COLUMNS))
-    return out.sort_values(["family", "task", "feature", "descriptor", "level_index"],
-                           kind="stable").reset_index(drop=True)
+    # The sweeps in the order the grid lists them, the tasks in theirs, each line's levels
+    # from the easiest; features and descriptors as the accuracy table has them.
+    families = list(dict.fromkeys(level["family"] for level in levels))
+    order = pd.DataFrame({"f": out["family"].map(families.index),
+                          "t": out["task"].map(list(ks).index)})
+    index = order.assign(i=range(len(out))).sort_values(["f", "t"], kind="stable")["i"]
+    return out.iloc[index.to_numpy()].reset_index(drop=True)
 
 
 def half_levels(curves: pd.DataFrame) -> pd.DataFrame:
