@@ -1,6 +1,8 @@
 # One difficulty sweep end to end on a small grid (issue 28, point 5): the handheld scene's
 # viewpoint gap at three levels (0, 2 and 4 m: 0, 21 and 61 of its 120 database images
-# withheld), three descriptors and the bounds, SIFT, every task at k = 5:
+# withheld), GeM and NetVLAD and the bounds, SIFT, every task at k = 5 (DenseVLAD left out:
+# its vocabulary and PCA alone took over 10 minutes on the shared 2-core machine it was
+# measured on, and grid.descriptors' first entry holds every descriptor's Task 2 matches):
 #   snakemake fig_difficulty --cores 2 --configfile config/sweep_gap_handheld.yaml
 run: sweep-gap-handheld   # its tables and figures: results/runs/sweep-gap-handheld/
 
@@ -13,7 +15,7 @@ datasets:
 
 grid:
   datasets: [handheld-gap]
-  descriptors: [densevlad, gem, netvlad, oracle, random]
+  descriptors: [gem, netvlad, oracle, random]
   features: [sift]
   k:
     retrieval: [1, 5, 10]

@@ -354,3 +354,34 @@ def test_every_level_of_a_sweep_is_a_dataset_of_the_dag(tmp_path):
     assert "dataset=tiny" in jobs["covisibility_relevance"]
     assert not any("dataset=tiny," in w for w in jobs["localize_global_map"])
     assert {"difficulty_table", "figure_difficulty"} <= set(jobs)
+
+
+def test_the_difficulty_figure_draws_each_descriptor_with_its_band_per_sweep_and_task(tmp_path):
+    from helpers.figure_tables import SWEEPS, difficulty_curves_table
+    from locbench.analysis.figures_difficulty import plot_difficulty
+    from matplotlib.colors import to_hex
+
+    descriptors = ["gem", "oracle", "random"]
+    curves = difficulty_curves_table(descriptors, ["sift"], {"task1": [1, 5], "task2a": [5],
+                                                             "task2b": [5]}, "5m,10deg")
+    png = tmp_path / "difficulty.png"
+    fig = plot_difficulty(curves, None, png, descriptors=descriptors)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    axes = np.array(fig.axes).reshape(3, len(SWEEPS))   # rows: Task 1, 2a, 2b; a column a sweep
+    assert "within (5 m, 10\u00b0)" in fig.get_suptitle()
+    for column, (family, base, kind, degradation, levels) in enumerate(SWEEPS):
+        for row, task in enumerate(("task1", "task2a", "task2b")):
+            ax = axes[row, column]
+            assert ax.get_title() == f"{family} ({base})"
+            assert [t.get_text() for t in ax.get_xticklabels()] == [f"{v:g}" for v in levels]
+            lines = {line.get_label(): line for line in ax.get_lines()}
+            assert set(lines) == {"GeM", "oracle", "random"}
+            here = curves[(curves.family == family) & (curves.task == task)]
+            for descriptor, label in (("gem", "GeM"), ("oracle", "oracle"),
+                                      ("random", "random")):
+                expected = here[here.descriptor == descriptor].sort_values("level_index")
+                assert lines[label].get_ydata() == pytest.approx(100 * expected.accuracy)
+            assert to_hex(lines["oracle"].get_color()) == "#000000"
+            assert lines["oracle"].get_linestyle() == "--"
+            assert len(ax.collections) == 3   # one band per line
+        assert axes[2, column].get_xlabel()   # the level's unit under each sweep
