@@ -84,3 +84,10 @@ def figure_cost_accuracy(*, cost_per_query: str, pdf: str, png: str, threshold: 
     from ..analysis.figures_cost import plot_cost_accuracy
 
     _done(pdf, plot_cost_accuracy(cost_per_query, pdf, png, threshold=threshold, bounds=bounds))
+
+
+def figure_difficulty(*, curves: str, pdf: str, png: str, descriptors: list[str]) -> None:
+    """Each task's accuracy against each sweep's level, one line per descriptor with its band."""
+    from ..analysis.figures_difficulty import plot_difficulty
+
+    _done(pdf, plot_difficulty(curves, pdf, png, descriptors=descriptors))
