@@ -166,3 +166,37 @@ def test_the_retrieve_stage_ranks_from_the_base_files(tmp_path):
     assert read_retrieval(tmp_path / "spread.h5").indices.tolist() == [[0, 3, 1, 2]]
     pairs = (tmp_path / "spread.txt").read_text().splitlines()[1:]  # after the header
     assert [line.split(", ")[1] for line in pairs] == ["db0", "db3", "db1", "db2"]
+
+
+def test_the_retrieve_stage_ranks_the_bounds_by_their_own_rules(tmp_path):
+    """The random bound by its seed and the Task 1 oracle by the thresholds, with no
+    descriptor or relevance file (a ranking chain that sent them to the vector or relevance
+    branch once failed on the default's first jobs)."""
+    import yaml
+    from snakemake.utils import validate
+
+    from conftest import REPO
+    from locbench.retrieval.ranking import (rank_scores, random_scores, read_retrieval,
+                                            task1_oracle_scores)
+    from locbench.formats.dataset import Dataset
+    from locbench.stages import retrieve
+    from locbench.wiring.stage_options import stage_options
+
+    with open(REPO / "config" / "config.yaml") as f:
+        config = yaml.safe_load(f)
+    config["retrieval"] = {"top_k": 4}
+    validate(config, str(REPO / "config" / "schema.yaml"))
+    dataset = _dataset(tmp_path)
+    data = Dataset.read(dataset)
+    retrieve(dataset=dataset, ranking=str(tmp_path / "random.h5"),
+             pairs=str(tmp_path / "random.txt"),
+             **stage_options("retrieve", config, "posed", descriptor="random"))
+    expected, _ = rank_scores(random_scores(1, len(DB), config["seed"]), 4)
+    assert read_retrieval(tmp_path / "random.h5").indices.tolist() == expected.tolist()
+    options = stage_options("retrieve_for_task1", config, "posed", descriptor="oracle")
+    retrieve(dataset=dataset, ranking=str(tmp_path / "oracle.h5"),
+             pairs=str(tmp_path / "oracle.txt"), **options)
+    expected, _ = rank_scores(task1_oracle_scores(data, options["task1_thresholds"], 4), 4)
+    ranked = read_retrieval(tmp_path / "oracle.h5")
+    assert ranked.indices.tolist() == expected.tolist()
+    assert ranked.attrs["ranked_for"] == "task1"

@@ -36,14 +36,14 @@ def retrieve(*, dataset: str, ranking: str, pairs: str, descriptor: DescriptorSp
     data = Dataset.read(dataset)
     db_names = [im.name for im in data.mapping]
     query_names = [im.name for im in data.queries]
+    query_k = None
     if descriptor.kind == "random":
         indices, scores = rank_scores(random_scores(len(query_names), len(db_names),
                                                     descriptor.seed), options.top_k)
     elif descriptor.kind == "oracle" and task1_thresholds is not None:
         indices, scores = rank_scores(task1_oracle_scores(data, task1_thresholds, options.top_k),
                                       options.top_k)
-    query_k = None
-    if descriptor.kind == "adaptive":
+    elif descriptor.kind == "adaptive":
         indices, scores, query_k = _adaptive(data, descriptor, list(bases or []), dataset)
     elif descriptor.kind in ("fusion", "diverse", "rerank"):
         indices, scores = _postprocessed(data, descriptor, list(bases or []), options, dataset,
