@@ -133,9 +133,11 @@ features:
 
 grid:
   datasets: [synthetic-handheld, synthetic-driving, synthetic-indoor]
-  # densevlad-mono (DenseVLAD at one region width, an ablation of it) is defined above and runs
-  # in config/strecha.yaml; the default leaves it out to pay for the post-processed three.
-  descriptors: [densevlad, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
+  # densevlad-mono, gem and netvlad-pr are defined above and run in config/more_descriptors.yaml
+  # (and config/strecha.yaml): the default leaves them out to pay for the post-processed three
+  # and the seven training scenes within its 15 minutes. netvlad-pr keeps its untrained start
+  # (netvlad, vector for vector) when its held-out loss never falls, as on the default's split.
+  descriptors: [densevlad, netvlad, netvlad-loc, oracle, random,
                 netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank]
   training: [train-handheld, train-driving, train-indoor, train-handheld-b, train-handheld-c,
              train-driving-b, train-indoor-b]

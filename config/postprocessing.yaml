@@ -30,7 +30,7 @@ descriptors:
 grid:
   # The default grid, these appended at the end (they rerun no job of the others); they have
   # no vectors, so Task 1 runs them with EWB only, as the bounds.
-  descriptors: [densevlad, gem, netvlad, netvlad-pr, netvlad-loc, oracle, random,
+  descriptors: [densevlad, gem, netvlad, netvlad-loc, oracle, random,
                 netvlad-densevlad-rrf, netvlad-diverse, netvlad-rerank, netvlad-adaptive,
                 netvlad-densevlad-mean, netvlad-densevlad-max, netvlad-densevlad-gem-rrf,
                 netvlad-diverse-3m, netvlad-rerank-r2d2, densevlad-rerank]
