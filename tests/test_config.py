@@ -8,16 +8,12 @@ import yaml
 from snakemake.utils import validate
 
 from conftest import REPO
+from helpers.configs import default_config
 from locbench.infra.config import ConfigError, check_renamed_keys, resolve_grid
 
 SCHEMA = str(REPO / "config" / "schema.yaml")
 
 
-def default_config():
-    with open(REPO / "config" / "config.yaml") as f:
-        config = yaml.safe_load(f)
-    validate(config, SCHEMA)
-    return config
 
 
 def test_defaults_are_filled_in():

@@ -4,7 +4,6 @@ difficulty table, and the plan: every level is a dataset of the DAG."""
 from __future__ import annotations
 
 import copy
-import functools
 import math
 import re
 import subprocess
@@ -18,6 +17,7 @@ import yaml
 from snakemake.utils import validate
 
 from conftest import REPO
+from helpers.configs import default_config
 from locbench.analysis.difficulty import curve_k, half_levels, loosest_threshold
 from locbench.formats.dataset import Dataset
 from locbench.formats.kapture import read_kapture_dataset
@@ -37,16 +37,6 @@ SCENE = {"format": "synthetic", "scene": "handheld", "seed": 7, "n_mapping": 30,
          "width": 160, "height": 120}
 
 
-@functools.lru_cache(maxsize=None)
-def _default_config():
-    with open(REPO / "config" / "config.yaml") as f:
-        config = yaml.safe_load(f)
-    validate(config, SCHEMA)
-    return config
-
-
-def default_config():
-    return copy.deepcopy(_default_config())
 
 
 def with_sweep(**sweep):
