@@ -56,6 +56,9 @@ grid:
              handheld-blur, handheld-noise, handheld-jpeg, handheld-resolution,
              driving-blur, indoor-blur,
              strecha-blur, strecha-noise, strecha-jpeg, strecha-resolution]
+  # The default's descriptors without its post-processed rankings: Task 2 at k = 5 matches
+  # each query with its top 5 only, fewer than the rerank's 20 candidates.
+  descriptors: [densevlad, netvlad, netvlad-loc, oracle, random]
   # Strecha's k (config/strecha.yaml): a density level keeps 12 of its 35 database images.
   k:
     retrieval: [1, 2, 3, 5, 10]

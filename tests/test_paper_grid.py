@@ -160,9 +160,10 @@ def test_paper_grid_dag_builds(workdir, paper):
     cells_per_descriptor = (len(grid["task1_methods"]) * len(k["task1"])
                             + n_feat * (len(k["task2a"]) + len(k["task2b"])))
     assert counts["write_submission"] == len(without_poses) * n_desc * cells_per_descriptor == 528
-    # The grid is the paper's, not a toy: 9,567 jobs with one map per dataset and feature; the
-    # parts replace Aachen's and RobotCar's maps and add their partitions.
-    assert counts["total"] == 9567 + n_feat * (parts["aachen"] + parts["robotcar"] - 2) + 2
+    # The grid is the paper's, not a toy: 9,567 jobs with one map per dataset and feature,
+    # then the cost-per-query table and its figure (2); the parts replace Aachen's and
+    # RobotCar's maps and add their partitions (2).
+    assert counts["total"] == 9567 + 2 + n_feat * (parts["aachen"] + parts["robotcar"] - 2) + 2
     print(f"paper grid: {counts['total']} jobs, dry run {seconds:.1f} s")
     # A guard against planning that grows out of bounds (it took over 600 s before the match
     # parts got link indexes), not a speed goal: 60-80 s alone on a 2-core machine, and the

@@ -358,11 +358,11 @@ def test_results_do_not_depend_on_shards_cores_or_a_kill(finished, tmp_path):
 
 def assert_same_results(reference: Path, other: Path) -> None:
     """Every table, per-query pose file, submission and per-cell evaluation of two runs are the
-    same bytes (cost.csv holds run times: a measurement, different by nature; a query shard's
-    poses exist only for the split that made it)."""
+    same bytes (cost.csv and cost_per_query.csv hold run times: a measurement, different by
+    nature; a query shard's poses exist only for the split that made it)."""
     compared = 0
     for path in sorted(reference.rglob("*")):
-        if path.suffix not in (".csv", ".txt") or path.name == "cost.csv" \
+        if path.suffix not in (".csv", ".txt") or path.name in ("cost.csv", "cost_per_query.csv") \
                 or path.parent.name == "shards":
             continue
         twin = other / path.relative_to(reference)
@@ -383,8 +383,8 @@ def test_a_run_with_another_name_never_replaces_this_one(finished):
     jobs = planned_jobs(finished, "all", config=config)
     assert jobs and {rule for rule, _ in jobs} <= {
         "localization_table", "retrieval_metrics_table", "correlation_table", "maps_table",
-        "cost_table", "predictiveness_table", "failures_table", "descriptor_comparison_table",
-        "query_outcomes_table",
+        "cost_table", "cost_per_query_table", "predictiveness_table", "failures_table",
+        "descriptor_comparison_table", "query_outcomes_table",
         "gallery", "all"} | {
         rule for rule, _ in jobs if rule.startswith(("figure_", "fig_"))}
     planned = snakemake(finished, "all", "-n", config=config)
