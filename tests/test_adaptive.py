@@ -3,16 +3,13 @@ stages that read it (retrieval metrics, Task 1, the pairs Tasks 2a/2b match, Tas
 each using a query's top min(k, k_q) and no more."""
 import numpy as np
 import pytest
-import yaml
-from snakemake.utils import validate
 
-from conftest import REPO
+from helpers.configs import default_config
 from locbench.infra.config import ConfigError, resolve_grid
 from locbench.retrieval.postprocess import adaptive_query_k
 from locbench.retrieval.ranking import (NOT_RETRIEVED, Retrieval, RetrievalError,
                                         read_retrieval, write_retrieval)
 
-SCHEMA = str(REPO / "config" / "schema.yaml")
 DB = [f"db{i}" for i in range(6)]
 QUERIES = ["q0", "q1", "q2"]
 # Three queries, base lists of five over six images, scores descending.
@@ -108,12 +105,6 @@ def test_task1_combines_only_a_query_s_own_top_images():
     assert [len(w) for *_, w in estimates] == [3, 2, 4]
 
 
-def default_config(**entries):
-    with open(REPO / "config" / "config.yaml") as f:
-        config = yaml.safe_load(f)
-    config["descriptors"].update(entries)
-    validate(config, SCHEMA)
-    return config
 
 
 def test_adaptive_defaults_and_config_refusals_name_the_entry():

@@ -169,10 +169,7 @@ def test_the_figures_threshold_must_be_an_evaluated_one():
 
 
 def postprocessed_config(**entries):
-    config = default_config()
-    config["descriptors"].update(entries)
-    validate(config, SCHEMA)
-    return config
+    return default_config(**entries)
 
 
 def test_postprocessed_defaults_fill_only_their_kind():

@@ -2,15 +2,12 @@
 files, and the configuration's refusals."""
 import numpy as np
 import pytest
-import yaml
-from snakemake.utils import validate
 
-from conftest import REPO
+from helpers.configs import default_config as validated_default
 from locbench.infra.config import ConfigError, resolve_grid
 from locbench.retrieval.postprocess import rerank_by_inliers
 from locbench.retrieval.ranking import Retrieval, RetrievalError
 
-SCHEMA = str(REPO / "config" / "schema.yaml")
 DB = [f"db{i}" for i in range(6)]
 # Two queries, base lists of five over six images.
 BASE = Retrieval(["q0", "q1"], DB, np.array([[4, 2, 0, 5, 1], [0, 1, 2, 3, 4]], np.int32),
@@ -41,10 +38,7 @@ def test_rerank_of_every_candidate_and_refusals():
 
 
 def default_config(**entries):
-    with open(REPO / "config" / "config.yaml") as f:
-        config = yaml.safe_load(f)
-    config["descriptors"].update(entries)
-    validate(config, SCHEMA)
+    config = validated_default(**entries)
     # The default grid's own rerank (netvlad-rerank) would meet every error first.
     config["grid"]["descriptors"].remove("netvlad-rerank")
     return config
